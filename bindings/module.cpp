@@ -1,0 +1,15 @@
+// tiptrack._core: the pybind11 module. One file per core module, each defining bind_<module>().
+#include <pybind11/pybind11.h>
+
+namespace py = pybind11;
+
+void bind_imu(py::module_& m);
+void bind_sim(py::module_& m);
+void bind_nav(py::module_& m);
+
+PYBIND11_MODULE(_core, m) {
+  m.doc() = "TipTrack C++ core: IMU model, trajectories and synthesis, strapdown navigation";
+  bind_imu(m);
+  bind_sim(m);
+  bind_nav(m);
+}

@@ -1,0 +1,41 @@
+"""The ``tiptrack`` command line. Each sub-command lives in its own module under ``tiptrack.commands``."""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from tiptrack import __version__
+from tiptrack.commands import allan, imu_sim, nav_sim
+from tiptrack.errors import TipTrackError
+
+app = typer.Typer(
+    name="tiptrack",
+    help="TipTrack test rig: IMU simulation and analysis, strapdown navigation, calibration and trials.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+for command_module in (imu_sim, allan, nav_sim):
+    command_module.register(app)
+
+
+@app.command("version")
+def version() -> None:
+    """Print the software version."""
+    typer.echo(__version__)
+
+
+def main() -> None:
+    """Console-script entry point: user errors become one line on stderr and exit code 2."""
+    try:
+        app()
+    except TipTrackError as error:
+        typer.secho(f"error: {error}", err=True, fg=typer.colors.RED)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()
