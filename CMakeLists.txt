@@ -19,6 +19,8 @@ option(TIPTRACK_BUILD_BENCH "Build the C++ benchmarks" ON)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(yaml-cpp REQUIRED)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc calib3d imgcodecs)
+find_package(Ceres 2 REQUIRED)
 
 if(TIPTRACK_BUILD_TESTS)
   enable_testing()

@@ -6,10 +6,16 @@ namespace py = pybind11;
 void bind_imu(py::module_& m);
 void bind_sim(py::module_& m);
 void bind_nav(py::module_& m);
+void bind_vision(py::module_& m);
+void bind_calibration(py::module_& m);
+void bind_render_detect(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "TipTrack C++ core: IMU model, trajectories and synthesis, strapdown navigation";
   bind_imu(m);
   bind_sim(m);
   bind_nav(m);
+  bind_vision(m);
+  bind_calibration(m);
+  bind_render_detect(m);
 }

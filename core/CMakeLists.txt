@@ -1,6 +1,6 @@
 # One static library, one folder per module (imu, nav, sim, ...). Sources are globbed per module so that
 # adding a file to a module needs no edit here.
-set(TIPTRACK_MODULES common imu nav sim)
+set(TIPTRACK_MODULES common imu nav sim vision)
 set(TIPTRACK_SOURCES "")
 foreach(module IN LISTS TIPTRACK_MODULES)
   file(GLOB module_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/src/${module}/*.cpp")
@@ -10,7 +10,8 @@ endforeach()
 add_library(tiptrack_core STATIC ${TIPTRACK_SOURCES})
 add_library(tiptrack::core ALIAS tiptrack_core)
 target_include_directories(tiptrack_core PUBLIC "${CMAKE_CURRENT_SOURCE_DIR}/include")
-target_link_libraries(tiptrack_core PUBLIC Eigen3::Eigen PRIVATE yaml-cpp)
+target_link_libraries(tiptrack_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} Ceres::ceres PRIVATE yaml-cpp)
+target_include_directories(tiptrack_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_compile_options(tiptrack_core PRIVATE -Wall -Wextra -Wpedantic)
 # The shipped parameter sets (rig/data, installed with the Python package); C++ tests read them here.
 target_compile_definitions(tiptrack_core PRIVATE TIPTRACK_VERSION_STRING="${PROJECT_VERSION}")

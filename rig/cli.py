@@ -7,18 +7,18 @@ import sys
 import typer
 
 from tiptrack import __version__
-from tiptrack.commands import allan, imu_sim, nav_sim
+from tiptrack.commands import allan, calibrate_cameras, imu_sim, nav_sim
 from tiptrack.errors import TipTrackError
 
 app = typer.Typer(
     name="tiptrack",
-    help="TipTrack test rig: IMU simulation and analysis, strapdown navigation, calibration and trials.",
+    help="TipTrack test rig: IMU simulation and analysis, strapdown navigation, camera calibration and trials.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
 )
 
-for command_module in (imu_sim, allan, nav_sim):
+for command_module in (imu_sim, allan, nav_sim, calibrate_cameras):
     command_module.register(app)
 
 

@@ -1,0 +1,1 @@
+"""Camera calibration harness: board spec, image discovery, the calibration pipeline and its file formats."""
