@@ -1,5 +1,5 @@
-"""HDF5 recordings of IMU data: a chunked writer (used by ``imu-sim``) and a validating reader (used by
-``allan`` and ``nav-sim``).
+"""HDF5 recordings of IMU data: a chunked writer (used by ``imu-sim``), a validating reader of the full layout
+below, and a lenient reader of just the rates (``allan``: also files recorded by other tools).
 
 Layout (SI units; quaternions ``[w, x, y, z]``, ``q_nb`` body -> NED nav)::
 
@@ -130,18 +130,61 @@ def _attribute_value(value: Any) -> Any:
     return value
 
 
+def _open(path: Path) -> h5py.File:
+    if not path.is_file():
+        raise InputError("IMU recording not found", where=str(path))
+    try:
+        return h5py.File(path, "r")
+    except OSError:
+        raise InputError("not a readable HDF5 file", where=str(path)) from None
+
+
+def _first_attribute(groups: list[Any], names: tuple[str, ...]) -> Any:
+    for group in groups:
+        for name in names:
+            if name in group.attrs:
+                return _attribute_value(group.attrs[name])
+    return None
+
+
+def read_rate_samples(path: str | Path) -> tuple[np.ndarray, np.ndarray, float, str | None]:
+    """(gyro N×3 rad/s, accel N×3 m/s², rate Hz, spec name or None) from ``/imu/gyro`` and ``/imu/accel``, the
+    rate from a ``rate_hz`` (or ``sample_rate_hz``) attribute or else from ``/imu/t``. Needs nothing else of the
+    layout; bad input raises :class:`InputError` naming the file and the dataset."""
+    file_path = Path(path)
+    where = str(file_path)
+    with _open(file_path) as handle:
+        arrays = {}
+        for name in ("gyro", "accel"):
+            key = f"imu/{name}"
+            if key not in handle or not isinstance(handle[key], h5py.Dataset):
+                raise InputError(f"missing dataset /{key}", where=where)
+            data = np.asarray(handle[key][...], dtype=float)
+            if data.ndim != 2 or data.shape[1] != 3 or data.shape[0] < 3:
+                raise InputError(f"/{key} must be N×3 with N ≥ 3", where=where, value=data.shape)
+            if not np.all(np.isfinite(data)):
+                raise InputError(f"/{key} holds non-finite values", where=where)
+            arrays[name] = data
+        if arrays["gyro"].shape != arrays["accel"].shape:
+            raise InputError("/imu/gyro and /imu/accel differ in shape", where=where)
+        groups = [handle["imu"], handle]
+        rate = _first_attribute(groups, ("rate_hz", "sample_rate_hz"))
+        if rate is None and "imu/t" in handle:
+            t = np.asarray(handle["imu/t"][...], dtype=float)
+            if t.size >= 2 and np.all(np.diff(t) > 0):
+                rate = 1.0 / float(np.median(np.diff(t)))
+        if rate is None or not float(rate) > 0:
+            raise InputError("no positive 'rate_hz' attribute and no usable /imu/t", where=where)
+        spec = _first_attribute(groups, ("spec", "spec_name", "imu_spec"))
+    return arrays["gyro"], arrays["accel"], float(rate), None if spec is None else str(spec)
+
+
 def read_imu_recording(path: str | Path, *, with_truth: bool = True) -> ImuRecording:
     """Read and validate a recording. A missing file, a non-HDF5 file, a missing ``/imu`` dataset or
     inconsistent shapes raise :class:`InputError` naming the file and the dataset."""
     file_path = Path(path)
     where = str(file_path)
-    if not file_path.is_file():
-        raise InputError("IMU recording not found", where=where)
-    try:
-        handle = h5py.File(file_path, "r")
-    except OSError:
-        raise InputError("not a readable HDF5 file", where=where) from None
-    with handle:
+    with _open(file_path) as handle:
         arrays: dict[str, np.ndarray] = {}
         for name in IMU_DATASETS:
             key = f"imu/{name}"

@@ -30,6 +30,12 @@ def parse_duration(text: str, where: str = "duration") -> float:
     return seconds
 
 
+def parse_signed_length(text: str, where: str = "length", default_unit: str = "") -> float:
+    """'-24mm', '0', '0.15' -> metres, any sign; a bare number takes ``default_unit`` (default metres)."""
+    bare = re.fullmatch(_NUMBER, str(text).strip())
+    return _parse(f"{text}{default_unit}" if bare else text, _LENGTH_UNITS, "length", where)
+
+
 def parse_length(text: str, where: str = "length") -> float:
     """'24mm', '0.15', '15cm' -> metres (> 0)."""
     metres = _parse(text, _LENGTH_UNITS, "length", where)

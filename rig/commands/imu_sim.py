@@ -1,15 +1,12 @@
 """``tiptrack imu-sim``: synthesize an IMU recording (exact increments from a trajectory, then the IMU error
 model on top) and write it to HDF5 (layout in :mod:`tiptrack.h5io`).
 
-Seeds: the one ``--seed`` is expanded (numpy SeedSequence) into independent seeds for the trajectory, the
-unit's parameter draw, the model's noise and the sampling jitter, so that the streams are uncorrelated and the
-whole file is deterministic for a seed.
+Seeds: see :mod:`tiptrack.synthesis`; the whole file is deterministic for a seed.
 """
 
 from __future__ import annotations
 
 import json
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,11 +18,17 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from tiptrack.errors import InputError
 from tiptrack.h5io import ImuRecordingWriter
+from tiptrack.outputs import prepare_output
+from tiptrack.synthesis import (
+    DEFAULT_LEVER_ARM_M,
+    SubSeeds,
+    build_trajectory,
+    parse_lever_arm,
+    parse_trajectory_option,
+)
 from tiptrack.units import parse_duration
 
-DEFAULT_LEVER_ARM_M = (0.0, 0.0, 0.15)
 BIAS_BLOCK = 1000  # samples between recorded true-bias epochs
-_LENGTH_UNITS = {"": 1.0, "m": 1.0, "cm": 1e-2, "mm": 1e-3}
 
 
 @dataclass(frozen=True)
@@ -43,72 +46,6 @@ class ImuSimSettings:
     earth_rate: bool = False
     latitude_deg: float = 0.0
     trajectory_options: tuple[tuple[str, Any], ...] = ()
-
-
-@dataclass(frozen=True)
-class SubSeeds:
-    trajectory: int
-    parameters: int
-    noise: int
-    jitter: int
-
-    @staticmethod
-    def from_seed(seed: int) -> SubSeeds:
-        words = np.random.SeedSequence(seed).generate_state(4, dtype=np.uint64)
-        # Keep them within int64 so that they survive HDF5 attributes and pybind11 conversions alike.
-        values = [int(w) >> 1 for w in words]
-        return SubSeeds(*values)
-
-
-def parse_lever_arm(text: str) -> tuple[float, float, float]:
-    """'0,0,0.15' (m) or '0,0,150mm' / '0mm,0mm,150mm' -> metres."""
-    parts = [p.strip() for p in str(text).split(",")]
-    if len(parts) != 3:
-        raise InputError("lever arm needs three comma-separated components x,y,z", where="--lever-arm", value=text)
-    unit_match = re.fullmatch(r".*?([a-zA-Z]+)", parts[-1])
-    shared_unit = unit_match.group(1).lower() if unit_match else ""
-    values = []
-    for part in parts:
-        match = re.fullmatch(r"([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([a-zA-Z]*)", part)
-        unit = (match.group(2).lower() or shared_unit) if match else None
-        if not match or unit not in _LENGTH_UNITS:
-            raise InputError("not a length; use numbers with m, cm or mm", where="--lever-arm", value=text)
-        values.append(float(match.group(1)) * _LENGTH_UNITS[unit])
-    return (values[0], values[1], values[2])
-
-
-def parse_trajectory_option(text: str) -> tuple[str, Any]:
-    """'coning_half_angle_rad=0.0349' or 'turntable_step_rates_rad_s=0,0.5,1' -> (key, value), SI units."""
-    key, sep, value = str(text).partition("=")
-    key = key.strip()
-    if not sep or not key:
-        raise InputError("use KEY=VALUE (a TrajectoryOptions field, SI units)", where="--option", value=text)
-    try:
-        numbers = [float(v) for v in value.split(",")]
-    except ValueError:
-        raise InputError("value must be a number or comma-separated numbers", where="--option", value=text) from None
-    if key in {"seed", "hand_components", "tremor_components"}:
-        return key, int(numbers[0])
-    return key, numbers[0] if len(numbers) == 1 else numbers
-
-
-def _build_trajectory(core: Any, settings: ImuSimSettings, seeds: SubSeeds) -> Any:
-    if settings.trajectory not in core.trajectory_names():
-        raise InputError(
-            f"unknown trajectory; valid: {', '.join(core.trajectory_names())}",
-            where="--trajectory",
-            value=settings.trajectory,
-        )
-    options = dict(settings.trajectory_options)
-    options.setdefault("seed", seeds.trajectory)
-    options.setdefault("duration_s", settings.duration_s)
-    options.setdefault("tip_offset_b", np.array(settings.lever_arm_m))
-    try:
-        return core.Trajectory(settings.trajectory, **options)
-    except KeyError as error:
-        raise InputError(str(error).strip("'\""), where="--option") from None
-    except (ValueError, TypeError) as error:
-        raise InputError(str(error), where="--trajectory", value=settings.trajectory) from None
 
 
 def _parameters_json(model: Any) -> str:
@@ -131,9 +68,7 @@ def validate(settings: ImuSimSettings) -> None:
         raise InputError("shorter than one sample at this rate", where="--duration", value=settings.duration_s)
     if not -90.0 <= settings.latitude_deg <= 90.0:
         raise InputError("must lie in [-90, 90] degrees", where="--latitude", value=settings.latitude_deg)
-    parent = settings.out.expanduser().resolve().parent
-    if not parent.is_dir():
-        raise InputError("output directory does not exist", where="--out", value=str(settings.out))
+    prepare_output(settings.out, "--out")
 
 
 def run_imu_sim(settings: ImuSimSettings, console: Console | None = None) -> int:
@@ -144,7 +79,14 @@ def run_imu_sim(settings: ImuSimSettings, console: Console | None = None) -> int
     validate(settings)
     seeds = SubSeeds.from_seed(settings.seed)
     spec = load_spec(settings.spec)  # validates the name even with --no-errors
-    trajectory = _build_trajectory(core, settings, seeds)
+    trajectory = build_trajectory(
+        core,
+        settings.trajectory,
+        duration_s=settings.duration_s,
+        lever_arm_m=settings.lever_arm_m,
+        options=settings.trajectory_options,
+        seed=seeds.trajectory,
+    )
     model = None
     jitter_sigma_s = 0.0
     if settings.errors:

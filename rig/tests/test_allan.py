@@ -94,5 +94,5 @@ def test_cli_bad_input_is_one_line(tmp_path: Path, case: str) -> None:
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, result.stderr
-    expected = {"missing": "not found", "not_hdf5": "not an HDF5", "no_dataset": "/imu/accel"}[case]
+    expected = {"missing": "not found", "not_hdf5": "not a readable HDF5", "no_dataset": "/imu/accel"}[case]
     assert expected in lines[0]

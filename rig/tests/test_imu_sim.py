@@ -124,9 +124,14 @@ def test_bad_arguments_give_one_line(tmp_path: Path, args: tuple[str, ...], need
     assert len(lines) == 1 and needle in lines[0], result.stderr
 
 
-def test_unwritable_path_is_an_input_error(tmp_path: Path) -> None:
-    result = run_cli("imu-sim", "--out", str(tmp_path / "missing-dir" / "x.h5"), "--duration", "1")
-    assert result.returncode == 2 and "--out" in result.stderr
+def test_output_folder_is_created_and_an_unwritable_path_is_an_input_error(tmp_path: Path) -> None:
+    created = run_cli("imu-sim", "--out", str(tmp_path / "new-dir" / "x.h5"), "--duration", "1")
+    assert created.returncode == 0, created.stderr
+    assert (tmp_path / "new-dir" / "x.h5").is_file()
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    result = run_cli("imu-sim", "--out", str(blocker / "x.h5"), "--duration", "1")
+    assert result.returncode == 2 and "--out" in result.stderr and "Traceback" not in result.stderr
 
 
 def test_reader_rejects_missing_and_invalid_files(tmp_path: Path) -> None:
