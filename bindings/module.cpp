@@ -9,13 +9,17 @@ void bind_nav(py::module_& m);
 void bind_vision(py::module_& m);
 void bind_calibration(py::module_& m);
 void bind_render_detect(py::module_& m);
+void bind_fusion_eskf(py::module_& m);
+void bind_fusion_thesis(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
-  m.doc() = "TipTrack C++ core: IMU model, trajectories and synthesis, strapdown navigation";
+  m.doc() = "TipTrack C++ core: IMU model, trajectories and synthesis, strapdown navigation, vision, fusion";
   bind_imu(m);
   bind_sim(m);
   bind_nav(m);
   bind_vision(m);
   bind_calibration(m);
   bind_render_detect(m);
+  bind_fusion_eskf(m);
+  bind_fusion_thesis(m);
 }

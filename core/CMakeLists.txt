@@ -1,6 +1,6 @@
 # One static library, one folder per module (imu, nav, sim, ...). Sources are globbed per module so that
 # adding a file to a module needs no edit here.
-set(TIPTRACK_MODULES common imu nav sim vision)
+set(TIPTRACK_MODULES common imu nav sim vision fusion)
 set(TIPTRACK_SOURCES "")
 foreach(module IN LISTS TIPTRACK_MODULES)
   file(GLOB module_sources CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/src/${module}/*.cpp")
