@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <random>
+#include <string>
 
 using namespace tiptrack;
 using namespace tiptrack::imu;
@@ -59,6 +60,7 @@ TEST(ImuErrorModel, RoundTripWithNoiseOffIsExact) {
       ASSERT_GT(relative_error(measured.delta_theta, truth.delta_theta), 1e-5);
     }
   }
+  RecordProperty("worst_relative_error", std::to_string(worst));  // docs/benchmarks.md quotes it
   EXPECT_LT(worst, 1e-9);
 }
 
