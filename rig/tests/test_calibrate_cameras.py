@@ -1,11 +1,13 @@
 """calibrate-cameras on the real stereo set (issue 3 acceptance 2) and its input errors.
 
-The real photographs are read from <repo>/../shared/data/stereo-real; the test skips only if that is absent.
+The real photographs are read from $TIPTRACK_STEREO_REAL or shared/data/stereo-real beside the checkout (or above
+it); the tests skip only if they are absent.
 """
 
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +18,20 @@ from typer.testing import CliRunner
 from tiptrack.commands.calibrate_cameras import register
 from tiptrack.errors import InputError
 
-REAL_SET = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "stereo-real"
+
+def _real_set() -> Path:
+    """$TIPTRACK_STEREO_REAL, else shared/data/stereo-real beside the checkout or any folder above it."""
+    if os.environ.get("TIPTRACK_STEREO_REAL"):
+        return Path(os.environ["TIPTRACK_STEREO_REAL"])
+    repo = Path(__file__).resolve().parents[2]
+    for folder in [repo, *repo.parents]:
+        candidate = folder / "shared" / "data" / "stereo-real"
+        if candidate.is_dir():
+            return candidate
+    return repo.parent / "shared" / "data" / "stereo-real"
+
+
+REAL_SET = _real_set()
 SQUARE = "24mm"
 
 
