@@ -5,6 +5,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include "numpy_arrays.hpp"
 #include "tiptrack/nav/alignment.hpp"
 #include "tiptrack/nav/prefilter.hpp"
 #include "tiptrack/nav/strapdown.hpp"
@@ -17,31 +18,9 @@
 namespace py = pybind11;
 using namespace tiptrack;
 using namespace tiptrack::nav;
+using namespace tiptrack::bindings;
 
 namespace {
-
-using DoubleArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
-
-DoubleArray matrix(py::ssize_t rows, py::ssize_t cols) { return DoubleArray({rows, cols}); }
-
-/// An N×cols array (a single row of `cols` values is accepted as N = 1 when `allow_single`).
-DoubleArray rows_of(const py::handle& object, py::ssize_t cols, const char* name) {
-  DoubleArray a = DoubleArray::ensure(object);
-  if (!a) throw py::value_error(std::string(name) + " must be a numeric array");
-  if (a.ndim() == 1 && a.shape(0) == cols) a = a.reshape({py::ssize_t(1), cols});
-  if (a.ndim() != 2 || a.shape(1) != cols) {
-    throw py::value_error(std::string(name) + " must have shape (N, " + std::to_string(cols) + ")");
-  }
-  return a;
-}
-
-DoubleArray vector_of(const py::handle& object, py::ssize_t n, const char* name) {
-  DoubleArray a = DoubleArray::ensure(object);
-  if (!a || a.ndim() != 1 || a.shape(0) != n) {
-    throw py::value_error(std::string(name) + " must be a one-dimensional array of length " + std::to_string(n));
-  }
-  return a;
-}
 
 Quat quat_from_wxyz(const Eigen::Vector4d& q) {
   if (!(q.norm() > 0.0)) throw py::value_error("q must be a non-zero quaternion [w, x, y, z]");
@@ -50,12 +29,6 @@ Quat quat_from_wxyz(const Eigen::Vector4d& q) {
 
 Eigen::Vector4d wxyz(const Quat& q) { return Eigen::Vector4d(q.w(), q.x(), q.y(), q.z()); }
 
-Vec3 row3(const double* p, py::ssize_t i) { return Vec3(p[3 * i], p[3 * i + 1], p[3 * i + 2]); }
-void put3(double* p, py::ssize_t i, const Vec3& v) {
-  p[3 * i] = v.x();
-  p[3 * i + 1] = v.y();
-  p[3 * i + 2] = v.z();
-}
 Quat row_quat(const double* p, py::ssize_t i) {
   return Quat(p[4 * i], p[4 * i + 1], p[4 * i + 2], p[4 * i + 3]).normalized();
 }

@@ -5,6 +5,7 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include "numpy_arrays.hpp"
 #include "tiptrack/sim/imu_synthesizer.hpp"
 #include "tiptrack/sim/rigid_body.hpp"
 #include "tiptrack/sim/trajectory.hpp"
@@ -15,12 +16,9 @@
 namespace py = pybind11;
 using namespace tiptrack;
 using namespace tiptrack::sim;
+using namespace tiptrack::bindings;
 
 namespace {
-
-using DoubleArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
-
-DoubleArray matrix(py::ssize_t rows, py::ssize_t cols) { return DoubleArray({rows, cols}); }
 
 /// Vectorized kinematic states: evaluate `state_at(i)` for i < n with the GIL released, into a dict of
 /// arrays position/velocity/acceleration (n×3), q_nb (n×4, [w,x,y,z]), omega_b, omega_dot_b (n×3).
@@ -78,17 +76,6 @@ TrajectoryOptions options_from_kwargs(const py::kwargs& kwargs) {
     handle.attr(key.c_str()) = item.second;
   }
   return options;
-}
-
-/// Rethrow the core's std::invalid_argument as a plain ValueError with the core's message (independent of any
-/// exception translator registered elsewhere in the module).
-template <class F>
-auto as_value_error(F&& f) -> decltype(f()) {
-  try {
-    return f();
-  } catch (const std::invalid_argument& error) {
-    throw py::value_error(error.what());
-  }
 }
 
 }  // namespace

@@ -5,7 +5,7 @@
 
 #include <cmath>
 #include <random>
-#include <string>
+#include <sstream>
 
 using namespace tiptrack;
 using namespace tiptrack::imu;
@@ -60,7 +60,9 @@ TEST(ImuErrorModel, RoundTripWithNoiseOffIsExact) {
       ASSERT_GT(relative_error(measured.delta_theta, truth.delta_theta), 1e-5);
     }
   }
-  RecordProperty("worst_relative_error", std::to_string(worst));  // docs/benchmarks.md quotes it
+  std::ostringstream worst_text;
+  worst_text << worst;
+  RecordProperty("worst_relative_error", worst_text.str());  // docs/benchmarks.md quotes it
   EXPECT_LT(worst, 1e-9);
 }
 

@@ -6,6 +6,7 @@
 #include "tiptrack/common/rotation.hpp"
 #include "tiptrack/nav/tip_navigator.hpp"
 #include "tiptrack/sim/imu_synthesizer.hpp"
+#include "tiptrack/sim/navigation_replay.hpp"
 #include "tiptrack/sim/trajectory.hpp"
 
 #include <algorithm>
@@ -21,43 +22,6 @@ using namespace tiptrack;
 using namespace tiptrack::nav;
 
 namespace {
-
-struct Run {
-  double max_tip_error_m = 0.0, tip_error_at_10s_m = 0.0, tip_error_final_m = 0.0;
-  double attitude_error_final_rad = 0.0, max_tip_distance_from_start_m = 0.0;
-};
-
-Run run(const std::string& name, const sim::TrajectoryOptions& trajectory_options, double rate_hz,
-        double duration_s, const StrapdownOptions& options) {
-  const auto trajectory = std::shared_ptr<const sim::Trajectory>(sim::make_trajectory(name, trajectory_options));
-  sim::SynthesisConfig config;
-  config.rate_hz = rate_hz;
-  const sim::ImuSynthesizer synthesizer(trajectory, config);
-  const KinematicState imu0 = synthesizer.imu_truth(0.0);
-  NavState initial;
-  initial.position = imu0.position;
-  initial.velocity = imu0.velocity;
-  initial.q_nb = imu0.q_nb;
-  TipNavigator navigator(initial, config.tip_offset_b, imu0.omega_b, options);
-  for (int k = 2 - options.samples; k <= 0; ++k) navigator.prime(synthesizer.increment(k));
-  const Vec3 tip0 = synthesizer.tip_truth(0.0).position;
-  Run result;
-  const auto steps = static_cast<std::int64_t>(std::llround(duration_s * rate_hz));
-  const auto step_10s = static_cast<std::int64_t>(std::llround(10.0 * rate_hz));
-  for (std::int64_t k = 1; k <= steps; ++k) {
-    const TipState& tip = navigator.update(synthesizer.increment(k));
-    const KinematicState truth = synthesizer.tip_truth(synthesizer.sample_time(k));
-    const double error = (tip.position - truth.position).norm();
-    if (k <= step_10s) result.max_tip_error_m = std::max(result.max_tip_error_m, error);
-    if (k == step_10s) result.tip_error_at_10s_m = error;
-    result.max_tip_distance_from_start_m = std::max(result.max_tip_distance_from_start_m, (tip.position - tip0).norm());
-    if (k == steps) {
-      result.tip_error_final_m = error;
-      result.attitude_error_final_rad = rotation_angle_between(navigator.imu_state().q_nb, truth.q_nb);
-    }
-  }
-  return result;
-}
 
 double throughput(const std::vector<ImuIncrement>& increments, const StrapdownOptions& options, bool tip,
                   std::int64_t total_samples) {
@@ -109,13 +73,13 @@ int main(int argc, char** argv) {
   // --- accuracy (items 2-4) ---
   std::printf("\nItem 2, hand-3d, exact increments and initial state (tip error, mm):\n");
   for (const auto& [label, options] : {std::pair<const char*, StrapdownOptions>{"6-sample", six}, {"2-sample", two}}) {
-    const Run r100 = run("hand-3d", hand, 100.0, 60.0, options);
-    const Run r200 = run("hand-3d", hand, 200.0, 60.0, options);
+    const sim::NavigationReplayResult r100 = sim::replay_navigation("hand-3d", hand, 100.0, 60.0, options);
+    const sim::NavigationReplayResult r200 = sim::replay_navigation("hand-3d", hand, 200.0, 60.0, options);
     std::printf("  %s: 100 Hz max[0,10s] %.4f, at 10 s %.4f, at 60 s %.4f | 200 Hz at 10 s %.4f, at 60 s %.4f | "
                 "ratio 10 s %.1f, 60 s %.1f\n",
-                label, 1e3 * r100.max_tip_error_m, 1e3 * r100.tip_error_at_10s_m, 1e3 * r100.tip_error_final_m,
-                1e3 * r200.tip_error_at_10s_m, 1e3 * r200.tip_error_final_m,
-                r100.tip_error_at_10s_m / r200.tip_error_at_10s_m, r100.tip_error_final_m / r200.tip_error_final_m);
+                label, 1e3 * r100.max_tip_error_to_checkpoint_m, 1e3 * r100.tip_error_at_checkpoint_m, 1e3 * r100.final_tip_error_m,
+                1e3 * r200.tip_error_at_checkpoint_m, 1e3 * r200.final_tip_error_m,
+                r100.tip_error_at_checkpoint_m / r200.tip_error_at_checkpoint_m, r100.final_tip_error_m / r200.final_tip_error_m);
   }
   std::printf("\nItem 3, coning 1 deg half-angle, 10 Hz, at 100 Hz, attitude error after 60 s (rad):\n");
   sim::TrajectoryOptions coning;
@@ -123,16 +87,16 @@ int main(int argc, char** argv) {
   coning.coning_frequency_hz = 10.0;
   StrapdownOptions off = six;
   off.coning_compensation = false;
-  const double drift_off = run("coning", coning, 100.0, 60.0, off).attitude_error_final_rad;
-  const double drift_two = run("coning", coning, 100.0, 60.0, two).attitude_error_final_rad;
-  const double drift_six = run("coning", coning, 100.0, 60.0, six).attitude_error_final_rad;
+  const double drift_off = sim::replay_navigation("coning", coning, 100.0, 60.0, off).final_attitude_error_rad;
+  const double drift_two = sim::replay_navigation("coning", coning, 100.0, 60.0, two).final_attitude_error_rad;
+  const double drift_six = sim::replay_navigation("coning", coning, 100.0, 60.0, six).final_attitude_error_rad;
   std::printf("  uncompensated %.3e, 2-sample %.3e (%.0fx), 6-sample %.3e (%.0fx)\n", drift_off, drift_two,
               drift_off / drift_two, drift_six, drift_off / drift_six);
   std::printf("\nItem 4, pivoting about the tip, 10 s at 100 Hz, max distance of the computed tip from the pivot (mm):\n");
   for (const char* name : {"pivot-roll", "pivot-pitch", "pivot-cone"}) {
     std::printf("  %-12s 6-sample %.2e, 2-sample %.2e\n", name,
-                1e3 * run(name, sim::TrajectoryOptions{}, 100.0, 10.0, six).max_tip_distance_from_start_m,
-                1e3 * run(name, sim::TrajectoryOptions{}, 100.0, 10.0, two).max_tip_distance_from_start_m);
+                1e3 * sim::replay_navigation(name, sim::TrajectoryOptions{}, 100.0, 10.0, six).max_tip_distance_from_start_m,
+                1e3 * sim::replay_navigation(name, sim::TrajectoryOptions{}, 100.0, 10.0, two).max_tip_distance_from_start_m);
   }
   return 0;
 }
