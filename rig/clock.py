@@ -1,0 +1,43 @@
+"""The run's one clock. Procedures and drivers take their time from the station's clock and never call
+``time.sleep`` themselves, so that the same code runs at wall speed on the bench and on simulated time (with a
+speed factor) against the emulators.
+
+Times are int64 nanoseconds on one monotonic clock per run (``now_ns``); intervals in float seconds.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Protocol
+
+
+class Clock(Protocol):
+    def now_ns(self) -> int:
+        """Monotonic time of the run, ns."""
+
+    def sleep(self, seconds: float) -> None:
+        """Let ``seconds`` of the run's time pass."""
+
+    def wall_timeout(self, seconds: float) -> float:
+        """The wall-clock time in which ``seconds`` of run time pass (for I/O deadlines: a driver's deadline is
+        run time, a serial read waits in wall time)."""
+
+
+class WallClock:
+    """Real time: the bench."""
+
+    def __init__(self) -> None:
+        self._origin = time.monotonic_ns()
+
+    def now_ns(self) -> int:
+        return time.monotonic_ns() - self._origin
+
+    def sleep(self, seconds: float) -> None:
+        if seconds > 0:
+            time.sleep(seconds)
+
+    def wall_timeout(self, seconds: float) -> float:
+        return max(0.0, seconds)
+
+    def now_s(self) -> float:
+        return self.now_ns() * 1e-9

@@ -1,0 +1,73 @@
+"""Simulated time for the emulated world, with a speed factor.
+
+The world advances the clock in fixed physics steps (``advance``); everyone else waits on it (``sleep``,
+``wait_until_ns``). With a finite speed factor s the world paces itself so that simulated time runs s times
+faster than wall time (``pace``); with ``speed=None`` it runs as fast as it can (pure event time).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+
+class SimulatedClock:
+    def __init__(self, speed: float | None = 1.0, start_ns: int = 0) -> None:
+        if speed is not None and not speed > 0:
+            raise ValueError(f"speed factor must be positive or None, got {speed!r}")
+        self.speed = speed
+        self._now_ns = int(start_ns)
+        self._condition = threading.Condition()
+        self._wall_origin = time.monotonic()
+        self._sim_origin_ns = self._now_ns
+        self._closed = False
+
+    # --- the Clock protocol (rig/clock.py) ---
+    def now_ns(self) -> int:
+        with self._condition:
+            return self._now_ns
+
+    def now_s(self) -> float:
+        return self.now_ns() * 1e-9
+
+    def sleep(self, seconds: float) -> None:
+        self.wait_until_ns(self.now_ns() + int(round(seconds * 1e9)))
+
+    def wall_timeout(self, seconds: float) -> float:
+        # Generous: the world may be busy; a deadline in run time never becomes shorter than 50 ms of wall time.
+        return max(0.05, seconds / self.speed) if self.speed is not None else max(0.05, seconds)
+
+    # --- for the world ---
+    def wait_until_ns(self, target_ns: int, wall_timeout_s: float | None = None) -> bool:
+        """Block until simulated time reaches ``target_ns``; False on wall timeout or when the clock is closed."""
+        deadline = None if wall_timeout_s is None else time.monotonic() + wall_timeout_s
+        with self._condition:
+            while self._now_ns < target_ns and not self._closed:
+                remaining = None if deadline is None else deadline - time.monotonic()
+                if remaining is not None and remaining <= 0:
+                    return False
+                self._condition.wait(timeout=remaining if remaining is not None else 0.5)
+            return self._now_ns >= target_ns
+
+    def advance(self, step_ns: int) -> int:
+        """Move simulated time forward by one physics step and wake the waiters. Returns the new time."""
+        if step_ns <= 0:
+            raise ValueError("a step must move time forward")
+        with self._condition:
+            self._now_ns += int(step_ns)
+            self._condition.notify_all()
+            return self._now_ns
+
+    def pace(self) -> None:
+        """Sleep (wall time) until wall time has caught up with simulated time at the speed factor."""
+        if self.speed is None:
+            return
+        target_wall = self._wall_origin + (self.now_ns() - self._sim_origin_ns) * 1e-9 / self.speed
+        delay = target_wall - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+
+    def close(self) -> None:
+        with self._condition:
+            self._closed = True
+            self._condition.notify_all()
