@@ -1,0 +1,293 @@
+"""IMU driver for MicroStrain MIP devices over a serial line (an :class:`~tiptrack.devices.interfaces.ImuSource`).
+
+Every command is one MIP packet answered by an ACK/NACK in the same descriptor set within the call's deadline.
+A NACK raises DeviceRejected with the device's code; a NACK 2 (the device received a corrupt packet) or a
+corrupt reply in the command's descriptor set is answered by resending the command, up to ``retries`` times.
+Data packets that arrive while a command waits for its reply are kept for ``read``.
+
+``read`` returns the next samples of the stream in device time (the 0xD5 reference time, when the message
+carries it): a gap in that time counts as missing samples, a time that does not increase as out of order
+(the sample is dropped); corrupt or malformed packets are counted and skipped by the parser, never decoded.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from tiptrack.clock import Clock
+from tiptrack.devices import mip_codec as mip
+from tiptrack.devices.deadline import Deadline
+from tiptrack.devices.errors import DeviceError, DeviceLimitError, DeviceProtocolError, DeviceRejected, DeviceTimeout
+from tiptrack.devices.interfaces import DeviceIdentity, ImuBatch, SafeOnExit, StreamStatistics
+from tiptrack.devices.serial_port import SerialPort, SerialSettings
+
+DEFAULT_FIELDS = (mip.FIELD_DELTA_THETA, mip.FIELD_DELTA_VELOCITY, mip.FIELD_REFERENCE_TIME)
+
+
+@dataclass(frozen=True)
+class MipImuConfig:
+    port: str
+    baudrate: int = 115200
+    timeout_s: float = 1.0  # run time allowed for one command's reply
+    retries: int = 2  # resends after a corrupt exchange
+    fields: tuple[int, ...] = DEFAULT_FIELDS
+    name: str = "imu"
+
+    def __post_init__(self) -> None:
+        if not self.timeout_s > 0:
+            raise ValueError(f"MIP IMU: timeout_s must be positive, got {self.timeout_s!r}")
+        if self.retries < 0:
+            raise ValueError(f"MIP IMU: retries must not be negative, got {self.retries!r}")
+        unknown = [f for f in self.fields if f not in mip.IMU_DATA_FIELDS]
+        if unknown or not self.fields:
+            raise ValueError(f"MIP IMU: fields must be a non-empty subset of {mip.IMU_DATA_FIELDS}, got {self.fields}")
+
+
+class MipImu(SafeOnExit):
+    def __init__(self, config: MipImuConfig, clock: Clock) -> None:
+        self.config = config
+        self.clock = clock
+        self.device = f"{config.name} {config.port}"
+        self._port = SerialPort(SerialSettings(config.port, config.baudrate), self.device)
+        self._parser = mip.MipStreamParser(keep_corrupt=True)
+        self._blocks: deque[mip.ImuDataBlock] = deque()
+        self._stored = 0
+        self._statistics = StreamStatistics()
+        self._decimation = 1
+        self._base_rate_hz = 0
+        self._rate_hz = 0.0
+        self._last_t_ns: int | None = None
+        self._info: mip.MipDeviceInfo | None = None
+        self.resends = 0
+
+    # ------------------------------------------------------------------------------------------ life cycle
+    def open(self) -> DeviceIdentity:
+        """Quiet the device (idle), check it answers, and read its identity and base rate."""
+        self._port.discard_input()
+        self.transact(mip.set_idle())
+        self._port.discard_input()
+        self._parser.clear()
+        self.ping()
+        return self.identity()
+
+    def close(self) -> None:
+        self._port.close()
+
+    # --------------------------------------------------------------------------------------------- commands
+    def _receive(self, deadline: Deadline) -> list[mip.MipPacket]:
+        chunk = self._port.read_available(deadline)
+        if not chunk:
+            return []
+        replies = []
+        for packet in self._parser.feed(chunk):
+            if isinstance(packet, mip.ImuDataBlock):
+                self._keep(packet)
+            elif packet.descriptor_set == mip.IMU_DATA_SET:
+                self._keep_record(packet)
+            else:
+                replies.append(packet)
+        return replies
+
+    def transact(self, packet: mip.MipPacket, timeout_s: float | None = None) -> mip.MipPacket:
+        """Send a one-command packet and return the reply that ACKs it."""
+        command = packet.fields[0].descriptor
+        encoded = packet.encode()
+        for attempt in range(self.config.retries + 1):
+            deadline = Deadline(self.clock, timeout_s or self.config.timeout_s)
+            self._parser.corrupt_frames.clear()
+            self._port.write(encoded, deadline)
+            resend = False
+            while not resend:
+                for reply in self._receive(deadline):
+                    if reply.descriptor_set != packet.descriptor_set:
+                        continue
+                    code = mip.ack_code(reply, command)
+                    if code is None:
+                        continue
+                    if code == mip.ACK_OK:
+                        return reply
+                    if code == mip.NACK_BAD_CHECKSUM and attempt < self.config.retries:
+                        resend = True
+                        break
+                    raise DeviceRejected(
+                        self.device,
+                        f"command 0x{packet.descriptor_set:02X}/0x{command:02X} refused: "
+                        f"{mip.NACK_NAMES.get(code, 'unknown code')}",
+                        code=code,
+                    )
+                if not resend and any(
+                    len(f) > 2 and f[2] == packet.descriptor_set for f in self._parser.corrupt_frames
+                ):
+                    if attempt < self.config.retries:
+                        resend = True
+                    else:
+                        raise DeviceProtocolError(
+                            self.device, f"corrupt reply to 0x{packet.descriptor_set:02X}/0x{command:02X}"
+                        )
+                if not resend and deadline.expired:
+                    raise DeviceTimeout(
+                        self.device,
+                        f"no reply to 0x{packet.descriptor_set:02X}/0x{command:02X} within {deadline.seconds:g} s",
+                    )
+            self.resends += 1
+            self._parser.corrupt_frames.clear()
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def ping(self, timeout_s: float | None = None) -> None:
+        self.transact(mip.ping(), timeout_s)
+
+    def idle(self, timeout_s: float | None = None) -> None:
+        self.transact(mip.set_idle(), timeout_s)
+
+    def resume(self, timeout_s: float | None = None) -> None:
+        self.transact(mip.resume(), timeout_s)
+
+    def device_info(self, timeout_s: float | None = None) -> mip.MipDeviceInfo:
+        reply = self.transact(mip.get_device_info(), timeout_s)
+        info_field = reply.field(mip.REPLY_DEVICE_INFO)
+        if info_field is None:
+            raise DeviceProtocolError(self.device, "device information reply without its 0x81 field")
+        try:
+            self._info = mip.MipDeviceInfo.decode_field(info_field.data)
+        except mip.MipFrameError as error:
+            raise DeviceProtocolError(self.device, str(error)) from None
+        return self._info
+
+    def base_rate_hz(self, timeout_s: float | None = None) -> int:
+        reply = self.transact(mip.get_base_rate(mip.IMU_DATA_SET), timeout_s)
+        rate_field = reply.field(mip.REPLY_BASE_RATE)
+        if rate_field is None or len(rate_field.data) != 3:
+            raise DeviceProtocolError(self.device, "base rate reply without a valid 0x8E field")
+        self._base_rate_hz = int.from_bytes(rate_field.data[1:3], "big")
+        if self._base_rate_hz <= 0:
+            raise DeviceProtocolError(self.device, f"base rate {self._base_rate_hz} Hz")
+        return self._base_rate_hz
+
+    def identity(self) -> DeviceIdentity:
+        info = self._info or self.device_info()
+        version = f"{info.firmware_version // 1000}.{(info.firmware_version // 100) % 10}.{info.firmware_version % 100:02d}"
+        return DeviceIdentity("imu", f"{info.model_name} {info.model_number}".strip(), version, info.serial_number,
+                              self.config.port)
+
+    # ----------------------------------------------------------------------------------------------- stream
+    def start_stream(self, rate_hz: float, timeout_s: float | None = None) -> None:
+        base = self._base_rate_hz or self.base_rate_hz(timeout_s)
+        decimation = base / rate_hz if rate_hz > 0 else 0.0
+        if rate_hz <= 0 or abs(decimation - round(decimation)) > 1e-9 or round(decimation) < 1:
+            raise DeviceLimitError(self.device, f"{rate_hz:g} Hz is not the base rate {base} Hz over a whole number")
+        self._decimation = int(round(decimation))
+        self._rate_hz = base / self._decimation
+        entries = [(f, self._decimation) for f in self.config.fields]
+        self.transact(mip.message_format(entries), timeout_s)
+        self._parser.expect_imu_layout(mip.ImuPacketLayout(self.config.fields))
+        self.transact(mip.stream_enable(True), timeout_s)
+        self.transact(mip.resume(), timeout_s)
+        self._last_t_ns = None
+
+    def stop_stream(self, timeout_s: float | None = None) -> None:
+        self.transact(mip.stream_enable(False), timeout_s)
+        self._clear_samples()
+
+    @property
+    def statistics(self) -> StreamStatistics:
+        counters = self._parser.counters
+        self._statistics.rejected_frames = counters.rejected
+        self._statistics.skipped_bytes = counters.skipped_bytes
+        return self._statistics
+
+    def _clear_samples(self) -> None:
+        self._blocks.clear()
+        self._stored = 0
+
+    def _keep_record(self, packet: mip.MipPacket) -> None:
+        try:
+            record = mip.decode_imu_data(packet)
+        except mip.MipFrameError:
+            self._parser.counters.malformed += 1
+            return
+
+        def one(value: tuple[float, float, float] | None) -> np.ndarray | None:
+            return None if value is None else np.asarray([value], dtype=float)
+
+        t_ns = None if record.t_ns is None else np.asarray([record.t_ns], dtype=np.int64)
+        self._keep(mip.ImuDataBlock(t_ns, one(record.accel), one(record.gyro), one(record.dtheta), one(record.dvel)))
+
+    def _keep(self, block: mip.ImuDataBlock) -> None:
+        """Check the device times of new samples (drop those out of order, count gaps) and store them."""
+        t = block.t_ns
+        if t is not None and self._rate_hz and len(t):
+            previous = -np.inf if self._last_t_ns is None else float(self._last_t_ns)
+            running = np.maximum.accumulate(np.concatenate([[previous], t.astype(float)]))
+            keep = t > running[:-1]
+            if not keep.all():
+                self._statistics.out_of_order += int((~keep).sum())
+                block = mip.ImuDataBlock(*(None if v is None else v[keep] for v in
+                                           (block.t_ns, block.accel, block.gyro, block.dtheta, block.dvel)))
+                t = block.t_ns
+            if len(t) == 0:  # type: ignore[arg-type]
+                return
+            step = 1e9 / self._rate_hz
+            stamps = t.astype(float) if self._last_t_ns is None else np.concatenate([[previous], t.astype(float)])
+            missing = np.rint(np.diff(stamps) / step) - 1
+            self._statistics.missing_samples += int(missing[missing > 0].sum())
+            self._last_t_ns = int(t[-1])  # type: ignore[index]
+        self._blocks.append(block)
+        self._stored += len(block)
+
+    def read(self, count: int, timeout_s: float | None = None) -> ImuBatch:
+        if count < 1:
+            raise ValueError(f"read: count must be at least 1, got {count}")
+        if not self._rate_hz:
+            raise DeviceError(self.device, "read before start_stream")
+        # the samples' own duration, 10 % for clock and buffering slack, and one exchange's deadline
+        budget = timeout_s if timeout_s is not None else 1.1 * count / self._rate_hz + self.config.timeout_s
+        deadline = Deadline(self.clock, budget)
+        while self._stored < count:
+            self._receive(deadline)
+            if self._stored < count and deadline.expired:
+                raise DeviceTimeout(self.device, f"{self._stored} of {count} samples within {deadline.seconds:g} s")
+        taken: list[mip.ImuDataBlock] = []
+        needed = count
+        while needed:
+            block = self._blocks.popleft()
+            if len(block) > needed:
+                head = mip.ImuDataBlock(*(None if v is None else v[:needed] for v in
+                                          (block.t_ns, block.accel, block.gyro, block.dtheta, block.dvel)))
+                rest = mip.ImuDataBlock(*(None if v is None else v[needed:] for v in
+                                          (block.t_ns, block.accel, block.gyro, block.dtheta, block.dvel)))
+                self._blocks.appendleft(rest)
+                block = head
+            taken.append(block)
+            needed -= len(block)
+        self._stored -= count
+        self._statistics.samples += count
+        return self._batch(taken)
+
+    def _batch(self, blocks: list[mip.ImuDataBlock]) -> ImuBatch:
+        def column(name: str) -> np.ndarray | None:
+            values = [getattr(b, name) for b in blocks]
+            if any(v is None for v in values):
+                return None
+            return np.concatenate(values)
+
+        t_ns = column("t_ns")
+        if t_ns is None:
+            t_ns = np.full(sum(len(b) for b in blocks), self.clock.now_ns(), dtype=np.int64)
+        return ImuBatch(t_ns=t_ns.astype(np.int64), dtheta=column("dtheta"), dvel=column("dvel"), gyro=column("gyro"),
+                        accel=column("accel"))
+
+    # ------------------------------------------------------------------------------------------------- safe
+    def safe(self) -> None:
+        """Stream off, then idle; both are tried even if the first fails."""
+        failures: list[DeviceError] = []
+        for step in (lambda: self.transact(mip.stream_enable(False)), self.idle):
+            try:
+                step()
+            except DeviceError as error:
+                failures.append(error)
+        self._clear_samples()
+        if failures:
+            raise failures[0]

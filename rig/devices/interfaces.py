@@ -1,0 +1,199 @@
+"""The small interfaces the harness programs against; each driver implements one.
+
+Procedures see an ``ImuSource``, a ``RateTable``, a ``Chamber`` and a ``Stage``, never a protocol. Every method
+that talks to the device takes its deadline from the station's clock (an optional ``timeout_s`` in run time
+overrides the driver's default) and raises the typed errors of :mod:`tiptrack.devices.errors`. ``safe()`` puts
+the device in its safe state and is meant for teardown: it tries every step even when one fails, then raises
+the first failure.
+
+Units: SI inside (rad, rad/s, m/s, m, ns), except where the device's own world is degrees and degC: the rate
+table works in degrees (its controller is set to degrees), the chamber in degC (see docs/decisions.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol, TypeVar, runtime_checkable
+
+import numpy as np
+
+_Driver = TypeVar("_Driver", bound="SafeOnExit")
+
+
+class SafeOnExit:
+    """Context management shared by the drivers: ``open()`` on entry; on exit, whatever happened,
+    ``safe()`` and then ``close()`` (the device is left safe even when the block raised)."""
+
+    def open(self) -> Any:
+        raise NotImplementedError
+
+    def safe(self) -> None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self: _Driver) -> _Driver:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        try:
+            self.safe()
+        finally:
+            self.close()
+
+
+@dataclass(frozen=True)
+class DeviceIdentity:
+    """Who answered: for the station's self-check and the record."""
+
+    kind: str  # 'imu', 'turntable', 'chamber', 'stage'
+    model: str
+    firmware: str
+    serial_number: str = ""
+    port: str = ""
+
+
+@dataclass(frozen=True)
+class ImuBatch:
+    """Consecutive IMU samples, arrays of equal length N: ``t_ns`` (device time of each sample, int64 ns),
+    ``dtheta`` (N x 3, rad) and ``dvel`` (N x 3, m/s) over the interval ending at t_ns, ``gyro`` (N x 3, rad/s)
+    and ``accel`` (N x 3, m/s^2). A field the device was not asked for is None."""
+
+    t_ns: np.ndarray
+    dtheta: np.ndarray | None = None
+    dvel: np.ndarray | None = None
+    gyro: np.ndarray | None = None
+    accel: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return int(self.t_ns.shape[0])
+
+
+@dataclass
+class StreamStatistics:
+    """What a stream reader has seen so far: good samples, rejected frames (bad checksum or layout, counted and
+    skipped), missing samples (gaps in the device time), and samples out of order (time not increasing)."""
+
+    samples: int = 0
+    rejected_frames: int = 0
+    missing_samples: int = 0
+    out_of_order: int = 0
+    skipped_bytes: int = 0
+
+
+@runtime_checkable
+class ImuSource(Protocol):
+    def identity(self) -> DeviceIdentity: ...
+
+    def start_stream(self, rate_hz: float, timeout_s: float | None = None) -> None:
+        """Configure the message and start streaming at ``rate_hz`` (a divisor of the base rate)."""
+
+    def read(self, count: int, timeout_s: float | None = None) -> ImuBatch:
+        """The next ``count`` samples of the stream; DeviceTimeout if they do not all arrive in time."""
+
+    def stop_stream(self, timeout_s: float | None = None) -> None: ...
+
+    @property
+    def statistics(self) -> StreamStatistics: ...
+
+    def safe(self) -> None:
+        """Stop streaming and put the IMU in idle."""
+
+
+@runtime_checkable
+class RateTable(Protocol):
+    """A multi-axis rate/position table, angles in degrees, rates in deg/s. Axes are numbered from 1."""
+
+    @property
+    def axes(self) -> tuple[int, ...]: ...
+
+    def identity(self) -> DeviceIdentity: ...
+
+    def motor_on(self, axis: int) -> None: ...
+
+    def motor_off(self, axis: int) -> None: ...
+
+    def move_to(self, axis: int, angle_deg: float, velocity_dps: float | None = None) -> None:
+        """Start an absolute move (limits checked first); returns at once, see ``wait_done``."""
+
+    def move_by(self, axis: int, delta_deg: float, velocity_dps: float | None = None) -> None: ...
+
+    def spin(self, axis: int, rate_dps: float) -> None:
+        """Rate mode: turn at ``rate_dps`` (sign = direction) until ``stop``."""
+
+    def stop(self, axis: int) -> None: ...
+
+    def home(self, axis: int) -> None: ...
+
+    def position_deg(self, axis: int) -> float: ...
+
+    def velocity_dps(self, axis: int) -> float: ...
+
+    def is_done(self, axis: int) -> bool: ...
+
+    def wait_done(self, axis: int, timeout_s: float) -> None: ...
+
+    def errors(self) -> list[int]:
+        """Drain the controller's error queue."""
+
+    def safe(self) -> None:
+        """Stop every axis and switch its motor off."""
+
+
+@runtime_checkable
+class Chamber(Protocol):
+    """A thermal chamber, temperatures in degC, ramp rates in degC/min."""
+
+    def identity(self) -> DeviceIdentity: ...
+
+    def temperature_c(self) -> float:
+        """The process value (air temperature)."""
+
+    def setpoint_c(self) -> float:
+        """The active set point (the profile's while one runs)."""
+
+    def set_setpoint_c(self, value_c: float) -> None: ...
+
+    def ramp_to(self, target_c: float, rate_c_per_min: float) -> None:
+        """Ramp through the controller's profile engine at ``rate_c_per_min``, then hold at ``target_c``."""
+
+    def terminate_profile(self) -> None: ...
+
+    def wait_stable(self, target_c: float, tolerance_c: float, hold_s: float, timeout_s: float) -> float:
+        """Wait until the PV stays within ``tolerance_c`` of ``target_c`` for ``hold_s``; DeviceFault if it
+        stops moving toward the target or overshoots beyond the configured bound. Returns the last PV."""
+
+    def safe(self) -> None:
+        """Terminate any profile and set the set point to the safe ambient value."""
+
+
+@runtime_checkable
+class Stage(Protocol):
+    """A multi-axis linear reference stage (CANopen CiA 402 drives), positions in metres. Axes are named
+    ('x', 'y', 'z'). Implemented in stage_canopen.py."""
+
+    @property
+    def axes(self) -> tuple[str, ...]: ...
+
+    def identity(self) -> DeviceIdentity: ...
+
+    def enable(self, axis: str) -> None:
+        """Walk the drive's state machine to 'operation enabled' (resetting a fault first if there is one)."""
+
+    def disable(self, axis: str) -> None: ...
+
+    def move_to(self, axis: str, position_m: float, velocity_m_s: float | None = None) -> None:
+        """Start a profile-position move (limits checked first); returns at once."""
+
+    def position_m(self, axis: str) -> float: ...
+
+    def target_reached(self, axis: str) -> bool: ...
+
+    def wait_reached(self, axis: str, timeout_s: float) -> None: ...
+
+    def fault_reset(self, axis: str) -> None: ...
+
+    def safe(self) -> None:
+        """Halt every axis and disable its power stage."""

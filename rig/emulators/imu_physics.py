@@ -1,0 +1,254 @@
+"""The IMU in the emulated world: true motion from the rate table, temperature from the chamber, errors from
+the one IMU measurement model (``tiptrack._core.ImuErrorModel``, the same object the calibrator and the
+filter use), samples generated in batches.
+
+**Samples.** Sample k (k >= 1) is the increment over ((k-1) T, k T] with T = 1 / rate, stamped k T on the
+simulated clock. A world step from t to t + dt generates every sample whose stamp falls in (t, t + dt], in one
+call of the model, and hands the batch to the subscribers (the MIP and 3DM-GX1 servers), which release it once
+the clock has reached t + dt. So the stream never runs ahead of simulated time, and a 2-hour soak costs one
+batch per world step.
+
+**Kinematics** (the IMU on the table's inner platform, the table in the chamber, workspace NED with gravity
+along +z). Axis 1 (outer) turns about the nav z axis by theta1, axis 2 (inner) about the outer frame's x axis
+by theta2: ``C_n_inner = Rz(theta1) Rx(theta2)``. In inner-platform axes
+
+    omega   = [w2, sin(theta2) w1, cos(theta2) w1]
+    omega'  = [a2, cos(theta2) w2 w1 + sin(theta2) a1, -sin(theta2) w2 w1 + cos(theta2) a1]
+    f       = omega' x r + omega x (omega x r) - [0, sin(theta2) g, cos(theta2) g]
+
+for an IMU at lever arm r from the axes' intersection; the IMU triad is related to the platform by the
+mounting rotation ``platform_from_imu`` (body vectors = its transpose times platform vectors). Earth rate is
+off unless configured (then ``Omega [cos(lat), 0, -sin(lat)]`` in nav axes is added). The true increments
+are the interval integrals of omega and f, by Simpson's rule on the interval's ends and midpoint (exact for the
+table's piecewise-quadratic angles away from the profile's corners).
+
+The case temperature comes from the chamber (its IMU-case lag), else ``ambient_c``; the model adds the
+sensor's own lag and every error the switches enable.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tiptrack.emulators.chamber_physics import ChamberPhysics
+from tiptrack.emulators.turntable_physics import TurntablePhysics
+
+EARTH_RATE_RAD_S = 7.292115e-5
+
+
+@dataclass(frozen=True)
+class ImuErrorConfig:
+    """Which error groups of the model are on (all by default; the names of ``_core.ErrorSwitches``)."""
+
+    white_noise: bool = True
+    bias_drift: bool = True
+    deterministic: bool = True
+    thermal: bool = True
+    quantization: bool = True
+    saturation: bool = True
+    bandwidth: bool = True
+
+    def switches(self, core: Any) -> Any:
+        return core.ErrorSwitches(**self.__dict__)
+
+
+@dataclass(frozen=True)
+class ImuMount:
+    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # in inner-platform axes
+    platform_from_imu: tuple[tuple[float, float, float], ...] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+@dataclass(frozen=True)
+class ImuPhysicsConfig:
+    spec: str = "3dm-gx1"
+    seed: int = 1
+    errors: ImuErrorConfig = field(default_factory=ImuErrorConfig)
+    rate_hz: float | None = None  # None: the spec's sample rate
+    earth_rate: bool = False
+    latitude_deg: float = 45.0
+    gravity_m_s2: float = 9.80665
+    ambient_c: float = 25.0
+    mag_field_n_gauss: tuple[float, float, float] = (0.21, 0.0, 0.43)
+    mount: ImuMount = field(default_factory=ImuMount)
+
+
+@dataclass(frozen=True)
+class ImuSampleBatch:
+    """Consecutive samples: stamps (ns), measured increments (rad, m/s), sensor temperature (degC), the
+    magnetic field in body axes (gauss, for the 3DM-GX1), and the truth (exact increments, the model's total
+    gyro and accel bias at the batch's last sample)."""
+
+    t_ns: np.ndarray
+    dt_s: float
+    dtheta: np.ndarray
+    dvel: np.ndarray
+    temperature_c: np.ndarray
+    mag_b: np.ndarray
+    true_dtheta: np.ndarray
+    true_dvel: np.ndarray
+    true_gyro_bias: np.ndarray
+    true_accel_bias: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.t_ns.shape[0])
+
+
+class SampleQueue:
+    """Batches for one subscriber (thread-safe). Bounded: beyond ``max_batches`` the oldest are dropped and
+    counted, so a subscriber that stops draining cannot exhaust memory."""
+
+    def __init__(self, max_batches: int = 200_000) -> None:
+        self._batches: deque[ImuSampleBatch] = deque()
+        self._lock = threading.Lock()
+        self.max_batches = max_batches
+        self.dropped_batches = 0
+
+    def put(self, batch: ImuSampleBatch) -> None:
+        with self._lock:
+            self._batches.append(batch)
+            while len(self._batches) > self.max_batches:
+                self._batches.popleft()
+                self.dropped_batches += 1
+
+    def take_until(self, now_ns: int) -> list[ImuSampleBatch]:
+        """Every batch whose last stamp is at or before ``now_ns``."""
+        out = []
+        with self._lock:
+            while self._batches and int(self._batches[0].t_ns[-1]) <= now_ns:
+                out.append(self._batches.popleft())
+        return out
+
+
+def _rotation_columns(theta1: np.ndarray, theta2: np.ndarray) -> tuple[np.ndarray, ...]:
+    return np.sin(theta1), np.cos(theta1), np.sin(theta2), np.cos(theta2)
+
+
+class ImuPhysics:
+    """The IMU as a world component. ``table``/``chamber`` None: static and level, at ``ambient_c``."""
+
+    name = "imu"
+
+    def __init__(
+        self,
+        config: ImuPhysicsConfig = ImuPhysicsConfig(),
+        table: TurntablePhysics | None = None,
+        chamber: ChamberPhysics | None = None,
+    ) -> None:
+        from tiptrack import _core
+        from tiptrack.imu_specs import load_spec
+        from tiptrack.synthesis import SubSeeds
+
+        self.config = config
+        self.table = table
+        self.chamber = chamber
+        self.spec = load_spec(config.spec)
+        seeds = SubSeeds.from_seed(config.seed)
+        self.parameters = _core.draw_imu_parameters(self.spec, seeds.parameters)
+        self.model = _core.ImuErrorModel(self.spec, self.parameters, config.errors.switches(_core), seeds.noise)
+        rate = config.rate_hz if config.rate_hz is not None else float(self.spec.sample_rate_hz)
+        if not rate > 0:
+            raise ValueError(f"IMU sample rate must be positive, got {rate!r}")
+        self.rate_hz = rate
+        self.period_ns = int(round(1e9 / rate))
+        mount = np.asarray(config.mount.platform_from_imu, dtype=float)
+        if mount.shape != (3, 3) or not np.allclose(mount @ mount.T, np.eye(3), atol=1e-9):
+            raise ValueError("IMU mount: platform_from_imu must be a 3x3 rotation matrix")
+        self._imu_from_platform = mount.T
+        self._lever_arm = np.asarray(config.mount.lever_arm_m, dtype=float)
+        self._subscribers: list[SampleQueue] = []
+        self._lock = threading.Lock()
+        self.samples_generated = 0
+        self.last_batch: ImuSampleBatch | None = None
+
+    # ---------------------------------------------------------------------------------------------- plumbing
+    def subscribe(self, max_batches: int = 200_000) -> SampleQueue:
+        queue = SampleQueue(max_batches)
+        with self._lock:
+            self._subscribers.append(queue)
+        return queue
+
+    def unsubscribe(self, queue: SampleQueue) -> None:
+        with self._lock:
+            if queue in self._subscribers:
+                self._subscribers.remove(queue)
+
+    @property
+    def noise_densities(self) -> dict[str, Any]:
+        return dict(self.model.noise_densities())
+
+    # ------------------------------------------------------------------------------------------- kinematics
+    def kinematics(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Body rate (rad/s), specific force (m/s^2) and the magnetic field (gauss), all in IMU axes, at ``t_s``."""
+        n = t_s.shape[0]
+        if self.table is not None:
+            (th1, w1, a1), (th2, w2, a2) = self.table.sample(t_s)[:2]
+            th1, w1, a1, th2, w2, a2 = (np.radians(x) for x in (th1, w1, a1, th2, w2, a2))
+        else:
+            th1 = w1 = a1 = th2 = w2 = a2 = np.zeros(n)
+        s1, c1, s2, c2 = _rotation_columns(th1, th2)
+        omega = np.stack([w2, s2 * w1, c2 * w1], axis=1)
+        omega_dot = np.stack([a2, c2 * w2 * w1 + s2 * a1, -s2 * w2 * w1 + c2 * a1], axis=1)
+        g = self.config.gravity_m_s2
+        force = -np.stack([np.zeros(n), s2 * g, c2 * g], axis=1)
+        if np.any(self._lever_arm):
+            r = np.broadcast_to(self._lever_arm, (n, 3))
+            force = force + np.cross(omega_dot, r) + np.cross(omega, np.cross(omega, r))
+
+        def nav_to_platform(v_n: np.ndarray) -> np.ndarray:
+            x, y, z = v_n
+            outer = np.stack([c1 * x + s1 * y, -s1 * x + c1 * y, np.full(n, z)], axis=1)
+            return np.stack([outer[:, 0], c2 * outer[:, 1] + s2 * outer[:, 2], -s2 * outer[:, 1] + c2 * outer[:, 2]],
+                            axis=1)
+
+        if self.config.earth_rate:
+            lat = np.radians(self.config.latitude_deg)
+            omega = omega + nav_to_platform(EARTH_RATE_RAD_S * np.array([np.cos(lat), 0.0, -np.sin(lat)]))
+        mag = nav_to_platform(np.asarray(self.config.mag_field_n_gauss, dtype=float))
+        to_body = self._imu_from_platform
+        return omega @ to_body.T, force @ to_body.T, mag @ to_body.T
+
+    # ------------------------------------------------------------------------------------------------- step
+    def step(self, t_ns: int, dt_ns: int) -> None:
+        period = self.period_ns
+        first = t_ns // period + 1
+        last = (t_ns + dt_ns) // period
+        if last < first:
+            return
+        stamps = np.arange(first, last + 1, dtype=np.int64) * period
+        n = stamps.shape[0]
+        h = period * 1e-9
+        ends = stamps * 1e-9
+        times = np.stack([ends - h, ends - 0.5 * h, ends], axis=1).reshape(-1)
+        omega, force, mag = self.kinematics(times)
+        omega = omega.reshape(n, 3, 3)
+        force = force.reshape(n, 3, 3)
+        true_dtheta = np.ascontiguousarray((omega[:, 0] + 4.0 * omega[:, 1] + omega[:, 2]) * (h / 6.0))
+        true_dvel = np.ascontiguousarray((force[:, 0] + 4.0 * force[:, 1] + force[:, 2]) * (h / 6.0))
+        if self.chamber is not None:
+            case = self.chamber.case_temperature_c(stamps)
+        else:
+            case = np.full(n, self.config.ambient_c)
+        measured = self.model.measure(true_dtheta, true_dvel, np.full(n, h), np.ascontiguousarray(case, dtype=float))
+        batch = ImuSampleBatch(
+            t_ns=stamps,
+            dt_s=h,
+            dtheta=np.asarray(measured["dtheta"]),
+            dvel=np.asarray(measured["dvel"]),
+            temperature_c=np.asarray(measured["temperature_c"]),
+            mag_b=mag.reshape(n, 3, 3)[:, 2],
+            true_dtheta=true_dtheta,
+            true_dvel=true_dvel,
+            true_gyro_bias=np.asarray(self.model.true_gyro_bias, dtype=float).copy(),
+            true_accel_bias=np.asarray(self.model.true_accel_bias, dtype=float).copy(),
+        )
+        self.samples_generated += n
+        self.last_batch = batch
+        with self._lock:
+            subscribers = tuple(self._subscribers)
+        for queue in subscribers:
+            queue.put(batch)

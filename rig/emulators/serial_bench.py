@@ -1,0 +1,104 @@
+"""The serial half of the emulated station, assembled: one world with the rate table, the chamber and the IMU
+mounted on the table inside it, and each device on its own pseudo-terminal in its own protocol.
+
+    with SerialBench(SerialBenchConfig(speed=50)) as bench:
+        bench.endpoints()  # {'imu': '/dev/pts/5', 'imu_gx1': '/dev/pts/6', 'turntable': ..., 'chamber': ...}
+        bench.backdoor.inject('imu', GarbleBytes(skip=6))
+
+Components are stepped in the order table, chamber, chamber controller, IMU, so that the IMU's batch for a step
+sees the table's motion and the case temperature of that same step. The station factory (and ``tiptrack
+emulate``) build on this; drivers never import it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from tiptrack.emulators.backdoor import Backdoor
+from tiptrack.emulators.chamber_physics import ChamberPhysics, ChamberSpec
+from tiptrack.emulators.esp300_server import Esp300Server
+from tiptrack.emulators.imu_gx1_server import Gx1DeviceConfig, Gx1ImuServer
+from tiptrack.emulators.imu_mip_server import MipDeviceConfig, MipImuServer
+from tiptrack.emulators.imu_physics import ImuPhysics, ImuPhysicsConfig
+from tiptrack.emulators.pty_endpoint import PtyEndpoint
+from tiptrack.emulators.sim_clock import SimulatedClock
+from tiptrack.emulators.turntable_physics import TableAxisSpec, TurntablePhysics
+from tiptrack.emulators.watlow_f4_server import F4Controller, WatlowF4Server
+from tiptrack.emulators.world import DEFAULT_STEP_NS, World
+
+
+def _default_axes() -> tuple[TableAxisSpec, ...]:
+    return (
+        TableAxisSpec(name="azimuth"),
+        TableAxisSpec(name="tilt", travel_min_deg=-95.0, travel_max_deg=95.0),
+    )
+
+
+@dataclass(frozen=True)
+class SerialBenchConfig:
+    speed: float | None = 20.0  # simulated seconds per wall second; None = as fast as the machine goes
+    step_ns: int = DEFAULT_STEP_NS
+    imu: ImuPhysicsConfig = field(default_factory=ImuPhysicsConfig)
+    mip: MipDeviceConfig = field(default_factory=MipDeviceConfig)
+    gx1: Gx1DeviceConfig = field(default_factory=Gx1DeviceConfig)
+    serve_gx1: bool = True
+    table_axes: tuple[TableAxisSpec, ...] = field(default_factory=_default_axes)
+    chamber: ChamberSpec = field(default_factory=ChamberSpec)
+    modbus_address: int = 1
+    max_pending_bytes: int = 1 << 20
+
+
+class SerialBench:
+    def __init__(self, config: SerialBenchConfig = SerialBenchConfig()) -> None:
+        self.config = config
+        self.clock = SimulatedClock(speed=config.speed)
+        self.world = World(self.clock, step_ns=config.step_ns)
+        self.table = TurntablePhysics(axes=config.table_axes)
+        self.chamber = ChamberPhysics(config.chamber)
+        self.controller = F4Controller(self.chamber)
+        self.imu = ImuPhysics(config.imu, self.table, self.chamber)
+        for component in (self.table, self.chamber, self.controller, self.imu):
+            self.world.add(component)
+        self.servers: dict[str, object] = {
+            "imu": MipImuServer(self.imu, config.mip),
+            "turntable": Esp300Server(self.world, self.table),
+            "chamber": WatlowF4Server(self.world, self.controller, address=config.modbus_address),
+        }
+        if config.serve_gx1:
+            self.servers["imu_gx1"] = Gx1ImuServer(self.imu, config.gx1)
+        self.ports: dict[str, PtyEndpoint] = {
+            name: PtyEndpoint(name, self.clock, server, max_pending=config.max_pending_bytes)  # type: ignore[arg-type]
+            for name, server in self.servers.items()
+        }
+        for name in ("imu", "imu_gx1"):
+            if name in self.ports:
+                self.world.add_listener(lambda _now, port=self.ports[name]: port.wake())
+        self.backdoor = Backdoor(self.world, self.ports, self.servers, self.imu, self.table, self.chamber)
+        self._started = False
+
+    def endpoints(self) -> dict[str, str]:
+        return {name: port.path for name, port in self.ports.items()}
+
+    def start(self) -> SerialBench:
+        if not self._started:
+            for port in self.ports.values():
+                port.start()
+            self.world.start()
+            self._started = True
+        return self
+
+    def stop(self) -> None:
+        self.world.stop()
+        for port in self.ports.values():
+            port.stop()
+        for name in ("imu", "imu_gx1"):
+            server = self.servers.get(name)
+            if server is not None:
+                self.imu.unsubscribe(server._queue)  # noqa: SLF001 - the bench owns both ends
+        self._started = False
+
+    def __enter__(self) -> SerialBench:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
