@@ -1,0 +1,52 @@
+#include "tiptrack/fusion/eskf_options.hpp"
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+namespace tiptrack::fusion {
+
+namespace {
+
+/// √(2σ²/T + K²): the drift density of a bias (short-term growth of its GM part plus its random walk).
+double drift_density(const imu::TriadNoiseDensities& triad) {
+  const double gm = triad.bias_correlation_time_s > 0.0
+                        ? 2.0 * triad.bias_instability_sigma * triad.bias_instability_sigma / triad.bias_correlation_time_s
+                        : 0.0;
+  return std::sqrt(gm + triad.rate_random_walk * triad.rate_random_walk);
+}
+
+}  // namespace
+
+EskfNoise EskfNoise::from_imu(const imu::ImuNoiseDensities& densities, BiasModel model, double bias_drift_inflation) {
+  if (!(bias_drift_inflation >= 0.0)) {
+    throw std::invalid_argument("EskfNoise::from_imu: bias_drift_inflation must not be negative (got " +
+                                std::to_string(bias_drift_inflation) + ")");
+  }
+  EskfNoise noise;
+  noise.gyro_white = densities.gyro.white_noise_density;
+  noise.accel_white = densities.accel.white_noise_density;
+  noise.gyro_bias_drift = drift_density(densities.gyro) * bias_drift_inflation;
+  noise.accel_bias_drift = drift_density(densities.accel) * bias_drift_inflation;
+  noise.gyro_bias_correlation_time_s = densities.gyro.bias_correlation_time_s;
+  noise.accel_bias_correlation_time_s = densities.accel.bias_correlation_time_s;
+  noise.bias_model = model;
+  return noise;
+}
+
+EskfOptions EskfOptions::from_imu(const imu::ImuNoiseDensities& densities) {
+  EskfOptions options;
+  options.noise = EskfNoise::from_imu(densities);
+  options.initial.gyro_bias_sigma = densities.gyro.bias_instability_sigma;
+  options.initial.accel_bias_sigma = densities.accel.bias_instability_sigma;
+  return options;
+}
+
+EskfOptions EskfOptions::from_imu(const imu::ImuNoiseDensities& densities, const imu::ImuSpec& spec) {
+  EskfOptions options = from_imu(densities);
+  options.gyro_range_rad_s = spec.gyro.range;
+  options.accel_range_m_s2 = spec.accel.range;
+  return options;
+}
+
+}  // namespace tiptrack::fusion

@@ -1,0 +1,127 @@
+// Posterior Cramér–Rao bound along the true trajectory; see pcrb.hpp.
+#include "tiptrack/fusion/pcrb.hpp"
+
+#include "tiptrack/fusion/eskf.hpp"
+#include "tiptrack/fusion/eskf_covariance.hpp"
+#include "tiptrack/fusion/eskf_model.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace tiptrack::fusion {
+
+namespace {
+
+/// The ESKF nominal state at the truth (scale, bias, offset errors all zero relative to it).
+EskfNominal nominal_at(const KinematicState& imu, const EskfOptions& options) {
+  EskfNominal nominal;
+  nominal.imu.t_ns = 0;
+  nominal.imu.position = imu.position;
+  nominal.imu.velocity = imu.velocity;
+  nominal.imu.q_nb = imu.q_nb;
+  nominal.omega_b = imu.omega_b;
+  nominal.lever_arm_b = options.lever_arm_b;
+  nominal.time_offset_s = options.time_offset_s;
+  const Vec3& r = options.lever_arm_b;
+  nominal.tip_acceleration_n =
+      imu.acceleration + imu.q_nb * (imu.omega_dot_b.cross(r) + imu.omega_b.cross(imu.omega_b.cross(r)));
+  return nominal;
+}
+
+}  // namespace
+
+PcrbResult posterior_cramer_rao_bound(const EskfOptions& options, const TipInitialState& initial,
+                                      const PcrbTruth& truth, const std::vector<TipPositionMeasurement>& tips,
+                                      const std::vector<ShaftDirectionMeasurement>& shafts) {
+  if (truth.imu.size() != truth.increments.size() + 1) {
+    throw std::invalid_argument("posterior_cramer_rao_bound: truth.imu must have increments.size() + 1 = " +
+                                std::to_string(truth.increments.size() + 1) + " states (got " +
+                                std::to_string(truth.imu.size()) + ")");
+  }
+  // Initial covariance exactly as the filter's (an Eskf reset at the truth).
+  Eskf start(options);
+  TipInitialState at_truth = initial;
+  const KinematicState& imu0 = truth.imu[0];
+  at_truth.q_nb = imu0.q_nb;
+  at_truth.omega_b = imu0.omega_b;
+  at_truth.tip_position_n = imu0.position + imu0.q_nb * options.lever_arm_b;
+  at_truth.tip_velocity_n = imu0.velocity + imu0.q_nb * imu0.omega_b.cross(options.lever_arm_b);
+  start.reset(at_truth);
+  const EskfLayout layout = start.layout();
+  EskfMatrix bound = start.covariance();
+
+  // Epoch times and the measurements' nearest epochs.
+  const std::size_t epochs = truth.imu.size();
+  std::vector<double> t(epochs);
+  t[0] = ns_to_seconds(initial.t_ns);
+  for (std::size_t k = 1; k < epochs; ++k) t[k] = ns_to_seconds(truth.increments[k - 1].t_ns);
+  auto nearest = [&](std::int64_t t_ns, double* delta) {
+    const double when = ns_to_seconds(t_ns) + options.time_offset_s;
+    const auto it = std::lower_bound(t.begin(), t.end(), when);
+    std::size_t k = static_cast<std::size_t>(it - t.begin());
+    if (k == epochs || (k > 0 && when - t[k - 1] <= t[k] - when)) k = k == 0 ? 0 : k - 1;
+    *delta = when - t[k];
+    return k;
+  };
+  std::vector<std::vector<std::size_t>> tips_at(epochs), shafts_at(epochs);
+  std::vector<std::vector<double>> tip_delta(epochs), shaft_delta(epochs);
+  for (std::size_t i = 0; i < tips.size(); ++i) {
+    double delta = 0.0;
+    const std::size_t k = nearest(tips[i].t_ns, &delta);
+    tips_at[k].push_back(i);
+    tip_delta[k].push_back(delta);
+  }
+  for (std::size_t i = 0; i < shafts.size(); ++i) {
+    double delta = 0.0;
+    const std::size_t k = nearest(shafts[i].t_ns, &delta);
+    shafts_at[k].push_back(i);
+    shaft_delta[k].push_back(delta);
+  }
+
+  PcrbResult result;
+  result.t_ns.reserve(epochs);
+  result.tip_position.reserve(epochs);
+  result.attitude.reserve(epochs);
+  for (std::size_t k = 0; k < epochs; ++k) {
+    const EskfNominal at = nominal_at(truth.imu[k], options);
+    if (k > 0) {
+      const ImuIncrement& increment = truth.increments[k - 1];
+      nav::StrapdownStep step;
+      step.dt = increment.dt;
+      step.delta_theta = increment.delta_theta;
+      step.delta_velocity = increment.delta_velocity;
+      step.c_previous = truth.imu[k - 1].q_nb.toRotationMatrix();
+      step.c_current = truth.imu[k].q_nb.toRotationMatrix();
+      propagate_covariance(bound, eskf_transition(step, at, options.noise),
+                           eskf_process_noise(increment.dt, options.noise), layout);
+    }
+    for (std::size_t j = 0; j < tips_at[k].size(); ++j) {
+      const TipPositionMeasurement& m = tips[tips_at[k][j]];
+      auto linear = tip_position_measurement(at, layout, Vec3::Zero(), m.covariance, tip_delta[k][j]);
+      joseph_update(bound, linear, layout.dimension);
+    }
+    for (std::size_t j = 0; j < shafts_at[k].size(); ++j) {
+      const ShaftDirectionMeasurement& m = shafts[shafts_at[k][j]];
+      auto linear = shaft_direction_measurement(at, layout, options.shaft_axis_b, m.direction_n, m.covariance,
+                                                shaft_delta[k][j]);
+      joseph_update(bound, linear, layout.dimension);
+    }
+    const Eigen::Matrix<double, 3, kEskfMaxStates> j = tip_position_jacobian(at, layout);
+    result.t_ns.push_back(k == 0 ? initial.t_ns : truth.increments[k - 1].t_ns);
+    result.tip_position.push_back(j * bound * j.transpose());
+    result.attitude.push_back(bound.block<3, 3>(eskf_index::kAttitude, eskf_index::kAttitude));
+  }
+  return result;
+}
+
+double pcrb_efficiency(double achieved_tip_rms_m, const std::vector<Mat3>& tip_bounds, std::size_t first) {
+  if (first >= tip_bounds.size()) return std::numeric_limits<double>::quiet_NaN();
+  double sum = 0.0;
+  for (std::size_t k = first; k < tip_bounds.size(); ++k) sum += tip_bounds[k].trace();
+  return achieved_tip_rms_m / std::sqrt(sum / static_cast<double>(tip_bounds.size() - first));
+}
+
+}  // namespace tiptrack::fusion
