@@ -13,7 +13,11 @@ const char* to_string(DetectionStatus status) {
     case DetectionStatus::kNoBoundary: return "no_boundary";
     case DetectionStatus::kTruncated: return "truncated";
     case DetectionStatus::kFluxDrop: return "flux_drop";
+    case DetectionStatus::kFluxJump: return "flux_jump";
     case DetectionStatus::kNotTracked: return "not_tracked";
+    case DetectionStatus::kBlended: return "blended";
+    case DetectionStatus::kAsymmetric: return "asymmetric";
+    case DetectionStatus::kClutter: return "clutter";
   }
   return "unknown";
 }

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 namespace tiptrack::vision {
@@ -26,6 +27,72 @@ ThesisDetector::ThesisDetector(const ThesisDetectorOptions& options) : options_(
   unsharp_kernel_ = (cv::Mat_<float>(3, 3) << 0, -l / 4, 0, -l / 4, 1 + l, -l / 4, 0, -l / 4, 0);
 }
 
+void ThesisDetector::morphology_3x3(const cv::Mat& in, cv::Mat* out, bool dilate) {
+  // Separable: a 3-wide pass along the rows, then along the columns; outside the window counts as 0.
+  // Erosion keeps a pixel iff all its neighbours are set (AND), dilation iff any is (OR).
+  const int w = in.cols, h = in.rows;
+  line_.create(h, w, CV_8U);
+  out->create(h, w, CV_8U);
+  for (int v = 0; v < h; ++v) {
+    const unsigned char* r = in.ptr<unsigned char>(v);
+    unsigned char* o = line_.ptr<unsigned char>(v);
+    for (int u = 0; u < w; ++u) {
+      const unsigned char left = u > 0 ? r[u - 1] : 0, right = u + 1 < w ? r[u + 1] : 0;
+      o[u] = dilate ? (left | r[u] | right) : (left & r[u] & right);
+    }
+  }
+  for (int v = 0; v < h; ++v) {
+    const unsigned char* mid = line_.ptr<unsigned char>(v);
+    const unsigned char* up = v > 0 ? line_.ptr<unsigned char>(v - 1) : nullptr;
+    const unsigned char* down = v + 1 < h ? line_.ptr<unsigned char>(v + 1) : nullptr;
+    unsigned char* o = out->ptr<unsigned char>(v);
+    for (int u = 0; u < w; ++u) {
+      const unsigned char a = up ? up[u] : 0, c = down ? down[u] : 0;
+      o[u] = dilate ? (a | mid[u] | c) : (a & mid[u] & c);
+    }
+  }
+}
+
+cv::Point ThesisDetector::bright_peak_nearest_centre(const cv::Mat& averaged, MarkerDetection* r) {
+  // "Bright": at least max(5·1.4826·MAD, 3 DN) above the window's median (a dimmer marker beside a brighter
+  // one still counts; the 3×3 mean of the noise stays well below).
+  sorted_bytes_.assign(averaged.begin<unsigned char>(), averaged.end<unsigned char>());
+  const auto mid = sorted_bytes_.begin() + static_cast<std::ptrdiff_t>(sorted_bytes_.size() / 2);
+  std::nth_element(sorted_bytes_.begin(), mid, sorted_bytes_.end());
+  const int median = *mid;
+  for (unsigned char& v : sorted_bytes_) v = static_cast<unsigned char>(std::abs(v - median));
+  std::nth_element(sorted_bytes_.begin(), mid, sorted_bytes_.end());
+  const double level = median + std::max(5.0 * 1.4826 * *mid, 3.0);
+  r->background_dn = median;
+  r->noise_dn = 1.4826 * *mid;
+  double max_value = 0;
+  cv::Point max_location;
+  cv::minMaxLoc(averaged, nullptr, &max_value, nullptr, &max_location);
+  const double ci = 0.5 * (averaged.cols - 1), cj = 0.5 * (averaged.rows - 1);
+  double nearest = std::numeric_limits<double>::infinity();
+  cv::Point best = max_location;
+  bright_peaks_.clear();
+  for (int j = 0; j < averaged.rows; ++j) {
+    const unsigned char* row = averaged.ptr<unsigned char>(j);
+    for (int i = 0; i < averaged.cols; ++i) {
+      if (row[i] < level) continue;
+      bool local_max = true;
+      for (int b = -1; b <= 1 && local_max; ++b)
+        for (int a = -1; a <= 1; ++a) {
+          const int ii = i + a, jj = j + b;
+          if (ii < 0 || jj < 0 || ii >= averaged.cols || jj >= averaged.rows) continue;
+          local_max = local_max && averaged.at<unsigned char>(jj, ii) <= row[i];
+        }
+      if (!local_max) continue;
+      bright_peaks_.emplace_back(i, j);
+      const double d = (i - ci) * (i - ci) + (j - cj) * (j - cj);
+      if (d < nearest) { nearest = d; best = cv::Point(i, j); }
+    }
+  }
+  r->peak_dn = averaged.at<unsigned char>(best) - median;
+  return best;
+}
+
 MarkerDetection ThesisDetector::detect(const cv::Mat& image, const cv::Rect& requested) {
   if (image.type() != CV_8UC1) throw std::invalid_argument("detector needs an 8-bit single-channel image");
   MarkerDetection r;
@@ -36,7 +103,11 @@ MarkerDetection ThesisDetector::detect(const cv::Mat& image, const cv::Rect& req
   const cv::Mat source = image(window);
 
   // 1. 3×3 average.
-  cv::blur(source, averaged_, cv::Size(3, 3), cv::Point(-1, -1), cv::BORDER_REPLICATE);
+  // BORDER_ISOLATED: the window is the image (as the thesis' cropped mask, and as OpenCV's Python API sees a
+  // numpy slice), not a view into a larger one.
+  cv::blur(source, averaged_, cv::Size(3, 3), cv::Point(-1, -1), cv::BORDER_REPLICATE | cv::BORDER_ISOLATED);
+  // The tip to be enclosed (step 7): the bright local maximum of the average nearest the window centre.
+  const cv::Point tip = bright_peak_nearest_centre(averaged_, &r);
   averaged_.convertTo(sharpened_, CV_32F);  // reuse as float scratch
   // 2. Unsharp masking.
   cv::filter2D(sharpened_, adjusted_, CV_32F, unsharp_kernel_, cv::Point(-1, -1), 0, cv::BORDER_REPLICATE);
@@ -63,22 +134,37 @@ MarkerDetection ThesisDetector::detect(const cv::Mat& image, const cv::Rect& req
   sorted_.assign(magnitude_.begin<float>(), magnitude_.end<float>());
   std::nth_element(sorted_.begin(), sorted_.begin() + static_cast<std::ptrdiff_t>(n / 2), sorted_.end());
   const double median_magnitude = sorted_[n / 2];
-  r.peak_dn = max_magnitude;
-  r.noise_dn = median_magnitude;
   if (!(max_magnitude > options_.min_gradient_snr * std::max(median_magnitude, 1e-6))) return r;
 
   // 5–7. Recursive threshold, opening then closing, 8-connected boundary.
   r.status = DetectionStatus::kNoBoundary;
+  bool has_previous = false, has_closed = false;
   for (double fraction = options_.initial_threshold_fraction; fraction >= options_.min_threshold_fraction - 1e-12;
        fraction *= 1.0 - options_.threshold_step) {
     cv::compare(magnitude_, fraction * max_magnitude, edges_, cv::CMP_GT);
-    cv::morphologyEx(edges_, opened_, cv::MORPH_OPEN, kernel_, cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, cv::Scalar(0));
-    cv::morphologyEx(opened_, closed_, cv::MORPH_CLOSE, kernel_, cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, cv::Scalar(0));
+    // The threshold only falls: an unchanged edge image gives the same (failed) boundary search.
+    if (has_previous && std::equal(edges_.datastart, edges_.dataend, previous_edges_.datastart)) continue;
+    edges_.copyTo(previous_edges_);
+    has_previous = true;
+    // Opening then closing (3×3 square, outside the window = 0), as cv::morphologyEx with BORDER_CONSTANT 0
+    // computes them; written out because on a 21×21 window OpenCV's per-call set-up costs more than the work.
+    morphology_3x3(edges_, &scratch_, false);   // erode
+    morphology_3x3(scratch_, &opened_, true);   // dilate
+    morphology_3x3(opened_, &scratch_, true);   // dilate
+    morphology_3x3(scratch_, &closed_, false);  // erode
+    if (has_closed && std::equal(closed_.datastart, closed_.dataend, previous_closed_.datastart)) continue;
+    closed_.copyTo(previous_closed_);
+    has_closed = true;
     cv::findContours(closed_, contours_, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_NONE);
     int best = -1;
     double best_area = -1;
     for (std::size_t c = 0; c < contours_.size(); ++c) {
       if (static_cast<int>(contours_[c].size()) < options_.min_boundary_pixels) continue;
+      if (options_.boundary_must_enclose_tip) {
+        // External boundaries are disjoint: at most one encloses the tip.
+        if (cv::pointPolygonTest(contours_[c], cv::Point2f(tip), false) >= 0) { best = static_cast<int>(c); break; }
+        continue;
+      }
       const double area = cv::contourArea(contours_[c]);
       if (area > best_area) { best_area = area; best = static_cast<int>(c); }
     }
@@ -88,8 +174,17 @@ MarkerDetection ThesisDetector::detect(const cv::Mat& image, const cv::Rect& req
     const std::vector<cv::Point>& boundary = contours_[static_cast<std::size_t>(best)];
     double sx = 0, sy = 0;
     for (const cv::Point& p : boundary) { sx += p.x; sy += p.y; }
+    const Vec2 centre(sx / boundary.size(), sy / boundary.size());
+    double extent_sq = 0;
+    for (const cv::Point& p : boundary) extent_sq = std::max(extent_sq, (Vec2(p.x, p.y) - centre).squaredNorm());
+    // Blend: the boundary also encloses another bright peak (two blobs merged into one boundary).
     r.status = DetectionStatus::kFound;
-    r.pixel = Vec2(window.x + sx / boundary.size(), window.y + sy / boundary.size());
+    for (const cv::Point& p : bright_peaks_) {
+      const cv::Point d = p - tip;
+      if (d.x * d.x + d.y * d.y > 4 && cv::pointPolygonTest(boundary, cv::Point2f(p), false) >= 0) r.status = DetectionStatus::kBlended;
+    }
+    r.pixel = Vec2(window.x + centre.x(), window.y + centre.y());
+    r.aperture_px = std::sqrt(extent_sq) + 0.5;
     r.pixel_count = static_cast<int>(boundary.size());
     r.threshold = fraction;
     return r;

@@ -7,11 +7,32 @@
 
 namespace tiptrack::vision {
 
+namespace {
+
+constexpr std::size_t kMaxSearchCandidates = 8;
+
+void mark_not_found(MarkerDetection* d) {
+  d->pixel.setConstant(std::numeric_limits<double>::quiet_NaN());
+  d->covariance.setConstant(std::numeric_limits<double>::quiet_NaN());
+}
+
+bool gated_status(DetectionStatus s) {
+  return s == DetectionStatus::kFluxDrop || s == DetectionStatus::kFluxJump || s == DetectionStatus::kBlended ||
+         s == DetectionStatus::kAsymmetric || s == DetectionStatus::kClutter;
+}
+
+}  // namespace
+
 void TrackerOptions::validate() const {
-  if (window_px < 7) throw std::invalid_argument("tracker window_px must be >= 7");
+  if (window_px < 7 || window_px % 2 == 0) throw std::invalid_argument("tracker window_px must be odd and >= 7");
   if (acquisition_rank < 0) throw std::invalid_argument("tracker acquisition_rank must be >= 0");
   if (!(flux_drop_fraction >= 0 && flux_drop_fraction < 1)) throw std::invalid_argument("tracker flux_drop_fraction must be in [0, 1)");
-  if (!(flux_reference_smoothing > 0 && flux_reference_smoothing <= 1)) throw std::invalid_argument("tracker flux_reference_smoothing must be in (0, 1]");
+  if (!(peak_gate >= 0 && peak_gate < 1)) throw std::invalid_argument("tracker peak_gate must be in [0, 1)");
+  if (!(identity_ratio > 0 && identity_ratio <= 1)) throw std::invalid_argument("tracker identity_ratio must be in (0, 1]");
+  if (!(reference_smoothing > 0 && reference_smoothing <= 1)) throw std::invalid_argument("tracker reference_smoothing must be in (0, 1]");
+  if (!(identity_smoothing > 0 && identity_smoothing <= 1)) throw std::invalid_argument("tracker identity_smoothing must be in (0, 1]");
+  if (!(claim_radius_px >= 0)) throw std::invalid_argument("tracker claim_radius_px must be >= 0");
+  if (max_gated_frames < 0) throw std::invalid_argument("tracker max_gated_frames must be >= 0");
   subpixel.validate();
   thesis.validate();
 }
@@ -19,6 +40,7 @@ void TrackerOptions::validate() const {
 MarkerTracker::MarkerTracker(const TrackerOptions& options)
     : options_(options), subpixel_(options.subpixel), thesis_(options.thesis) {
   options_.validate();
+  candidates_.reserve(kMaxSearchCandidates);
 }
 
 void MarkerTracker::start(const Vec2& pixel) {
@@ -27,78 +49,108 @@ void MarkerTracker::start(const Vec2& pixel) {
 
 void MarkerTracker::reset() {
   last_.reset();
-  reference_flux_ = 0.0;
+  last_seen_.reset();
+  frames_since_seen_ = 0;
+  gated_frames_ = 0;
+  reference_ = 0.0;
+  identity_ = 0.0;
+}
+
+double MarkerTracker::brightness(const MarkerDetection& d) const {
+  return options_.detector == DetectorKind::kSubpixel ? d.flux_dn : d.peak_dn;
+}
+
+void MarkerTracker::seen(const Vec2& pixel) {
+  if (!pixel.allFinite()) return;
+  last_seen_ = pixel;
+  frames_since_seen_ = 0;
 }
 
 MarkerDetection MarkerTracker::detect_in(const cv::Mat& image, const Vec2& centre) {
   const cv::Rect window = centred_window(centre, cv::Size(options_.window_px, options_.window_px), image.size());
-  MarkerDetection d = options_.detector == DetectorKind::kSubpixel ? subpixel_.detect(image, window)
-                                                                   : thesis_.detect(image, window);
-  if (d.found() && options_.detector == DetectorKind::kSubpixel && reference_flux_ > 0 &&
-      d.flux_dn < options_.flux_drop_fraction * reference_flux_) {
-    d.status = DetectionStatus::kFluxDrop;
-  }
-  return d;
+  return options_.detector == DetectorKind::kSubpixel ? subpixel_.detect(image, window) : thesis_.detect(image, window);
 }
 
-MarkerDetection MarkerTracker::acquire(const cv::Mat& image) {
-  MarkerDetection d;
-  d.status = DetectionStatus::kNotTracked;
-  if (options_.detector == DetectorKind::kThesis) {
-    const MarkerDetection full = thesis_.detect(image, cv::Rect(0, 0, image.cols, image.rows));
-    if (full.found()) d = detect_in(image, full.pixel);
-  } else {
-    const std::vector<BlobCandidate>& blobs = subpixel_.find_blobs(image);
-    const BlobCandidate* chosen = nullptr;
-    if (reference_flux_ > 0) {
-      // Re-acquisition: the blob whose flux is closest (in ratio) to the tracked reference, inside the gate.
-      double best = std::numeric_limits<double>::infinity();
-      for (const BlobCandidate& b : blobs) {
-        const double ratio = std::abs(std::log(b.flux_dn / reference_flux_));
-        if (b.flux_dn >= options_.flux_drop_fraction * reference_flux_ &&
-            b.flux_dn * options_.flux_drop_fraction <= reference_flux_ && ratio < best) {
-          best = ratio;
-          chosen = &b;
-        }
+void MarkerTracker::apply_gate(MarkerDetection* d) const {
+  if (!d->found() || !(reference_ > 0)) return;
+  const double gate = options_.detector == DetectorKind::kSubpixel ? options_.flux_drop_fraction : options_.peak_gate;
+  const double b = brightness(*d);
+  const double k = options_.identity_ratio;
+  if (b < gate * reference_ || b < k * identity_) d->status = DetectionStatus::kFluxDrop;
+  else if (b * gate > reference_ || b * k > identity_) d->status = DetectionStatus::kFluxJump;
+}
+
+MarkerDetection MarkerTracker::acquire(const cv::Mat& image, const std::vector<Vec2>& claimed) {
+  const std::vector<BlobCandidate>& blobs = subpixel_.find_blobs(image);
+  candidates_.clear();
+  const double claim_sq = options_.claim_radius_px * options_.claim_radius_px;
+  for (const BlobCandidate& b : blobs) {
+    bool taken = false;
+    for (const Vec2& c : claimed) taken = taken || (c.allFinite() && (b.centroid - c).squaredNorm() <= claim_sq);
+    if (!taken && candidates_.size() < kMaxSearchCandidates) candidates_.push_back(&b);
+  }
+  MarkerDetection chosen;
+  chosen.status = DetectionStatus::kNotTracked;
+  if (reference_ > 0) {
+    // Re-acquisition: the candidate most like the tracked marker.
+    double best = -std::log(options_.identity_ratio);
+    for (const BlobCandidate* b : candidates_) {
+      MarkerDetection d = detect_in(image, b->centroid);
+      if (!d.found()) continue;
+      const double distance = std::abs(std::log(brightness(d) / identity_));
+      if (distance <= best) {
+        best = distance;
+        chosen = d;
       }
-    } else if (static_cast<std::size_t>(options_.acquisition_rank) < blobs.size()) {
-      chosen = &blobs[static_cast<std::size_t>(options_.acquisition_rank)];
     }
-    if (chosen) d = detect_in(image, chosen->centroid);
+  } else if (static_cast<std::size_t>(options_.acquisition_rank) < blobs.size()) {
+    // First acquisition: rank among all blobs; a claimed one is not taken.
+    const BlobCandidate* ranked = &blobs[static_cast<std::size_t>(options_.acquisition_rank)];
+    for (const BlobCandidate* b : candidates_)
+      if (b == ranked) chosen = detect_in(image, b->centroid);
   }
-  d.acquired = true;
-  return d;
+  apply_gate(&chosen);
+  chosen.acquired = true;
+  return chosen;
 }
 
-MarkerDetection MarkerTracker::track(const cv::Mat& image) {
+MarkerDetection MarkerTracker::track(const cv::Mat& image, const std::vector<Vec2>& claimed) {
   if (image.type() != CV_8UC1) throw std::invalid_argument("tracker needs an 8-bit single-channel image");
+  ++frames_since_seen_;
   MarkerDetection d;
+  DetectionStatus window_status = DetectionStatus::kNotTracked;
   if (last_) {
     d = detect_in(image, *last_);
-    if (d.status == DetectionStatus::kFluxDrop) {
-      // Keep the window where it is: the marker is probably there, partly hidden.
-      d.pixel.setConstant(std::numeric_limits<double>::quiet_NaN());
-      d.covariance.setConstant(std::numeric_limits<double>::quiet_NaN());
+    apply_gate(&d);
+    seen(d.pixel);
+    const bool gated = gated_status(d.status);
+    if (gated && ++gated_frames_ <= options_.max_gated_frames) {
+      // The marker is probably there, partly hidden or merged with another blob: the window follows the raw
+      // estimate, the result is reported not found.
+      if (d.pixel.allFinite()) last_ = d.pixel;
+      mark_not_found(&d);
       return d;
     }
+    if (!gated) gated_frames_ = 0;
+    window_status = d.status;
   }
   if (!d.found()) {
-    const DetectionStatus window_status = last_ ? d.status : DetectionStatus::kNotTracked;
-    d = acquire(image);
+    d = acquire(image, claimed);
+    seen(d.pixel);
     if (!d.found()) {
-      if (d.status != DetectionStatus::kFluxDrop) d.status = last_ ? window_status : d.status;
+      // The window's reason if the marker was tracked; else the search's.
+      if (last_ && d.status == DetectionStatus::kNotTracked) d.status = window_status;
       last_.reset();
-      d.pixel.setConstant(std::numeric_limits<double>::quiet_NaN());
-      d.covariance.setConstant(std::numeric_limits<double>::quiet_NaN());
+      gated_frames_ = 0;
+      mark_not_found(&d);
       return d;
     }
   }
+  gated_frames_ = 0;
   last_ = d.pixel;
-  if (options_.detector == DetectorKind::kSubpixel) {
-    reference_flux_ = reference_flux_ > 0
-                          ? (1 - options_.flux_reference_smoothing) * reference_flux_ + options_.flux_reference_smoothing * d.flux_dn
-                          : d.flux_dn;
-  }
+  const double b = brightness(d);
+  reference_ = reference_ > 0 ? (1 - options_.reference_smoothing) * reference_ + options_.reference_smoothing * b : b;
+  identity_ = identity_ > 0 ? (1 - options_.identity_smoothing) * identity_ + options_.identity_smoothing * b : b;
   return d;
 }
 

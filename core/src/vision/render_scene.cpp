@@ -9,13 +9,14 @@ namespace tiptrack::vision {
 ToolModel ToolModel::ir_pen() {
   ToolModel tool;
   tool.markers.push_back(SphereMarker{"tip", Vec3::Zero(), 0.004, 220.0});
-  tool.markers.push_back(SphereMarker{"shaft", Vec3(0.0, 0.0, 0.120), 0.005, 140.0});
+  tool.markers.push_back(SphereMarker{"shaft", Vec3(0.0, 0.0, 0.120), 0.005, 50.0});
   return tool;
 }
 
 void CheckerboardTarget::validate() const {
   if (squares_cols < 2 || squares_rows < 2) throw std::invalid_argument("checkerboard needs at least 2x2 squares");
   if (!(square_m > 0.0)) throw std::invalid_argument("checkerboard square_m must be > 0");
+  if (!(border_m >= 0.0)) throw std::invalid_argument("checkerboard border_m must be >= 0");
 }
 
 ChessboardSpec CheckerboardTarget::inner_corners() const {
@@ -30,7 +31,11 @@ std::optional<double> CheckerboardTarget::radiance_at(double x, double y) const 
   // Outer corner at (−s, −s): square index counted from there.
   const double u = x / square_m + 1.0;
   const double v = y / square_m + 1.0;
-  if (u < 0.0 || v < 0.0 || u >= squares_cols || v >= squares_rows) return std::nullopt;
+  if (u < 0.0 || v < 0.0 || u >= squares_cols || v >= squares_rows) {
+    const double margin = border_m / square_m;
+    if (u < -margin || v < -margin || u >= squares_cols + margin || v >= squares_rows + margin) return std::nullopt;
+    return light_dn;
+  }
   const int i = static_cast<int>(std::floor(u));
   const int j = static_cast<int>(std::floor(v));
   return ((i + j) % 2 == 0) ? dark_dn : light_dn;

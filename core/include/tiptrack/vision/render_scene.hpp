@@ -11,7 +11,9 @@
 // board plane z = 0. Board frame as calib_board.hpp's ChessboardSpec: origin at the first inner corner, x along
 // a row, y along a column, z = x × y into the board; the outer squares therefore start at (−s, −s). Square
 // (i, j) (column i, row j, counted from the outer corner) is dark when i + j is even, so the inner corner k =
-// row·inner_cols + col sits at (col·s, row·s, 0) in the order cv::findChessboardCorners reports.
+// row·inner_cols + col sits at (col·s, row·s, 0) in the order cv::findChessboardCorners reports. Around the
+// squares runs a light border of width border_m (the white margin of a printed target, radiance light_dn);
+// cv::findChessboardCorners needs it to separate the outer dark squares from a dark background.
 #include "tiptrack/common/types.hpp"
 #include "tiptrack/vision/calib_board.hpp"
 #include "tiptrack/vision/camera_model.hpp"
@@ -37,7 +39,11 @@ struct ToolModel {
   std::vector<SphereMarker> markers;
 
   /// The default pen: an IR-LED tip sphere of radius 4 mm (220 DN) at the origin and a retro-reflective shaft
-  /// sphere of radius 5 mm (140 DN) 120 mm up the shaft, so that vision also measures the tool axis.
+  /// sphere of radius 5 mm (50 DN) 120 mm up the shaft, so that vision also measures the tool axis. On a
+  /// 20 DN background the shaft marker's flux is (50−20)·5² / ((220−20)·4²) ≈ 0.23 of the tip's at equal
+  /// depth, and stays below 0.5 of it unless the shaft marker is more than 32 % nearer the camera than the tip
+  /// (the 120 mm shaft pointing straight at a camera closer than 0.38 m): the trackers tell the two apart by
+  /// brightness (detect_tracker.hpp).
   static ToolModel ir_pen();
 };
 
@@ -50,12 +56,13 @@ struct CheckerboardTarget {
   Eigen::Isometry3d T_world_board = Eigen::Isometry3d::Identity();
   double dark_dn = 30.0;
   double light_dn = 200.0;
+  double border_m = 0.025;  ///< light margin around the squares (0 = squares only)
 
-  /// Throws std::invalid_argument unless both counts ≥ 2 and square > 0.
+  /// Throws std::invalid_argument unless both counts ≥ 2, square > 0 and border ≥ 0.
   void validate() const;
   /// The inner-corner grid in calib_board.hpp's convention ((squares_cols−1) × (squares_rows−1)).
   ChessboardSpec inner_corners() const;
-  /// Radiance of the board point (x, y) in board coordinates (outside the board: nullopt).
+  /// Radiance of the board point (x, y) in board coordinates (outside the board and its border: nullopt).
   std::optional<double> radiance_at(double x, double y) const;
 };
 
