@@ -5,6 +5,7 @@
 #include "tiptrack/vision/calib_stereo.hpp"
 
 #include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
@@ -43,10 +44,36 @@ void bind_calibration(py::module_& m) {
       .def_readonly("corners", &tv::CornerDetection::corners)
       .def_readonly("reason", &tv::CornerDetection::reason)
       .def_readonly("width", &tv::CornerDetection::width)
-      .def_readonly("height", &tv::CornerDetection::height);
+      .def_readonly("height", &tv::CornerDetection::height)
+      .def_property_readonly("method",
+                             [](const tv::CornerDetection& d) {
+                               switch (d.method) {
+                                 case tv::CornerDetection::Method::kClassic: return "classic";
+                                 case tv::CornerDetection::Method::kSectorBased: return "sector-based";
+                                 default: return "none";
+                               }
+                             },
+                             "which detector found the grid: classic, sector-based or none")
+      .def_readonly("reordered", &tv::CornerDetection::reordered, "grid unmirrored or turned by the order rules")
+      .def_readonly("grid_irregularity", &tv::CornerDetection::grid_irregularity,
+                    "largest second difference of the grid / corner spacing");
   m.def("detect_chessboard_file", &tv::detect_chessboard_file, py::arg("path"), py::arg("board"),
         py::call_guard<py::gil_scoped_release>(),
-        "Read an image and detect the chessboard (findChessboardCorners + cornerSubPix).");
+        "Read an image and detect the chessboard (calib_detect.hpp: findChessboardCorners, sector-based second "
+        "pass, cornerSubPix, order rules, grid check).");
+  m.def(
+      "detect_chessboard",
+      [](py::array_t<std::uint8_t, py::array::c_style | py::array::forcecast> image, const tv::ChessboardSpec& board) {
+        if (image.ndim() != 2)
+          throw std::invalid_argument("detect_chessboard: image must be a 2-D uint8 array (gray), got " +
+                                      std::to_string(image.ndim()) + " dimensions");
+        // A view of the numpy buffer (no copy); the array outlives the call.
+        const cv::Mat view(static_cast<int>(image.shape(0)), static_cast<int>(image.shape(1)), CV_8UC1,
+                           const_cast<std::uint8_t*>(image.data()), static_cast<std::size_t>(image.strides(0)));
+        py::gil_scoped_release release;
+        return tv::detect_chessboard(view, board);
+      },
+      py::arg("image"), py::arg("board"), "Detect the chessboard in an 8-bit gray image (H×W uint8 array).");
 
   py::class_<tv::SingleCalibration>(m, "SingleCalibration")
       .def_readonly("K", &tv::SingleCalibration::K)

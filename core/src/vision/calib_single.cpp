@@ -47,4 +47,28 @@ SingleCalibration calibrate_single_camera(const std::vector<ImagePoints>& views,
   return result;
 }
 
+Eigen::Isometry3d estimate_board_pose(const ImagePoints& corners, const ChessboardSpec& board, const Eigen::Matrix3d& K,
+                                      const Distortion5& D, double* rms_px) {
+  board.validate();
+  if (corners.rows() != board.corner_count())
+    throw std::invalid_argument("a view has " + std::to_string(corners.rows()) + " corners, the board has " +
+                                std::to_string(board.corner_count()));
+  const std::vector<cv::Point3f> object = detail::to_cv_points(board.object_points());
+  const std::vector<cv::Point2f> image = detail::to_cv_points(corners);
+  const cv::Mat camera_matrix = detail::to_cv(K), distortion = detail::to_cv(D);
+  cv::Mat rvec, tvec;
+  cv::solvePnP(object, image, camera_matrix, distortion, rvec, tvec, false, cv::SOLVEPNP_ITERATIVE);
+  if (rms_px) {
+    std::vector<cv::Point2f> projected;
+    cv::projectPoints(object, rvec, tvec, camera_matrix, distortion, projected);
+    double sum = 0.0;
+    for (std::size_t k = 0; k < image.size(); ++k) {
+      const cv::Point2f d = projected[k] - image[k];
+      sum += static_cast<double>(d.x) * d.x + static_cast<double>(d.y) * d.y;
+    }
+    *rms_px = std::sqrt(sum / static_cast<double>(image.size()));
+  }
+  return detail::pose_from_rvec_tvec(rvec, tvec);
+}
+
 }  // namespace tiptrack::vision

@@ -3,7 +3,9 @@
 //
 // Board frame (thesis §3.1.3): origin at the first detected inner corner, x along a row (increasing column),
 // y along a column (increasing row), z = x × y into the board. Corner k = row * inner_cols + col sits at
-// (col·s, row·s, 0). This is the order cv::findChessboardCorners returns for patternSize(inner_cols, inner_rows).
+// (col·s, row·s, 0). This is the order cv::findChessboardCorners returns for patternSize(inner_cols, inner_rows);
+// calib_detect.hpp makes it hold for every view (corner 0 next to the dark corner square when the square counts
+// differ in parity).
 #include <Eigen/Core>
 
 #include <vector>

@@ -34,4 +34,10 @@ struct SingleCalibration {
 SingleCalibration calibrate_single_camera(const std::vector<ImagePoints>& views, const ChessboardSpec& board,
                                           int width, int height, const SingleCalibrationOptions& options = {});
 
+/// Pose of the board in one view of a camera with known intrinsics (cv::solvePnP, iterative):
+/// x_cam = T_cam_board · x_board. Writes the view's RMS reprojection error (px, OpenCV's definition) if asked.
+/// Throws std::invalid_argument if the corner count differs from the board's.
+Eigen::Isometry3d estimate_board_pose(const ImagePoints& corners, const ChessboardSpec& board, const Eigen::Matrix3d& K,
+                                      const Distortion5& D, double* rms_px = nullptr);
+
 }  // namespace tiptrack::vision
