@@ -226,6 +226,39 @@ void check_rig_images(const CameraRig& rig) {
   if (rig.size() == 0) throw py::value_error("rig has no cameras");
 }
 
+/// One detection in a window, for either detector (SubpixelDetector, ThesisDetector); GIL released.
+template <class Detector>
+py::dict detect_in_window(Detector& detector, const py::array& image, std::array<int, 4> window) {
+  const cv::Mat view = image_view(image, "image");
+  const cv::Rect rect = window_from(window);
+  MarkerDetection result;
+  {
+    py::gil_scoped_release release;
+    result = detector.detect(view, rect);
+  }
+  return detection_dict(result);
+}
+
+/// One detection per image, image i in window i ((F, 4) of x, y, width, height); windows validated first.
+template <class Detector>
+py::dict detect_in_windows(Detector& detector, const py::object& images,
+                           const py::array_t<int, py::array::c_style | py::array::forcecast>& windows) {
+  std::vector<py::array> keep;
+  const std::vector<cv::Mat> views = image_views(images, "images", &keep);
+  if (windows.ndim() != 2 || windows.shape(1) != 4 || static_cast<std::size_t>(windows.shape(0)) != views.size())
+    throw py::value_error("windows must have shape (len(images), 4)");
+  const int* w = windows.data();
+  std::vector<cv::Rect> rects;
+  rects.reserve(views.size());
+  for (std::size_t i = 0; i < views.size(); ++i) rects.push_back(window_from({w[4 * i], w[4 * i + 1], w[4 * i + 2], w[4 * i + 3]}));
+  ResultArrays out({static_cast<py::ssize_t>(views.size())});
+  {
+    py::gil_scoped_release release;
+    for (std::size_t i = 0; i < views.size(); ++i) out.set(static_cast<py::ssize_t>(i), detector.detect(views[i], rects[i]));
+  }
+  return out.dict();
+}
+
 }  // namespace
 
 void bind_render_detect(py::module_& m) {
@@ -499,34 +532,11 @@ void bind_render_detect(py::module_& m) {
       .def(py::init<const SubpixelDetectorOptions&>(), py::arg("options") = SubpixelDetectorOptions{})
       .def(
           "detect",
-          [](SubpixelDetector& d, const py::array& image, std::array<int, 4> window) {
-            const cv::Mat view = image_view(image, "image");
-            const cv::Rect w = window_from(window);
-            MarkerDetection r;
-            {
-              py::gil_scoped_release release;
-              r = d.detect(view, w);
-            }
-            return detection_dict(r);
-          },
+          &detect_in_window<SubpixelDetector>,
           py::arg("image"), py::arg("window"), "Detection dict for the marker whose peak is nearest the window centre.")
       .def(
           "detect_batch",
-          [](SubpixelDetector& d, const py::object& images, const py::array_t<int, py::array::c_style | py::array::forcecast>& windows) {
-            std::vector<py::array> keep;
-            const std::vector<cv::Mat> views = image_views(images, "images", &keep);
-            if (windows.ndim() != 2 || windows.shape(1) != 4 || static_cast<std::size_t>(windows.shape(0)) != views.size())
-              throw py::value_error("windows must have shape (len(images), 4)");
-            ResultArrays out({static_cast<py::ssize_t>(views.size())});
-            const int* w = windows.data();
-            for (std::size_t i = 0; i < views.size(); ++i) window_from({w[4 * i], w[4 * i + 1], w[4 * i + 2], w[4 * i + 3]});
-            {
-              py::gil_scoped_release release;
-              for (std::size_t i = 0; i < views.size(); ++i)
-                out.set(static_cast<py::ssize_t>(i), d.detect(views[i], cv::Rect(w[4 * i], w[4 * i + 1], w[4 * i + 2], w[4 * i + 3])));
-            }
-            return out.dict();
-          },
+          &detect_in_windows<SubpixelDetector>,
           py::arg("images"), py::arg("windows"), "Arrays over images: pixel (F, 2), found, status, covariance, flux_dn.")
       .def(
           "find_blobs",
@@ -553,34 +563,11 @@ void bind_render_detect(py::module_& m) {
       .def(py::init<const ThesisDetectorOptions&>(), py::arg("options") = ThesisDetectorOptions{})
       .def(
           "detect",
-          [](ThesisDetector& d, const py::array& image, std::array<int, 4> window) {
-            const cv::Mat view = image_view(image, "image");
-            const cv::Rect w = window_from(window);
-            MarkerDetection r;
-            {
-              py::gil_scoped_release release;
-              r = d.detect(view, w);
-            }
-            return detection_dict(r);
-          },
+          &detect_in_window<ThesisDetector>,
           py::arg("image"), py::arg("window"))
       .def(
           "detect_batch",
-          [](ThesisDetector& d, const py::object& images, const py::array_t<int, py::array::c_style | py::array::forcecast>& windows) {
-            std::vector<py::array> keep;
-            const std::vector<cv::Mat> views = image_views(images, "images", &keep);
-            if (windows.ndim() != 2 || windows.shape(1) != 4 || static_cast<std::size_t>(windows.shape(0)) != views.size())
-              throw py::value_error("windows must have shape (len(images), 4)");
-            ResultArrays out({static_cast<py::ssize_t>(views.size())});
-            const int* w = windows.data();
-            for (std::size_t i = 0; i < views.size(); ++i) window_from({w[4 * i], w[4 * i + 1], w[4 * i + 2], w[4 * i + 3]});
-            {
-              py::gil_scoped_release release;
-              for (std::size_t i = 0; i < views.size(); ++i)
-                out.set(static_cast<py::ssize_t>(i), d.detect(views[i], cv::Rect(w[4 * i], w[4 * i + 1], w[4 * i + 2], w[4 * i + 3])));
-            }
-            return out.dict();
-          },
+          &detect_in_windows<ThesisDetector>,
           py::arg("images"), py::arg("windows"));
 
   py::class_<MarkerTracker>(m, "MarkerTracker", "ROI tracking of one marker in one camera (detect_tracker.hpp).")
