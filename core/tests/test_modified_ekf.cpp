@@ -14,17 +14,9 @@ using thesis_testing::make_scenario;
 using thesis_testing::run_filter;
 using thesis_testing::ScenarioConfig;
 using thesis_testing::settings_for;
-
-constexpr double kSigma = 0.3e-3;
-const double kVisionRms = kSigma * std::sqrt(3.0);
-
-ScenarioConfig planar(double fps = 16.0) {
-  ScenarioConfig c;
-  c.trajectory = "planar-path";
-  c.camera_fps = fps;
-  c.vision_sigma_m = kSigma;
-  return c;
-}
+using thesis_testing::kSigma;
+using thesis_testing::kVisionRms;
+using thesis_testing::planar;
 
 std::unique_ptr<TipFilter> make(const std::string& name, const thesis_testing::Scenario& s,
                                 const std::function<void(TipFilterSettings&)>& tweak = {}) {

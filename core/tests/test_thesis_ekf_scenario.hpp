@@ -47,6 +47,19 @@ struct Scenario {
   Vec3 lever_arm_b = Vec3(0.0, 0.0, 0.15);
 };
 
+/// The tip-fix noise of the thesis-filter tests (σ per axis) and the RMS of the fixes' 3-D error it gives.
+inline constexpr double kSigma = 0.3e-3;
+inline const double kVisionRms = kSigma * std::sqrt(3.0);
+
+/// The planar pre-designed path seen at `fps` with fixes of σ kSigma.
+inline ScenarioConfig planar(double fps = 16.0) {
+  ScenarioConfig c;
+  c.trajectory = "planar-path";
+  c.camera_fps = fps;
+  c.vision_sigma_m = kSigma;
+  return c;
+}
+
 inline imu::ImuSpec gx1_spec() {
   return imu::load_imu_spec(std::string(TIPTRACK_DATA_DIR) + "/imu_specs/3dm-gx1.yaml");
 }
