@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from tiptrack.errors import InputError
-from tiptrack.synthesis import DEFAULT_LEVER_ARM_M, SubSeeds, build_trajectory
+from tiptrack.synthesis import DEFAULT_LEVER_ARM_M, SubSeeds, build_trajectory, measured_increments
 
 CHECKPOINTS_S = (1.0, 10.0, 60.0)
 CASES = ("ideal", "calibrated", "uncalibrated")
@@ -139,13 +139,8 @@ def run_nav_sim(settings: NavSimSettings) -> list[CaseResult]:
         exact = synthesizer.increments(1 - history, total + history)
         dtheta, dvel, dt = exact["dtheta"], exact["dvel"], exact["dt"]
         if model is not None:
-            temperature = np.full(dt.shape[0], settings.case_temperature_c)
-            measured = model.measure(dtheta, dvel, dt, temperature)
-            dtheta, dvel = measured["dtheta"], measured["dvel"]
-            if case == "calibrated":
-                corrected = model.correct(dtheta, dvel, dt, measured["temperature_c"],
-                                          measured["temperature_rate_c_per_s"])
-                dtheta, dvel = corrected["dtheta"], corrected["dvel"]
+            dtheta, dvel = measured_increments(model, exact, settings.case_temperature_c,
+                                               calibrated=case == "calibrated")
         t0_ns = int(exact["t_ns"][history - 1]) if history else 0
         start = synthesizer.imu_states(np.array([t0_ns * 1e-9]))
         options = core.StrapdownOptions()

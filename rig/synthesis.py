@@ -87,3 +87,18 @@ def build_trajectory(
         raise InputError(str(error).strip("'\""), where="--option") from None
     except (ValueError, TypeError) as error:
         raise InputError(str(error), where="--trajectory", value=name) from None
+
+
+def measured_increments(
+    model: Any, exact: dict[str, np.ndarray], case_temperature_c: float, *, calibrated: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """(dtheta, dvel) the unit ``model`` reports for the exact increments at a constant case temperature; with
+    ``calibrated`` its deterministic and thermal errors are then removed by the model's inverse (what a perfect
+    calibration leaves: noise, bias drift, quantization, bandwidth)."""
+    dt = exact["dt"]
+    measured = model.measure(exact["dtheta"], exact["dvel"], dt, np.full(dt.shape[0], case_temperature_c))
+    if not calibrated:
+        return measured["dtheta"], measured["dvel"]
+    corrected = model.correct(measured["dtheta"], measured["dvel"], dt, measured["temperature_c"],
+                              measured["temperature_rate_c_per_s"])
+    return corrected["dtheta"], corrected["dvel"]

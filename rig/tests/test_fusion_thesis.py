@@ -11,6 +11,7 @@ import pytest
 
 from tiptrack import _core as core
 from tiptrack.imu_specs import load_spec
+from tiptrack.synthesis import measured_increments
 
 SIGMA_M = 0.3e-3
 LEVER_ARM = np.array([0.0, 0.0, 0.15])
@@ -35,10 +36,8 @@ def _run(trajectory: str = "planar-path", duration_s: float = 8.0, fps: float = 
     n = int(round(duration_s * 100.0))
     exact = synthesizer.increments(1, n)
     model = core.ImuErrorModel(spec, core.draw_imu_parameters(spec, seed), core.ErrorSwitches.all_on(), seed + 1)
-    measured = model.measure(exact["dtheta"], exact["dvel"], exact["dt"], np.full(n, 25.0))
-    corrected = model.correct(measured["dtheta"], measured["dvel"], exact["dt"], measured["temperature_c"],
-                              measured["temperature_rate_c_per_s"])
-    increments = {"dtheta": corrected["dtheta"], "dvel": corrected["dvel"], "dt": exact["dt"], "t_ns": exact["t_ns"]}
+    dtheta, dvel = measured_increments(model, exact, 25.0, calibrated=True)
+    increments = {"dtheta": dtheta, "dvel": dvel, "dt": exact["dt"], "t_ns": exact["t_ns"]}
     truth = synthesizer.tip_states(exact["t_ns"] * 1e-9)
     frames = np.arange(0, int(duration_s * fps) + 1)
     meas_t_ns = np.round(frames / fps * 1e9).astype(np.int64)

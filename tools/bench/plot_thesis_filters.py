@@ -13,6 +13,7 @@ import numpy as np
 
 from tiptrack import _core as core
 from tiptrack.imu_specs import load_spec
+from tiptrack.synthesis import measured_increments
 
 SIGMA_M = 0.3e-3
 LEVER_ARM = np.array([0.0, 0.0, 0.15])
@@ -26,9 +27,7 @@ def simulate(fps: float, seed: int = 1, duration_s: float = 10.0) -> dict:
     n = int(round(duration_s * 100.0))
     exact = synthesizer.increments(1, n)
     model = core.ImuErrorModel(spec, core.draw_imu_parameters(spec, seed), core.ErrorSwitches.all_on(), seed + 1)
-    measured = model.measure(exact["dtheta"], exact["dvel"], exact["dt"], np.full(n, 25.0))
-    corrected = model.correct(measured["dtheta"], measured["dvel"], exact["dt"], measured["temperature_c"],
-                              measured["temperature_rate_c_per_s"])
+    dtheta, dvel = measured_increments(model, exact, 25.0, calibrated=True)
     frames = np.arange(0, int(duration_s * fps) + 1)
     meas_t_ns = np.round(frames / fps * 1e9).astype(np.int64)
     rng = np.random.default_rng(seed)
@@ -43,7 +42,7 @@ def simulate(fps: float, seed: int = 1, duration_s: float = 10.0) -> dict:
     out = {"t_ns": exact["t_ns"], "truth": synthesizer.tip_states(t_fine)["position"], "meas_t_ns": meas_t_ns,
            "fixes": fixes}
     for name in ("continuous", "switch", "modified"):
-        out[name] = core.run_tip_filter(name, settings, initial, corrected["dtheta"], corrected["dvel"], exact["dt"],
+        out[name] = core.run_tip_filter(name, settings, initial, dtheta, dvel, exact["dt"],
                                         exact["t_ns"], meas_t_ns, fixes, np.eye(3) * SIGMA_M**2)["tip_position"]
     return out
 
