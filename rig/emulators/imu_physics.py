@@ -1,4 +1,5 @@
-"""The IMU in the emulated world: true motion from the rate table, temperature from the chamber, errors from
+"""The IMU in the emulated world: true motion from the mount the tool is on (the rate table by default, or the
+reference stage / the pivot divot through tool_motion.py), temperature from the chamber, errors from
 the one IMU measurement model (``tiptrack._core.ImuErrorModel``, the same object the calibrator and the
 filter use), samples generated in batches.
 
@@ -22,12 +23,22 @@ off unless configured (then ``Omega [cos(lat), 0, -sin(lat)]`` in nav axes is ad
 are the interval integrals of omega and f, by Simpson's rule on the interval's ends and midpoint (exact for the
 table's piecewise-quadratic angles away from the profile's corners).
 
+**Other mounts** (``attach_tool``, then the tool's ``mount("stage" | "pivot")``): rate and specific force come
+from the tool's exact pose derivatives (tool_motion.py: omega_b, and f_b = C^T (a_A - g_n) at the IMU origin,
+lever arm included), Earth rate ``C^T Omega_n`` when configured, the field ``C^T m_n``. The interval integrals are
+two-point Gauss-Legendre on sub-intervals no longer than the tool's ``quadrature_step_s`` (1 ms: the stage's
+sub-steps, so each piece of constant carriage acceleration is integrated exactly and no node falls on a joint). Samples are generated only
+up to the end of the stage's recorded motion (``available_until_s``): when the world steps the IMU before the
+stage, the stage-mounted IMU's samples trail by one world step (they are still stamped at their own times).
+Off the table the case sits at ``ambient_c`` (the chamber is not around it).
+
 The case temperature comes from the chamber (its IMU-case lag), else ``ambient_c``; the model adds the
 sensor's own lag and every error the switches enable.
 """
 
 from __future__ import annotations
 
+import math
 import threading
 from collections import deque
 from dataclasses import dataclass, field
@@ -164,6 +175,16 @@ class ImuPhysics:
         self._lock = threading.Lock()
         self.samples_generated = 0
         self.last_batch: ImuSampleBatch | None = None
+        self.tool: Any = None  # a tool_motion.ToolMotion once attached
+        self._next_sample: int | None = None  # index k of the next sample to generate (stamp k * period)
+
+    def attach_tool(self, tool: Any) -> None:
+        """Take the kinematics from ``tool`` (a tool_motion.ToolMotion) whenever it is not on the table."""
+        self.tool = tool
+
+    @property
+    def on_table(self) -> bool:
+        return self.tool is None or self.tool.mount_kind == "table"
 
     # ---------------------------------------------------------------------------------------------- plumbing
     def subscribe(self, max_batches: int = 200_000) -> SampleQueue:
@@ -184,6 +205,8 @@ class ImuPhysics:
     # ------------------------------------------------------------------------------------------- kinematics
     def kinematics(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Body rate (rad/s), specific force (m/s^2) and the magnetic field (gauss), all in IMU axes, at ``t_s``."""
+        if not self.on_table:
+            return self._tool_kinematics(t_s)
         n = t_s.shape[0]
         if self.table is not None:
             (th1, w1, a1), (th2, w2, a2) = self.table.sample(t_s)[:2]
@@ -212,24 +235,59 @@ class ImuPhysics:
         to_body = self._imu_from_platform
         return omega @ to_body.T, force @ to_body.T, mag @ to_body.T
 
+    def _tool_kinematics(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        omega, force, c_nb = self.tool.imu_kinematics(t_s, self.config.gravity_m_s2)
+        if self.config.earth_rate:
+            lat = np.radians(self.config.latitude_deg)
+            earth_n = EARTH_RATE_RAD_S * np.array([np.cos(lat), 0.0, -np.sin(lat)])
+            omega = omega + np.einsum("nji,j->ni", c_nb, earth_n)
+        mag = np.einsum("nji,j->ni", c_nb, np.asarray(self.config.mag_field_n_gauss, dtype=float))
+        return omega, force, mag
+
     # ------------------------------------------------------------------------------------------------- step
     def step(self, t_ns: int, dt_ns: int) -> None:
         period = self.period_ns
-        first = t_ns // period + 1
-        last = (t_ns + dt_ns) // period
+        if self._next_sample is None:
+            self._next_sample = t_ns // period + 1
+        end_ns = t_ns + dt_ns
+        on_table = self.on_table
+        if not on_table:
+            available = self.tool.available_until_s()
+            if available < end_ns * 1e-9:
+                end_ns = int(round(available * 1e6)) * 1000  # to the microsecond: float times
+        first = self._next_sample
+        last = end_ns // period
         if last < first:
             return
+        self._next_sample = last + 1
         stamps = np.arange(first, last + 1, dtype=np.int64) * period
         n = stamps.shape[0]
         h = period * 1e-9
         ends = stamps * 1e-9
-        times = np.stack([ends - h, ends - 0.5 * h, ends], axis=1).reshape(-1)
+        if on_table:  # Simpson on the interval's ends and midpoint (the table's profiles are piecewise quadratic)
+            nodes = np.array([-h, -0.5 * h, 0.0])
+            weights = np.array([1.0, 4.0, 1.0]) * (h / 6.0)
+        else:  # two-point Gauss-Legendre on each of m panels: exact for cubics, never on a stage piece's joint
+            panels = max(1, math.ceil(h / self.tool.quadrature_step_s - 1e-9))
+            width = h / panels
+            centres = -h + width * (np.arange(panels) + 0.5)
+            offset = width / (2.0 * math.sqrt(3.0))
+            nodes = np.stack([centres - offset, centres + offset], axis=1).reshape(-1)
+            weights = np.full(nodes.shape[0], 0.5 * width)
+        times = (ends[:, None] + nodes[None, :]).reshape(-1)
         omega, force, mag = self.kinematics(times)
-        omega = omega.reshape(n, 3, 3)
-        force = force.reshape(n, 3, 3)
-        true_dtheta = np.ascontiguousarray((omega[:, 0] + 4.0 * omega[:, 1] + omega[:, 2]) * (h / 6.0))
-        true_dvel = np.ascontiguousarray((force[:, 0] + 4.0 * force[:, 1] + force[:, 2]) * (h / 6.0))
-        if self.chamber is not None:
+        points = nodes.shape[0]
+        omega = omega.reshape(n, points, 3)
+        force = force.reshape(n, points, 3)
+        if on_table:  # bit for bit today's sum
+            true_dtheta = np.ascontiguousarray((omega[:, 0] + 4.0 * omega[:, 1] + omega[:, 2]) * (h / 6.0))
+            true_dvel = np.ascontiguousarray((force[:, 0] + 4.0 * force[:, 1] + force[:, 2]) * (h / 6.0))
+        else:
+            true_dtheta = np.ascontiguousarray(np.einsum("p,npi->ni", weights, omega))
+            true_dvel = np.ascontiguousarray(np.einsum("p,npi->ni", weights, force))
+        if not on_table:
+            case = np.full(n, self.config.ambient_c)
+        elif self.chamber is not None:
             case = self.chamber.case_temperature_c(stamps)
         else:
             case = np.full(n, self.config.ambient_c)
@@ -240,7 +298,7 @@ class ImuPhysics:
             dtheta=np.asarray(measured["dtheta"]),
             dvel=np.asarray(measured["dvel"]),
             temperature_c=np.asarray(measured["temperature_c"]),
-            mag_b=mag.reshape(n, 3, 3)[:, 2],
+            mag_b=mag.reshape(n, points, 3)[:, -1],  # at (or, off the table, next to) the sample's stamp
             true_dtheta=true_dtheta,
             true_dvel=true_dvel,
             true_gyro_bias=np.asarray(self.model.true_gyro_bias, dtype=float).copy(),

@@ -18,9 +18,14 @@ One axis is two parts, both stepped by the world:
       x'' = wn^2 * (p - x) + 2 * zeta * wn * (v - x')
 
   so the carriage lags the demand while accelerating (by about ``a / wn^2``), overshoots a little when the
-  demand stops (``zeta`` < 1) and settles with time constant ``1 / (zeta * wn)``. It is integrated with
-  semi-implicit Euler in sub-steps of at most 1 ms (``wn * h`` = 0.05 at 8 Hz, far inside the stability
-  bound 2). An axis at rest (settled to 1e-12 m with nothing commanded) is not integrated, which keeps a
+  demand stops (``zeta`` < 1) and settles with time constant ``1 / (zeta * wn)``. It is integrated in
+  sub-steps of at most 1 ms with the acceleration held over each sub-step (``x += v h + a h^2 / 2``,
+  ``v += a h``; ``wn * h`` = 0.05 at 8 Hz, the growth factor ``1 - 2 zeta wn h + O((wn h)^2)`` stays below 1).
+  Holding the acceleration makes the integrated path *exactly* a C1 piecewise-quadratic curve: every sub-step
+  is recorded (start time, position, velocity, acceleration) in a short history (``StageTrack``), from which
+  the tool on the carriage (tool_motion.py) reads position, velocity and acceleration at any instant of the
+  last seconds, consistent to rounding with the truth the drives see. An axis at rest (settled to 1e-12 m
+  with nothing commanded) is not integrated (one constant piece per world step is recorded), which keeps a
   multi-hour soak cheap.
 
 With the power stage off the carriage coasts to rest (viscous friction, ``coast_time_constant_s``) and the
@@ -158,33 +163,42 @@ class StageAxis:
         return (self.profile_done and abs(self.velocity_m_s) < _REST and abs(self.demand_velocity_m_s) < _REST
                 and (not self.enabled or abs(self.demand_m - self.position_m) < _REST))
 
-    def step(self, dt_s: float) -> None:
+    def step(self, dt_s: float) -> tuple[float, np.ndarray] | None:
+        """Advance by ``dt_s``. Returns the sub-steps taken, ``(h, pieces)`` with one row (position, velocity,
+        acceleration) at the start of each sub-step, or None when the axis did not move (quiet or at rest)."""
         if self.quiet:
-            return
+            return None
         if self.at_rest():
             self.velocity_m_s = 0.0
             if self.enabled:
                 self.position_m = self.demand_m
             self.quiet = True
-            return
+            return None
         substeps = max(1, math.ceil(dt_s / _MAX_SUBSTEP_S - 1e-9))
         h = dt_s / substeps
-        for _ in range(substeps):
-            self._substep(h)
+        pieces = np.empty((substeps, 3))
+        for k in range(substeps):
+            pieces[k] = self._substep(h)
+        return h, pieces
 
-    def _substep(self, h: float) -> None:
+    def _substep(self, h: float) -> tuple[float, float, float]:
+        """One sub-step with the acceleration held; returns (position, velocity, acceleration) at its start."""
         spec = self.spec
-        if self.enabled:
+        if self._jammed:
+            self.velocity_m_s = 0.0
+            acceleration = 0.0
+            if self.enabled:
+                self._advance_demand(h)
+        elif self.enabled:
             self._advance_demand(h)
             wn = 2.0 * math.pi * spec.servo_natural_frequency_hz
             acceleration = wn * wn * (self.demand_m - self.position_m) + 2.0 * spec.servo_damping * wn * (
                 self.demand_velocity_m_s - self.velocity_m_s)
-            self.velocity_m_s += acceleration * h
-        else:
-            self.velocity_m_s *= math.exp(-h / spec.coast_time_constant_s)
-        if self._jammed:
-            self.velocity_m_s = 0.0
-        self.position_m += self.velocity_m_s * h
+        else:  # coasting: the velocity decays by exp(-h / tau) over the sub-step
+            acceleration = self.velocity_m_s * math.expm1(-h / spec.coast_time_constant_s) / h
+        x0, v0 = self.position_m, self.velocity_m_s
+        self.position_m = x0 + v0 * h + 0.5 * acceleration * h * h
+        self.velocity_m_s = v0 + acceleration * h
         self.at_end_stop = False
         if self.position_m < spec.travel_min_m or self.position_m > spec.travel_max_m:
             self.position_m = min(max(self.position_m, spec.travel_min_m), spec.travel_max_m)
@@ -193,6 +207,7 @@ class StageAxis:
         if not self.enabled:
             self.demand_m = self.position_m
             self.demand_velocity_m_s = 0.0
+        return x0, v0, acceleration
 
     def _advance_demand(self, h: float) -> None:
         v = self.demand_velocity_m_s
@@ -239,8 +254,70 @@ class StageSpec:
     seed: int = 5
 
 
+class StageTrack:
+    """The recent motion of the carriage, all axes: pieces of constant acceleration, each starting at ``t_s``
+    with position ``x`` and velocity ``v`` (per axis) and lasting ``h`` s. ``sample(t)`` evaluates the exact
+    piecewise-quadratic path; ``history_s`` bounds the memory (older pieces are dropped)."""
+
+    def __init__(self, axes: tuple[str, ...], history_s: float = 180.0) -> None:
+        self.axes = axes
+        self.history_s = history_s
+        n = len(axes)
+        self._t = np.empty(0)
+        self._h = np.empty(0)
+        self._x = np.empty((0, n))
+        self._v = np.empty((0, n))
+        self._a = np.empty((0, n))
+        self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+
+    @property
+    def end_s(self) -> float:
+        """The end of the recorded motion (the time up to which ``sample`` is exact)."""
+        self._flush()
+        return float(self._t[-1] + self._h[-1]) if self._t.size else -math.inf
+
+    @property
+    def start_s(self) -> float:
+        self._flush()
+        return float(self._t[0]) if self._t.size else math.inf
+
+    def append(self, t_s: np.ndarray, h_s: np.ndarray, x: np.ndarray, v: np.ndarray, a: np.ndarray) -> None:
+        self._pending.append((t_s, h_s, x, v, a))
+        if len(self._pending) >= 100:  # bounded even when nobody samples (a soak)
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self._pending:
+            return
+        parts = list(zip(*self._pending))
+        self._pending.clear()
+        self._t = np.concatenate([self._t, *parts[0]])
+        self._h = np.concatenate([self._h, *parts[1]])
+        self._x = np.concatenate([self._x, *parts[2]])
+        self._v = np.concatenate([self._v, *parts[3]])
+        self._a = np.concatenate([self._a, *parts[4]])
+        keep = self._t >= self._t[-1] - self.history_s
+        if not keep[0]:
+            first = int(np.argmax(keep))
+            self._t, self._h = self._t[first:], self._h[first:]
+            self._x, self._v, self._a = self._x[first:], self._v[first:], self._a[first:]
+
+    def sample(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity and acceleration (n x axes) at the times ``t_s`` (inside the history; a time
+        before it takes the first piece's start, one after it is extrapolated from the last piece)."""
+        self._flush()
+        if not self._t.size:
+            raise ValueError("the stage has recorded no motion yet")
+        t = np.asarray(t_s, dtype=float)
+        index = np.clip(np.searchsorted(self._t, t, side="right") - 1, 0, self._t.size - 1)
+        tau = np.maximum(t - self._t[index], 0.0)[:, None]
+        x0, v0, a = self._x[index], self._v[index], self._a[index]
+        return x0 + v0 * tau + 0.5 * a * tau * tau, v0 + a * tau, a.copy()
+
+
 class StagePhysics:
-    """World component holding the stage's three axes (the truth of where the carriage is)."""
+    """World component holding the stage's three axes (the truth of where the carriage is) and the track of
+    their recent motion (``track``)."""
 
     name = "stage"
 
@@ -252,6 +329,7 @@ class StagePhysics:
             for (axis, axis_spec), stream in zip(self.spec.axes.items(), streams)
         }
         self._axis_list = list(self.axes.values())
+        self.track = StageTrack(tuple(self.axes))
 
     def axis(self, name: str) -> StageAxis:
         try:
@@ -261,9 +339,27 @@ class StagePhysics:
 
     def step(self, t_ns: int, dt_ns: int) -> None:
         dt_s = dt_ns * 1e-9
-        for axis in self._axis_list:
-            if not axis.quiet:
-                axis.step(dt_s)
+        results = [axis.step(dt_s) for axis in self._axis_list]
+        t0 = t_ns * 1e-9
+        moving = [r for r in results if r is not None]
+        if not moving:  # every axis at rest: one constant piece
+            x = np.array([[axis.position_m for axis in self._axis_list]])
+            zero = np.zeros_like(x)
+            self.track.append(np.array([t0]), np.array([dt_s]), x, zero, zero)
+            return
+        h = moving[0][0]
+        n = moving[0][1].shape[0]
+        if any(r[1].shape[0] != n for r in moving):  # cannot happen: every axis sub-steps dt alike
+            raise RuntimeError("stage axes took different sub-steps")
+        x = np.empty((n, len(results)))
+        v = np.zeros((n, len(results)))
+        a = np.zeros((n, len(results)))
+        for j, (axis, result) in enumerate(zip(self._axis_list, results)):
+            if result is None:
+                x[:, j] = axis.position_m
+            else:
+                x[:, j], v[:, j], a[:, j] = result[1].T
+        self.track.append(t0 + h * np.arange(n), np.full(n, h), x, v, a)
 
     def truth_m(self) -> dict[str, float]:
         """Carriage positions, metres (no encoder noise)."""

@@ -1,0 +1,509 @@
+"""The tool in the emulated world: where it is mounted and how it moves, with exact derivatives.
+
+The tool is the pen of the tracker: the IMU (3DM-GX1) at its top end, the stylus tip at the lever arm
+``tip_offset_b`` (IMU origin to tip, IMU = body axes; body z runs along the tool axis towards the tip, so a
+level identity attitude is a vertical tool with the tip below the IMU: core/sim/trajectory.hpp), the IR tip
+marker centred on the tip and the retro-reflective shaft marker ``shaft_marker_distance_m`` up the axis
+(``ToolModel.ir_pen``: tip marker at the tool-frame origin, shaft marker at +0.12 m along tool z = body -z).
+
+**Mounts** (one at a time, chosen by the harness through the station; ``ToolMotion.mount``):
+
+* ``table`` — on the two-axis rate table inside the chamber. The IMU's kinematics are the table's
+  (imu_physics.py keeps that code path unchanged); the pose here is only for the truth.
+* ``stage`` — on the reference XYZ stage in view of the cameras, held by a **wrist actuator** on the carriage:
+  a three-axis remote-centre-of-motion gimbal (voice-coil driven, like a hexapod tremor simulator) whose
+  remote centre is the stylus tip, plus a three-axis voice-coil translation stage under it. It rocks the tool
+  about its tip with a slow hand-like wobble (default ±5° per Euler angle, 0.1–0.6 Hz) and physiological
+  tremor (2.5–17 Hz, ±0.1° and ±0.2 mm per axis, as core/sim/tremor.hpp), so that the attitude is observable
+  and the tip path is the carriage's plus the tremor. The carriage position comes from the stage physics
+  (stage_physics.py), which follows the profile moves the harness commands through the CANopen drives; its
+  recorded sub-steps (``StageTrack``) are exactly piecewise quadratic, so position, velocity and acceleration
+  are exact at any instant.
+* ``pivot`` — the tip seated in a divot (a conical seat on a block fixed to the parked carriage); the same
+  wrist actuator pivots the tool about its tip: a cone of the tool axis plus roll and pitch swings and a turn
+  about the axis (default ±20°/±12°/±12°/±30°, 0.5–0.9 Hz, as a hand pivots a pen). The tip does not move; the tip calibration
+  recovers the lever arm from this motion.
+
+Each program starts from rest at the mount time: ``static_s`` at the base attitude (for levelling), then a
+quintic smoothstep envelope over ``ramp_s`` brings the oscillation in (C2, so the IMU sees no jump).
+
+**Kinematics** (``pose``): attitude ``C_nb = C_base · Rz(psi) Ry(theta) Rx(phi)`` with the program's Euler
+angles; with ``s = sin``, ``c = cos``
+
+    omega_b = [phi' - psi' s(theta),  theta' c(phi) + psi' s(phi) c(theta),  -theta' s(phi) + psi' c(phi) c(theta)]
+
+and its exact time derivative (``_omega_dot``). The tip position ``p_P`` (stage: carriage mapped to nav plus
+the translation tremor; pivot: the divot), the IMU point ``p_A = p_P - C r`` and, since ``C' = C [omega x]``,
+
+    a_A = a_P - C (omega' x r + omega x (omega x r)),     f_b = C^T (a_A - g_n),    g_n = [0, 0, g]
+
+which is thesis eq. 2.23 solved for the accelerometer. imu_physics.py integrates rate and specific force over
+each sample interval by two-point Gauss-Legendre on sub-intervals no longer than ``quadrature_step_s`` (the
+stage's 1 ms sub-steps, so every piece of constant carriage acceleration is integrated exactly).
+
+**Truth for the cameras and the trials**: ``pose_source(t_s) -> (C_nb (n,3,3), p_tip_n (n,3))`` — the body
+attitude and the *tip* position (the convention of core/sim trajectories and render_tool_motion.hpp:
+R_nav_tool = C_nb diag(1, -1, -1), tool origin = tip); ``truth(t_s)`` adds the IMU point, rates and the mount.
+The stage track keeps ``history_s`` of motion (180 s by default): ask for the truth of a trial before it ages
+out. All public queries take the world's lock when one was given.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from tiptrack.emulators.stage_physics import StagePhysics
+
+MOUNTS = ("table", "stage", "pivot")
+
+
+# ------------------------------------------------------------------------------------------ the tool itself
+@dataclass(frozen=True)
+class ToolGeometry:
+    """The truth of one tool: the lever arm IMU origin -> tip in body axes, and the tip -> shaft-marker
+    distance along the tool axis (the rendered pen's, 0.12 m)."""
+
+    tip_offset_b: tuple[float, float, float] = (0.0, 0.0, 0.15)
+    shaft_marker_distance_m: float = 0.12
+
+    #: IMU origin -> shaft marker along the tool axis on the drawing: the shaft marker sits on the IMU housing
+    imu_to_shaft_marker_m: float = 0.030
+
+    @classmethod
+    def drawn(cls, seed: int, lateral_sigma_m: float = 0.5e-3) -> ToolGeometry:
+        """A tool as built: the IMU board a little off the tool axis (seeded, ``lateral_sigma_m`` per axis).
+        Along the axis the stylus is the drawing's 0.150 m (the rendered pen's marker spacing is fixed at
+        0.12 m, and the shaft marker sits on the housing 0.030 m from the IMU origin)."""
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7001]))
+        dx, dy = rng.normal(0.0, lateral_sigma_m, 2)
+        return cls(tip_offset_b=(float(dx), float(dy), 0.15))
+
+    @property
+    def r_b(self) -> np.ndarray:
+        return np.asarray(self.tip_offset_b, dtype=float)
+
+    @property
+    def shaft_marker_b(self) -> np.ndarray:
+        """Shaft-marker centre relative to the IMU origin, body axes (tool axis = body z)."""
+        return self.r_b - np.array([0.0, 0.0, self.shaft_marker_distance_m])
+
+
+# ---------------------------------------------------------------------------------------- oscillations
+@dataclass(frozen=True)
+class Oscillation:
+    """Per axis (3) a sum of sinusoids ``sum_k A sin(2 pi f t + phase)``; arrays of shape (3, K)."""
+
+    amplitudes: np.ndarray
+    frequencies_hz: np.ndarray
+    phases: np.ndarray
+
+    @classmethod
+    def none(cls) -> Oscillation:
+        z = np.zeros((3, 1))
+        return cls(z, z.copy(), z.copy())
+
+    @classmethod
+    def random(cls, rng: np.random.Generator, amplitude: float | tuple[float, float, float], min_hz: float,
+               max_hz: float, components: int = 3) -> Oscillation:
+        """Seeded: per axis ``components`` frequencies log-uniform in [min_hz, max_hz], random phases, and
+        amplitudes that add up to the axis' bound ``amplitude`` (so |value| <= amplitude)."""
+        bound = np.broadcast_to(np.asarray(amplitude, dtype=float), (3,))
+        weights = rng.dirichlet(np.ones(components), size=3)
+        freqs = np.exp(rng.uniform(math.log(min_hz), math.log(max_hz), size=(3, components)))
+        phases = rng.uniform(0.0, 2.0 * math.pi, size=(3, components))
+        return cls(weights * bound[:, None], freqs, phases)
+
+    def __add__(self, other: Oscillation) -> Oscillation:
+        return Oscillation(np.concatenate([self.amplitudes, other.amplitudes], axis=1),
+                           np.concatenate([self.frequencies_hz, other.frequencies_hz], axis=1),
+                           np.concatenate([self.phases, other.phases], axis=1))
+
+    def evaluate(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Value, first and second derivative, each (n, 3)."""
+        w = 2.0 * math.pi * self.frequencies_hz  # (3, K)
+        arg = t_s[:, None, None] * w[None] + self.phases[None]  # (n, 3, K)
+        s, c = np.sin(arg), np.cos(arg)
+        a = self.amplitudes[None]
+        return (a * s).sum(-1), (a * w * c).sum(-1), -(a * w * w * s).sum(-1)
+
+
+def _smoothstep(t_s: np.ndarray, start_s: float, ramp_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Quintic 6u^5 - 15u^4 + 10u^3 from 0 at start_s to 1 at start_s + ramp_s, and its two derivatives."""
+    if ramp_s <= 0:
+        on = (t_s >= start_s).astype(float)
+        return on, np.zeros_like(on), np.zeros_like(on)
+    u = np.clip((t_s - start_s) / ramp_s, 0.0, 1.0)
+    inside = (u > 0.0) & (u < 1.0)
+    value = u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+    d1 = np.where(inside, 30.0 * u * u * (1.0 - u) ** 2 / ramp_s, 0.0)
+    d2 = np.where(inside, 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / ramp_s**2, 0.0)
+    return value, d1, d2
+
+
+@dataclass(frozen=True)
+class WristProgram:
+    """What the wrist actuator does: Euler-angle oscillation (roll, pitch, yaw about the tip, rad) and a
+    translation of the tip (nav axes, m), both faded in after ``static_s`` over ``ramp_s`` from the mount time;
+    ``base_euler_rad`` (roll, pitch, yaw, z-y-x) is the attitude at rest."""
+
+    attitude: Oscillation = field(default_factory=Oscillation.none)
+    position: Oscillation = field(default_factory=Oscillation.none)
+    base_euler_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    static_s: float = 0.0
+    ramp_s: float = 1.0
+
+    @classmethod
+    def hand(cls, seed: int, wobble_rad: float = math.radians(5.0), wobble_hz: tuple[float, float] = (0.1, 0.6),
+             tremor_attitude_rad: float = math.radians(0.1), tremor_position_m: float = 0.2e-3,
+             tremor_hz: tuple[float, float] = (2.5, 17.0), base_euler_rad: tuple[float, float, float] = (
+                 math.radians(15.0), 0.0, 0.0), static_s: float = 0.0, ramp_s: float = 1.0) -> WristProgram:
+        """The stage mount's default: slow hand-like wobble plus physiological tremor."""
+        rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7002]))
+        attitude = Oscillation.random(rng, wobble_rad, *wobble_hz) + Oscillation.random(rng, tremor_attitude_rad,
+                                                                                         *tremor_hz)
+        position = Oscillation.random(rng, tremor_position_m, *tremor_hz)
+        return cls(attitude, position, base_euler_rad, static_s, ramp_s)
+
+    @classmethod
+    def pivoting(cls, cone_rad: float = math.radians(20.0), cone_hz: float = 0.5,
+                 swing_rad: float = math.radians(12.0), swing_hz: tuple[float, float] = (0.7, 0.9),
+                 twist_rad: float = math.radians(30.0), twist_hz: float = 0.6, static_s: float = 2.0,
+                 ramp_s: float = 2.0) -> WristProgram:
+        """The pivot mount's default: the tool axis traces a cone (roll = A cos, pitch = A sin) with roll and
+        pitch swings on top and a turn about the tool axis, all about the tip; the tool starts vertical and
+        still for ``static_s`` (levelling)."""
+        amplitudes = np.array([[cone_rad, swing_rad], [cone_rad, swing_rad], [twist_rad, 0.0]])
+        freqs = np.array([[cone_hz, swing_hz[0]], [cone_hz, swing_hz[1]], [twist_hz, 0.0]])
+        phases = np.array([[0.5 * math.pi, 0.3], [0.0, 1.1], [0.0, 0.0]])
+        return cls(Oscillation(amplitudes, freqs, phases), Oscillation.none(), (0.0, 0.0, 0.0), static_s, ramp_s)
+
+    def evaluate(self, t_s: np.ndarray, t0_s: float) -> tuple[np.ndarray, ...]:
+        """Euler angles and tip offset with derivatives: (e, e', e'', d, d', d''), each (n, 3)."""
+        tau = t_s - t0_s
+        s0, s1, s2 = (x[:, None] for x in _smoothstep(tau, self.static_s, self.ramp_s))
+
+        def faded(osc: Oscillation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            x, xd, xdd = osc.evaluate(tau)
+            return s0 * x, s1 * x + s0 * xd, s2 * x + 2.0 * s1 * xd + s0 * xdd
+
+        e, ed, edd = faded(self.attitude)
+        d, dd, ddd = faded(self.position)
+        return e, ed, edd, d, dd, ddd
+
+
+# ------------------------------------------------------------------------------------------- rotations
+def euler_zyx_matrix(euler: np.ndarray) -> np.ndarray:
+    """C = Rz(psi) Ry(theta) Rx(phi) for rows (phi, theta, psi); (n, 3) -> (n, 3, 3)."""
+    phi, theta, psi = euler[:, 0], euler[:, 1], euler[:, 2]
+    sf, cf, st, ct, sp, cp = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta), np.sin(psi), np.cos(psi)
+    out = np.empty((euler.shape[0], 3, 3))
+    out[:, 0, 0] = cp * ct
+    out[:, 0, 1] = cp * st * sf - sp * cf
+    out[:, 0, 2] = cp * st * cf + sp * sf
+    out[:, 1, 0] = sp * ct
+    out[:, 1, 1] = sp * st * sf + cp * cf
+    out[:, 1, 2] = sp * st * cf - cp * sf
+    out[:, 2, 0] = -st
+    out[:, 2, 1] = ct * sf
+    out[:, 2, 2] = ct * cf
+    return out
+
+
+def _omega(e: np.ndarray, ed: np.ndarray) -> np.ndarray:
+    phi, theta = e[:, 0], e[:, 1]
+    fd, td, pd = ed[:, 0], ed[:, 1], ed[:, 2]
+    sf, cf, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
+    return np.stack([fd - pd * st, td * cf + pd * sf * ct, -td * sf + pd * cf * ct], axis=1)
+
+
+def _omega_dot(e: np.ndarray, ed: np.ndarray, edd: np.ndarray) -> np.ndarray:
+    phi, theta = e[:, 0], e[:, 1]
+    fd, td, pd = ed[:, 0], ed[:, 1], ed[:, 2]
+    fdd, tdd, pdd = edd[:, 0], edd[:, 1], edd[:, 2]
+    sf, cf, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
+    x = fdd - pdd * st - pd * td * ct
+    y = tdd * cf - td * fd * sf + pdd * sf * ct + pd * fd * cf * ct - pd * td * sf * st
+    z = -tdd * sf - td * fd * cf + pdd * cf * ct - pd * fd * sf * ct - pd * td * cf * st
+    return np.stack([x, y, z], axis=1)
+
+
+def matrix_to_quaternion(c: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) rotation matrices -> (n, 4) quaternions [w, x, y, z] with w >= 0."""
+    m = np.asarray(c, dtype=float).reshape(-1, 3, 3)
+    trace = np.einsum("nii->n", m)
+    q = np.empty((m.shape[0], 4))
+    # Shepperd: the largest of 4w^2, 4x^2, 4y^2, 4z^2 gives the best-conditioned branch.
+    branch = np.argmax(np.stack([trace, 2 * m[:, 0, 0] - trace, 2 * m[:, 1, 1] - trace, 2 * m[:, 2, 2] - trace],
+                                axis=1), axis=1)
+    for b in range(4):
+        sel = branch == b
+        if not sel.any():
+            continue
+        r = m[sel]
+        if b == 0:
+            s = np.sqrt(1.0 + np.einsum("nii->n", r)) * 2.0
+            q[sel] = np.stack([0.25 * s, (r[:, 2, 1] - r[:, 1, 2]) / s, (r[:, 0, 2] - r[:, 2, 0]) / s,
+                               (r[:, 1, 0] - r[:, 0, 1]) / s], axis=1)
+        elif b == 1:
+            s = np.sqrt(1.0 + r[:, 0, 0] - r[:, 1, 1] - r[:, 2, 2]) * 2.0
+            q[sel] = np.stack([(r[:, 2, 1] - r[:, 1, 2]) / s, 0.25 * s, (r[:, 0, 1] + r[:, 1, 0]) / s,
+                               (r[:, 0, 2] + r[:, 2, 0]) / s], axis=1)
+        elif b == 2:
+            s = np.sqrt(1.0 + r[:, 1, 1] - r[:, 0, 0] - r[:, 2, 2]) * 2.0
+            q[sel] = np.stack([(r[:, 0, 2] - r[:, 2, 0]) / s, (r[:, 0, 1] + r[:, 1, 0]) / s, 0.25 * s,
+                               (r[:, 1, 2] + r[:, 2, 1]) / s], axis=1)
+        else:
+            s = np.sqrt(1.0 + r[:, 2, 2] - r[:, 0, 0] - r[:, 1, 1]) * 2.0
+            q[sel] = np.stack([(r[:, 1, 0] - r[:, 0, 1]) / s, (r[:, 0, 2] + r[:, 2, 0]) / s,
+                               (r[:, 1, 2] + r[:, 2, 1]) / s, 0.25 * s], axis=1)
+    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+# --------------------------------------------------------------------------------------------- the pose
+@dataclass(frozen=True)
+class ToolPose:
+    """The tool's exact kinematics at n instants: attitude C_nb (n,3,3), body rate and its derivative (rad/s,
+    rad/s^2, body axes), and the tip's position, velocity and acceleration (nav, m)."""
+
+    t_s: np.ndarray
+    c_nb: np.ndarray
+    omega_b: np.ndarray
+    omega_dot_b: np.ndarray
+    tip_n: np.ndarray
+    tip_velocity_n: np.ndarray
+    tip_acceleration_n: np.ndarray
+
+    def imu_point(self, r_b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity and acceleration (nav) of the IMU origin A = P - C r."""
+        w, wd = self.omega_b, self.omega_dot_b
+        r = np.broadcast_to(r_b, w.shape)
+        wr = np.cross(w, r)
+        p = self.tip_n - np.einsum("nij,nj->ni", self.c_nb, r)
+        v = self.tip_velocity_n - np.einsum("nij,nj->ni", self.c_nb, wr)
+        a = self.tip_acceleration_n - np.einsum("nij,nj->ni", self.c_nb, np.cross(wd, r) + np.cross(w, wr))
+        return p, v, a
+
+
+@dataclass(frozen=True)
+class StagePlacement:
+    """Where the stage sits in the navigation frame: nav = origin_n + R_nav_stage * carriage. The default
+    stage frame has the rig world's axes (x, y on the board, z up towards the cameras: R = diag(1, -1, -1) from
+    NED nav) and puts the travel's centre (0.15, 0.15, 0.15) m on the thesis rig's workspace centre
+    (0.136, 0.600, -0.239) m in nav (thesis_rig.hpp)."""
+
+    origin_n: tuple[float, float, float] = (-0.014, 0.750, -0.089)
+    r_nav_stage: tuple[tuple[float, float, float], ...] = ((1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, -1.0))
+
+    def to_nav(self, carriage: np.ndarray) -> np.ndarray:
+        return np.asarray(self.origin_n) + carriage @ np.asarray(self.r_nav_stage).T
+
+    def vector_to_nav(self, carriage: np.ndarray) -> np.ndarray:
+        return carriage @ np.asarray(self.r_nav_stage).T
+
+    def to_stage(self, nav: np.ndarray) -> np.ndarray:
+        return (np.asarray(nav) - np.asarray(self.origin_n)) @ np.asarray(self.r_nav_stage)
+
+
+@dataclass(frozen=True)
+class ToolMotionConfig:
+    geometry: ToolGeometry = field(default_factory=ToolGeometry)
+    placement: StagePlacement = field(default_factory=StagePlacement)
+    table_centre_n: tuple[float, float, float] = (0.0, 0.0, 0.0)  # truth only: the table is inside the chamber
+    divot_offset_stage_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # divot block on the carriage
+    quadrature_step_s: float = 1e-3  # the stage's sub-step
+
+
+@dataclass
+class _Mount:
+    kind: str
+    t0_s: float
+    program: WristProgram
+    divot_n: np.ndarray | None = None
+
+
+class ToolMotion:
+    """The tool's pose in the world for the active mount (see the module text). ``lock``: the world's lock,
+    taken by the public queries. Mounting switches at the current simulated time (call between world steps,
+    i.e. under the lock or with the world stopped)."""
+
+    name = "tool"
+
+    def __init__(self, config: ToolMotionConfig | None = None, table: Any = None, stage: StagePhysics | None = None,
+                 platform_from_imu: np.ndarray | None = None, lever_arm_platform_m: np.ndarray | None = None,
+                 lock: threading.RLock | None = None) -> None:
+        self.config = config or ToolMotionConfig()
+        self.table = table
+        self.stage = stage
+        self._platform_from_imu = np.eye(3) if platform_from_imu is None else np.asarray(platform_from_imu, float)
+        self._lever_arm_platform = np.zeros(3) if lever_arm_platform_m is None else np.asarray(lever_arm_platform_m,
+                                                                                                float)
+        self._lock = lock or threading.RLock()
+        self._mount = _Mount("table", 0.0, WristProgram())
+        self.mount_log: list[tuple[float, str]] = [(0.0, "table")]
+
+    # ----------------------------------------------------------------------------------------- mounting
+    @property
+    def mount_kind(self) -> str:
+        return self._mount.kind
+
+    @property
+    def geometry(self) -> ToolGeometry:
+        return self.config.geometry
+
+    def set_geometry(self, geometry: ToolGeometry) -> None:
+        """Put another tool in the world (its lever arm is the truth from now on)."""
+        with self._lock:
+            self.config = replace(self.config, geometry=geometry)
+
+    def mount(self, kind: str, t_s: float, program: WristProgram | None = None, seed: int = 1) -> None:
+        """Mount the tool at simulated time ``t_s``: ``table``, ``stage`` (default program: hand wobble and
+        tremor drawn from ``seed``) or ``pivot`` (default: the pivoting program; the divot is on the carriage
+        where it is now, so the stage must stay parked while pivoting)."""
+        if kind not in MOUNTS:
+            raise ValueError(f"unknown mount {kind!r}; choose one of {', '.join(MOUNTS)}")
+        with self._lock:
+            if kind == "table":
+                mount = _Mount("table", t_s, WristProgram())
+            elif kind == "stage":
+                if self.stage is None:
+                    raise ValueError("the world has no stage to mount the tool on")
+                mount = _Mount("stage", t_s, program or WristProgram.hand(seed))
+            else:
+                divot = self._carriage_n(np.array([t_s]))[0] if self.stage is not None else np.asarray(
+                    self.config.table_centre_n, float)
+                divot = divot + self.config.placement.vector_to_nav(np.asarray(self.config.divot_offset_stage_m))
+                mount = _Mount("pivot", t_s, program or WristProgram.pivoting(), divot_n=divot)
+            self._mount = mount
+            self.mount_log.append((t_s, kind))
+
+    # ------------------------------------------------------------------------------------------- queries
+    @property
+    def quadrature_step_s(self) -> float:
+        return self.config.quadrature_step_s
+
+    def available_until_s(self) -> float:
+        """Up to when the pose is exact: the end of the stage's recorded motion on the stage, else forever."""
+        if self._mount.kind == "stage" and self.stage is not None:
+            return self.stage.track.end_s
+        return math.inf
+
+    def _carriage_n(self, t_s: np.ndarray) -> np.ndarray:
+        assert self.stage is not None
+        try:
+            x, _, _ = self.stage.track.sample(t_s)
+        except ValueError:  # nothing recorded yet: where the carriage is
+            x = np.tile([a.position_m for a in self.stage.axes.values()], (t_s.shape[0], 1))
+        return self.config.placement.to_nav(x)
+
+    def pose(self, t_s: np.ndarray) -> ToolPose:
+        """Exact kinematics at the times ``t_s`` (s) for the active mount."""
+        with self._lock:
+            t = np.atleast_1d(np.asarray(t_s, dtype=float))
+            m = self._mount
+            if m.kind == "table":
+                return self._table_pose(t)
+            e, ed, edd, d, dd, ddd = m.program.evaluate(t, m.t0_s)
+            base = euler_zyx_matrix(np.asarray(m.program.base_euler_rad, float)[None])[0]
+            c = base[None] @ euler_zyx_matrix(e)
+            omega = _omega(e, ed)
+            omega_dot = _omega_dot(e, ed, edd)
+            if m.kind == "stage":
+                assert self.stage is not None
+                x, v, a = self.stage.track.sample(t)
+                placement = self.config.placement
+                p, pv, pa = placement.to_nav(x) + d, placement.vector_to_nav(v) + dd, placement.vector_to_nav(a) + ddd
+            else:
+                assert m.divot_n is not None
+                p = np.broadcast_to(m.divot_n, e.shape).copy()
+                pv, pa = np.zeros_like(p), np.zeros_like(p)
+            return ToolPose(t, c, omega, omega_dot, p, pv, pa)
+
+    def _table_pose(self, t: np.ndarray) -> ToolPose:
+        n = t.shape[0]
+        if self.table is not None:
+            (th1, w1, a1), (th2, w2, a2) = self.table.sample(t)[:2]
+            th1, w1, a1, th2, w2, a2 = (np.radians(x) for x in (th1, w1, a1, th2, w2, a2))
+        else:
+            th1 = w1 = a1 = th2 = w2 = a2 = np.zeros(n)
+        zero = np.zeros(n)
+        c_inner = euler_zyx_matrix(np.stack([th2, zero, th1], axis=1))  # Rz(theta1) Rx(theta2)
+        s2, c2 = np.sin(th2), np.cos(th2)
+        omega_p = np.stack([w2, s2 * w1, c2 * w1], axis=1)
+        omega_dot_p = np.stack([a2, c2 * w2 * w1 + s2 * a1, -s2 * w2 * w1 + c2 * a1], axis=1)
+        mount = self._platform_from_imu
+        c_nb = c_inner @ mount
+        omega_b = omega_p @ mount  # = mount^T omega_p per row
+        omega_dot_b = omega_dot_p @ mount
+        # the IMU sits at the lever arm on the platform; the tip beyond it by r_b
+        lever = self._lever_arm_platform
+        pose_imu = ToolPose(t, c_inner, omega_p, omega_dot_p, np.tile(self.config.table_centre_n, (n, 1)),
+                            np.zeros((n, 3)), np.zeros((n, 3)))
+        p_a, v_a, a_a = pose_imu.imu_point(-lever)  # the point at +lever from the centre
+        r_p = mount @ self.geometry.r_b  # tip offset in platform axes
+        tip = ToolPose(t, c_inner, omega_p, omega_dot_p, p_a, v_a, a_a).imu_point(-r_p)
+        return ToolPose(t, c_nb, omega_b, omega_dot_b, *tip)
+
+    def pose_source(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For the cameras: (C_nb (n,3,3), tip position in nav (n,3)) at the times ``t_s``."""
+        pose = self.pose(t_s)
+        return pose.c_nb, pose.tip_n
+
+    def tool_frame_pose_source(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For the emulated cameras (gige_cameras.py): the renderer's tool frame, R_nav_tool = C_nb diag(1,-1,-1)
+        (origin at the tip, +z up the shaft), and the tip position in nav."""
+        pose = self.pose(t_s)
+        return pose.c_nb @ np.diag([1.0, -1.0, -1.0]), pose.tip_n
+
+    def truth(self, t_s: np.ndarray | float) -> dict[str, Any]:
+        """The tool's truth at ``t_s`` (arrays over the times): mount, tip position and velocity, attitude
+        (C_nb and quaternion [w,x,y,z]), body rate, the IMU origin's position, the geometry."""
+        with self._lock:
+            pose = self.pose(np.atleast_1d(np.asarray(t_s, dtype=float)))
+            imu_p, _, _ = pose.imu_point(self.geometry.r_b)
+            m = self._mount
+            return {
+                "mount": m.kind,
+                "mounted_at_s": m.t0_s,
+                "t_s": pose.t_s,
+                "tip_n": pose.tip_n,
+                "tip_velocity_n": pose.tip_velocity_n,
+                "c_nb": pose.c_nb,
+                "q_nb": matrix_to_quaternion(pose.c_nb),
+                "omega_b": pose.omega_b,
+                "imu_n": imu_p,
+                "tip_offset_b": self.geometry.r_b.copy(),
+                "shaft_marker_distance_m": self.geometry.shaft_marker_distance_m,
+                "divot_n": None if m.divot_n is None else m.divot_n.copy(),
+            }
+
+    def truth_now(self, t_s: float) -> dict[str, Any]:
+        """``truth`` at one instant, as JSON-able scalars and lists (for the backdoor)."""
+        out = self.truth(np.array([t_s]))
+        return {
+            "mount": out["mount"],
+            "mounted_at_s": out["mounted_at_s"],
+            "tip_n": out["tip_n"][0].tolist(),
+            "tip_velocity_n": out["tip_velocity_n"][0].tolist(),
+            "q_nb": out["q_nb"][0].tolist(),
+            "omega_b": out["omega_b"][0].tolist(),
+            "imu_n": out["imu_n"][0].tolist(),
+            "tip_offset_b": out["tip_offset_b"].tolist(),
+            "shaft_marker_distance_m": out["shaft_marker_distance_m"],
+            "divot_n": None if out["divot_n"] is None else out["divot_n"].tolist(),
+        }
+
+    # ------------------------------------------------------------------------------------- IMU kinematics
+    def imu_kinematics(self, t_s: np.ndarray, gravity_m_s2: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Body rate (rad/s), specific force at the IMU origin (m/s^2), both in IMU axes, and C_nb, at t_s
+        (not for the table mount, whose kinematics imu_physics.py computes itself)."""
+        pose = self.pose(t_s)
+        _, _, a_a = pose.imu_point(self.geometry.r_b)
+        g = np.array([0.0, 0.0, gravity_m_s2])
+        force = np.einsum("nji,nj->ni", pose.c_nb, a_a - g)
+        return pose.omega_b, force, pose.c_nb

@@ -1,0 +1,122 @@
+"""From camera frame sets to tip and shaft-marker positions in the navigation frame, with covariances: the
+core's detectors (FrameSetTracker: the sub-pixel trackers of the tip and the shaft marker, told apart by flux)
+and the core's N-view triangulation (robust, with its covariance from the detector's pixel covariance).
+
+Frame sources:
+- the station's cameras (``station.cameras``: AravisCameraSet.read_frame_set, images + timestamps), and
+- ``render_frames``: the same renderer the emulated cameras use, in process, for the tool's truth at the frame
+  times (the fallback when the station serves no cameras; it also makes the tests independent of Aravis).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+R_BODY_TOOL = np.diag([1.0, -1.0, -1.0])  # sim body axes -> renderer tool axes (render_tool_motion.hpp)
+
+
+@dataclass(frozen=True)
+class MarkerFixes:
+    """Per frame set: time (ns), tip and shaft marker in nav (F, 3; NaN where not triangulated), their
+    covariances (F, 3, 3, m^2) and the number of cameras used."""
+
+    t_ns: np.ndarray
+    tip_n: np.ndarray
+    tip_covariance: np.ndarray
+    shaft_n: np.ndarray
+    shaft_covariance: np.ndarray
+    tip_cameras: np.ndarray
+    shaft_cameras: np.ndarray
+
+    @property
+    def tip_ok(self) -> np.ndarray:
+        return np.all(np.isfinite(self.tip_n), axis=1)
+
+    @property
+    def shaft_ok(self) -> np.ndarray:
+        return np.all(np.isfinite(self.shaft_n), axis=1)
+
+    def shaft_directions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Unit vectors tip -> shaft marker (nav), their covariance (first order, rank 2) and the mask."""
+        ok = self.tip_ok & self.shaft_ok
+        d = self.shaft_n - self.tip_n
+        length = np.linalg.norm(d, axis=1)
+        u = d / np.where(ok, length, 1.0)[:, None]
+        cov_d = self.tip_covariance + self.shaft_covariance
+        proj = np.eye(3)[None] - u[:, :, None] * u[:, None, :]
+        cov_u = proj @ cov_d @ proj / np.where(ok, length, 1.0)[:, None, None] ** 2
+        return u, cov_u, ok
+
+
+def render_frames(rig, tool, times_s: np.ndarray, render_options=None) -> Iterable[tuple[int, np.ndarray]]:  # noqa: ANN001
+    """Frame sets rendered in process for the tool's truth (``tool``: a ToolMotion, or a ToolPose already taken
+    at ``times_s``; constant twist over the exposure from the exact velocity and body rate): yields
+    (t_ns, images (N, H, W) uint8)."""
+    from tiptrack import _core
+
+    if render_options is None:
+        # Sensor noise only around the markers (render_frame.hpp): the detector reads its windows there, and the
+        # full-frame noise is 2/3 of the rendering time; the tip error is the same to 0.02 mm (measured on the
+        # pivot, 100 frame sets: 0.17 vs 0.19 mm RMS).
+        render_options = _core.RenderOptions()
+        render_options.noise_outside_rois = False
+    renderer = _core.FrameRenderer(render_options)
+    scene = _core.RenderScene()
+    t_world_nav = np.linalg.inv(np.asarray(rig.T_nav_world))
+    r_wn, p_wn = t_world_nav[:3, :3], t_world_nav[:3, 3]
+    pose = tool.pose(np.asarray(times_s, dtype=float)) if hasattr(tool, "pose") else tool
+    for k, t in enumerate(np.asarray(times_s, dtype=float)):
+        c_nt = pose.c_nb[k] @ R_BODY_TOOL
+        m = np.eye(4)
+        m[:3, :3] = r_wn @ c_nt
+        m[:3, 3] = r_wn @ pose.tip_n[k] + p_wn
+        velocity = r_wn @ pose.tip_velocity_n[k]
+        angular = r_wn @ (pose.c_nb[k] @ pose.omega_b[k])
+        scene.set_tool_pose(m, velocity, angular, float(t))
+        images, _ = renderer.render_sequence(rig, scene, [float(t)], k)
+        yield int(round(t * 1e9)), images[0]
+
+
+def _sigma_px(covariance: np.ndarray) -> np.ndarray:
+    """Per camera the isotropic pixel sigma the triangulation takes (sqrt of the larger eigenvalue)."""
+    ev = np.linalg.eigvalsh(np.where(np.isfinite(covariance), covariance, 0.0))
+    return np.sqrt(np.maximum(ev[..., -1], 1e-6))
+
+
+def measure_markers(rig, frames: Iterable[tuple[int, np.ndarray]], min_cameras: int = 2) -> MarkerFixes:  # noqa: ANN001
+    """Track the tip and shaft markers through the frame sets and triangulate both in every set."""
+    from tiptrack import _core
+
+    tracker = _core.FrameSetTracker(len(rig), 2)
+    t_nav = np.asarray(rig.T_nav_world)
+    r_nw, p_nw = t_nav[:3, :3], t_nav[:3, 3]
+    rows: list[tuple] = []
+    for t_ns, images in frames:
+        result = tracker.track(np.ascontiguousarray(images))
+        pixel = np.asarray(result["pixel"], dtype=float)  # (N, 2 markers, 2)
+        found = np.asarray(result["found"], dtype=bool)
+        cov = np.asarray(result["covariance"], dtype=float)
+        out = [int(t_ns)]
+        for marker in range(2):
+            px = np.where(found[:, marker, None], pixel[:, marker], np.nan)
+            if int(found[:, marker].sum()) < min_cameras:
+                out += [np.full(3, np.nan), np.full((3, 3), np.nan), 0]
+                continue
+            r = _core.triangulate(rig, px, "robust", _sigma_px(cov[:, marker]))
+            if not r["ok"]:
+                out += [np.full(3, np.nan), np.full((3, 3), np.nan), 0]
+                continue
+            point = r_nw @ np.asarray(r["point"]) + p_nw
+            covariance = r_nw @ np.asarray(r["covariance"]) @ r_nw.T
+            out += [point, covariance, int(r["used"])]
+        rows.append(tuple(out))
+    if not rows:
+        empty3 = np.empty((0, 3))
+        return MarkerFixes(np.empty(0, np.int64), empty3, np.empty((0, 3, 3)), empty3.copy(), np.empty((0, 3, 3)),
+                           np.empty(0, int), np.empty(0, int))
+    cols = list(zip(*rows))
+    return MarkerFixes(np.asarray(cols[0], np.int64), np.stack(cols[1]), np.stack(cols[2]), np.stack(cols[4]),
+                       np.stack(cols[5]), np.asarray(cols[3]), np.asarray(cols[6]))

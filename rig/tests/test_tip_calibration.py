@@ -1,0 +1,58 @@
+"""Tip calibration (rig/procedures/tip_calibration.py, tip_estimation.py): acceptance 3 of issue 6 on the
+emulated station (the lever arm within 1 mm by the IMU, the tip within 0.2 mm by vision, against the truth),
+and the estimators on synthetic data with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tiptrack.procedures.tip_estimation import fit_pivot_sphere, level_attitude
+
+pytestmark = pytest.mark.timeout(300)
+
+
+def test_sphere_fit_recovers_a_known_pivot_from_noisy_points() -> None:
+    rng = np.random.default_rng(4)
+    centre, radius = np.array([0.1, 0.6, -0.24]), 0.12
+    directions = rng.normal(size=(500, 3))
+    directions[:, 2] = -np.abs(directions[:, 2]) - 2.0  # a cap above the pivot (nav z down)
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    points = centre + radius * directions + rng.normal(0.0, 0.1e-3, size=(500, 3))
+    fit = fit_pivot_sphere(points)
+    assert np.all(np.abs(fit.pivot_n - centre) < 4 * fit.pivot_sigma_m + 1e-9)
+    assert abs(fit.radius_m - radius) < 4 * fit.radius_sigma_m
+    assert fit.residual_rms_m == pytest.approx(0.1e-3, rel=0.15)
+
+
+def test_levelling_inverts_gravity() -> None:
+    from tiptrack.emulators.tool_motion import euler_zyx_matrix
+
+    c = euler_zyx_matrix(np.array([[0.3, -0.2, 0.0]]))[0]
+    f = -c.T @ np.array([0.0, 0.0, 9.80665])
+    assert np.allclose(level_attitude(f), c, atol=1e-12)
+
+
+def test_tip_calibration_on_the_emulated_station_meets_acceptance_3() -> None:
+    from tiptrack.procedures.imu_calibration_model import ImuCalibration
+    from tiptrack.procedures.tip_calibration import TipCalibrationConfig, run_tip_calibration
+    from tiptrack.station import load_station, open_station
+
+    records = []
+    with open_station(load_station("emulated"), seed=3, speed=None) as st:
+        calibration = ImuCalibration.from_core(st.emulator.bench.imu.parameters)  # the unit's true model
+        result = run_tip_calibration(st, TipCalibrationConfig(duration_s=20.0, imu_calibration=calibration),
+                                     lambda fraction, message: None,
+                                     raw_sink=lambda name, arrays: records.append((name, arrays)))
+    assert result.imu_error_m is not None and result.imu_error_m <= 1e-3
+    assert result.vision_pivot_error_m is not None and result.vision_pivot_error_m <= 0.2e-3
+    assert result.vision_rho_error_m is not None and result.vision_rho_error_m <= 0.2e-3
+    assert abs(result.agreement_m) <= 1e-3
+    # the estimate is not the nominal value: the tool's lateral offsets are recovered
+    assert np.linalg.norm(result.truth["tip_offset_b"][:2]) > 0.3e-3
+    assert np.linalg.norm(result.imu.tip_offset_b[:2] - result.truth["tip_offset_b"][:2]) < np.linalg.norm(
+        result.truth["tip_offset_b"][:2])
+    names = {r["name"] for r in result.to_record()}
+    assert {"tip.imu.error_vs_truth", "tip.vision.offset_error_vs_truth", "tip.imu_vs_vision.axial_length"} <= names
+    assert {name for name, _ in records} == {"tip/imu", "tip/vision"}
+    assert result.to_calibration()["tip"]["offset_b_m"] == pytest.approx(result.imu.tip_offset_b.tolist())
