@@ -197,3 +197,59 @@ class Stage(Protocol):
 
     def safe(self) -> None:
         """Halt every axis and disable its power stage."""
+
+
+@dataclass(frozen=True)
+class FrameSet:
+    """One frame per camera within the set's skew bound: ``images`` (N x H x W uint8, Mono8), ``t_ns`` (N,
+    int64: each camera's device timestamp; the emulated cameras stamp simulated time), ``frame_id`` (N,) and
+    ``skew_ns`` (max - min of t_ns)."""
+
+    images: np.ndarray
+    t_ns: np.ndarray
+    frame_id: np.ndarray
+    skew_ns: int
+
+    def __len__(self) -> int:
+        return int(self.images.shape[0])
+
+
+@dataclass(frozen=True)
+class CameraStatistics:
+    """What a camera set has seen: per camera (tuples of N) complete frames, dropped frames (gaps in the frame
+    counter), incomplete buffers (lost packets) and stream underruns; for the set, frame sets handed out, sets
+    refused because their skew exceeded the bound, and frames discarded to realign after a refusal."""
+
+    frames: tuple[int, ...]
+    dropped: tuple[int, ...]
+    incomplete: tuple[int, ...]
+    underruns: tuple[int, ...]
+    frame_sets: int = 0
+    refused_for_skew: int = 0
+    discarded_frames: int = 0
+
+
+@runtime_checkable
+class CameraSet(Protocol):
+    """N synchronised cameras (GigE Vision / USB3 Vision through Aravis, or V4L2). Implemented in
+    cameras_aravis.py."""
+
+    def identities(self) -> tuple[DeviceIdentity, ...]: ...
+
+    def start(self, fps: float | None = None, trigger: str = "free_run", timeout_s: float | None = None) -> None:
+        """Mono8, the configured exposure, and either free run at ``fps`` or ``trigger`` 'software' /
+        'hardware' (the camera's trigger line); then acquisition starts."""
+
+    def software_trigger(self, timeout_s: float | None = None) -> None: ...
+
+    def read_frame_set(self, timeout_s: float | None = None) -> FrameSet:
+        """The next frame set; DeviceTimeout if none is complete in time (DeviceProtocolError if only
+        incomplete frames arrived: lost packets)."""
+
+    @property
+    def statistics(self) -> CameraStatistics: ...
+
+    def stop(self) -> None: ...
+
+    def safe(self) -> None:
+        """Stop acquisition."""

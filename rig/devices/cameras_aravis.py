@@ -1,0 +1,212 @@
+"""Camera sets through the C++ acquisition layer (``tiptrack._core.CameraSet``): Aravis (GigE Vision, USB3
+Vision, the in-process fake) and V4L2.
+
+The driver opens N cameras by address or id (for GigE cameras in a private network namespace, with the
+namespace's path: the C++ side creates the camera's sockets and threads inside it), checks their identity,
+configures Mono8, the exposure and either the free-run frame rate or a trigger (software, or the hardware
+trigger line where the camera has one), and reads frame sets whose timestamps lie within ``max_skew_s`` of
+each other (a set beyond the bound is refused, counted, and the cameras realigned).
+
+Deadlines: every call has one in run time from the station's clock (``timeout_s``, default from the settings;
+tiptrack.devices.deadline). The C++ reads wait in wall time, in slices, until the deadline expires.
+Errors: the core's CameraError kinds map to DeviceDisconnected (not found, disconnected), DeviceTimeout,
+DeviceProtocolError and DeviceRejected; no frame set within the deadline raises DeviceTimeout, or
+DeviceProtocolError when incomplete buffers (lost GigE packets) arrived meanwhile and nothing complete.
+Dropped frames (frame-counter gaps) are counted, not raised: the next complete set is returned.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from tiptrack import _core
+from tiptrack.clock import Clock, WallClock
+from tiptrack.devices.deadline import Deadline
+from tiptrack.devices.errors import (
+    DeviceDisconnected,
+    DeviceError,
+    DeviceProtocolError,
+    DeviceRejected,
+    DeviceTimeout,
+)
+from tiptrack.devices.interfaces import CameraStatistics, DeviceIdentity, FrameSet
+
+_TRIGGERS = ("free_run", "software", "hardware")
+_READ_SLICE_S = 0.05
+
+
+@dataclass(frozen=True)
+class CameraSettings:
+    fps: float = 20.0
+    exposure_us: float = 5000.0
+    max_skew_s: float = 0.001
+    trigger_line: str = "Line0"
+    buffer_count: int = 8
+    timeout_s: float = 1.0  # default deadline of a call, run time
+    start_timeout_s: float = 5.0  # configuring N cameras: ~0.25 s each on loopback (stream set-up)
+
+
+def _mapped(error: Exception, device: str) -> DeviceError:
+    """The typed error for a core CameraError (args: kind, device, message, code)."""
+    if isinstance(error, _core.CameraError) and len(error.args) == 4:
+        kind, where, message, code = error.args
+        cls = {
+            "not_found": DeviceDisconnected,
+            "disconnected": DeviceDisconnected,
+            "timeout": DeviceTimeout,
+            "protocol": DeviceProtocolError,
+        }.get(kind, DeviceRejected)
+        return cls(f"camera {where}", str(message), code or None)
+    return DeviceRejected(device, str(error))
+
+
+class AravisCameraSet:
+    """A CameraSet (tiptrack.devices.interfaces) of Aravis cameras: ``ids`` are IP addresses, Aravis device ids,
+    or ``fake:<serial>`` for the in-process fake device; ``netns`` is a network namespace path (the emulated
+    station's, `nsenter --net=` style) or None."""
+
+    def __init__(
+        self,
+        ids: Sequence[str],
+        netns: str | None = None,
+        settings: CameraSettings | None = None,
+        clock: Clock | None = None,
+        backend: str = "aravis",
+    ) -> None:
+        if not ids:
+            raise ValueError("a camera set needs at least one camera id")
+        if backend not in ("aravis", "v4l2"):
+            raise ValueError(f"backend must be 'aravis' or 'v4l2', got {backend!r}")
+        self.ids = tuple(ids)
+        self.netns = netns
+        self.settings = settings or CameraSettings()
+        self.clock = clock or WallClock()
+        self.backend = backend
+        self._set: _core.CameraSet | None = None
+        self._identities: tuple[DeviceIdentity, ...] = ()
+        self._name = f"cameras {', '.join(self.ids)}"
+
+    # --- life cycle ---
+    def open(self) -> AravisCameraSet:
+        skew_ns = int(round(self.settings.max_skew_s * 1e9))
+        try:
+            if self.backend == "v4l2":
+                self._set = _core.CameraSet.v4l2(list(self.ids), max_skew_ns=skew_ns)
+            else:
+                self._set = _core.CameraSet.aravis(list(self.ids), netns=self.netns or "", max_skew_ns=skew_ns)
+        except _core.CameraError as error:
+            raise _mapped(error, self._name) from error
+        self._identities = tuple(
+            DeviceIdentity(
+                kind="camera",
+                model=f"{d['vendor']} {d['model']}".strip(),
+                firmware=d["firmware"],
+                serial_number=d["serial_number"],
+                port=d["id"] if not self.netns else f"{d['id']} (netns {self.netns})",
+            )
+            for d in self._set.identities()
+        )
+        return self
+
+    def close(self) -> None:
+        if self._set is not None:
+            self._set.stop()
+            self._set = None
+
+    def __enter__(self) -> AravisCameraSet:
+        return self.open()
+
+    def __exit__(self, *exc: object) -> None:
+        try:
+            self.safe()
+        finally:
+            self.close()
+
+    def _camera_set(self) -> _core.CameraSet:
+        if self._set is None:
+            raise DeviceDisconnected(self._name, "not open")
+        return self._set
+
+    # --- the CameraSet interface ---
+    def identities(self) -> tuple[DeviceIdentity, ...]:
+        self._camera_set()
+        return self._identities
+
+    def image_size(self) -> tuple[int, int]:
+        """(width, height) of camera 0."""
+        d = self._camera_set().identities()[0]
+        return int(d["width"]), int(d["height"])
+
+    def has_trigger_line(self, camera: int, line: str | None = None) -> bool:
+        return bool(self._camera_set().has_trigger_line(camera, line or self.settings.trigger_line))
+
+    def start(self, fps: float | None = None, trigger: str = "free_run", timeout_s: float | None = None) -> None:
+        if trigger not in _TRIGGERS:
+            raise ValueError(f"trigger must be one of {_TRIGGERS}, got {trigger!r}")
+        cameras = self._camera_set()
+        deadline = Deadline(self.clock, timeout_s or self.settings.start_timeout_s)
+        try:
+            cameras.start(
+                frame_rate_hz=float(fps or self.settings.fps),
+                exposure_us=self.settings.exposure_us,
+                trigger=trigger,
+                trigger_line=self.settings.trigger_line,
+                buffer_count=self.settings.buffer_count,
+            )
+        except _core.CameraError as error:
+            raise _mapped(error, self._name) from error
+        if deadline.expired:  # the configuration itself is bounded by Aravis' GVCP timeouts
+            cameras.stop()
+            raise DeviceTimeout(self._name, f"start took longer than its {deadline.seconds} s deadline")
+
+    def software_trigger(self, timeout_s: float | None = None) -> None:
+        try:
+            self._camera_set().software_trigger()
+        except _core.CameraError as error:
+            raise _mapped(error, self._name) from error
+
+    def read_frame_set(self, timeout_s: float | None = None) -> FrameSet:
+        cameras = self._camera_set()
+        deadline = Deadline(self.clock, timeout_s or self.settings.timeout_s)
+        incomplete_before = sum(c["incomplete"] for c in cameras.counters()["cameras"])
+        while True:
+            wait = min(_READ_SLICE_S, deadline.remaining())
+            try:
+                got = cameras.read_frame_set(timeout_s=wait)
+            except _core.CameraError as error:
+                raise _mapped(error, self._name) from error
+            if got is not None:
+                return FrameSet(
+                    images=got["images"], t_ns=got["t_ns"], frame_id=got["frame_id"], skew_ns=int(got["skew_ns"])
+                )
+            if deadline.expired:
+                break
+        incomplete = sum(c["incomplete"] for c in cameras.counters()["cameras"]) - incomplete_before
+        if incomplete > 0:
+            raise DeviceProtocolError(
+                self._name, f"only incomplete frames within {deadline.seconds} s ({incomplete} buffers with lost packets)"
+            )
+        raise DeviceTimeout(self._name, f"no complete frame set within {deadline.seconds} s")
+
+    @property
+    def statistics(self) -> CameraStatistics:
+        c = self._camera_set().counters()
+        cams = c["cameras"]
+        return CameraStatistics(
+            frames=tuple(int(x["frames"]) for x in cams),
+            dropped=tuple(int(x["dropped"]) for x in cams),
+            incomplete=tuple(int(x["incomplete"]) for x in cams),
+            underruns=tuple(int(x["underruns"]) for x in cams),
+            frame_sets=int(c["frame_sets"]),
+            refused_for_skew=int(c["refused_for_skew"]),
+            discarded_frames=int(c["discarded_frames"]),
+        )
+
+    def stop(self) -> None:
+        if self._set is not None:
+            self._set.stop()
+
+    def safe(self) -> None:
+        """Stop acquisition (the cameras' safe state)."""
+        self.stop()

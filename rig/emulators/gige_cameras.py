@@ -1,0 +1,326 @@
+"""The emulated camera rig: one Aravis GigE Vision fake camera per rig camera, fed from the world's renderer.
+
+At every camera frame instant t_k = k / fps of the simulated clock (once the clock has reached it), the
+component renders each camera's image of the tool's markers with the C++ renderer (tiptrack._core
+FrameRenderer, the rig's camera models and poses) for the tool pose at t_k, and publishes it to that camera's
+feed (C++ EmulatedCameraFeed). The fake camera's fill-pattern callback (C++, on Aravis' fake-camera thread)
+sends the oldest published frame, stamped t_k in ns, through GVSP: a host acquiring through Aravis gets images
+timestamped in simulated time. See core/include/tiptrack/devices/emulated_gige_camera.hpp and docs/cameras.md.
+
+Transport (``start()`` returns the endpoints):
+
+* ``interface="gige"``: GigE Vision on loopback, one address each. One camera serves 127.0.0.1 in the
+  process' own namespace; more than one (or ``netns=True``) run in a private network namespace
+  ``tiptrack-<pid>[-n]`` (``ip netns add``; lo up with 127.0.0.1 … 127.0.0.N), so that each can own UDP port
+  3956 and Aravis' discovery lists them all: ``nsenter --net=/run/netns/tiptrack-<pid> arv-tool-0.8``.
+* ``interface="fake"``: the explicit in-process fallback (no sockets, no namespace): the ids are
+  ``fake:<serial>``, which only a host in this process can open (AravisCameraSet opens them as Aravis'
+  in-process fake device fed from the same feeds). Lost packets cannot be emulated there.
+* ``interface="auto"``: gige, or fake if a namespace cannot be made (not root, no ``ip``).
+
+Faults (``inject``): ``DropFrames(count, camera)`` loses the next frames entirely on the wire (the host sees a
+frame-counter gap), ``LosePackets(ratio, frames, camera)`` loses each GVSP packet of the next frames with
+probability ``ratio`` (Aravis' fake camera's own "gvsp-lost-ratio"; the fake camera does not answer packet
+resend requests, so the frames arrive incomplete), ``ClearCameraFaults()``. ``camera=None`` means all.
+
+The tool pose comes from ``pose_source(t_s) -> (R_nav_body (n,3,3), p_nav_body (n,3))`` in the rig's
+navigation frame; the body frame is the tool frame of the renderer (origin at the tip sphere's centre, +z up
+the shaft). The world frame of the rig is T_world_nav = inverse(rig.T_nav_world).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tiptrack import _core
+from tiptrack.emulators.world import World
+
+PoseSource = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+_HISTORY = 64  # rendered frames kept for truth look-ups (per camera set)
+_VELOCITY_STEP_S = 1e-3
+
+
+@dataclass(frozen=True)
+class DropFrames:
+    count: int = 1
+    camera: int | None = None
+
+
+@dataclass(frozen=True)
+class LosePackets:
+    ratio: float = 0.2
+    frames: int = 1  # -1: until cleared
+    camera: int | None = None
+
+
+@dataclass(frozen=True)
+class ClearCameraFaults:
+    camera: int | None = None
+
+
+CameraFault = DropFrames | LosePackets | ClearCameraFaults
+
+
+def constant_pose_source(R_nav_body: np.ndarray, p_nav_body: np.ndarray) -> PoseSource:
+    """A tool that does not move."""
+    R = np.asarray(R_nav_body, dtype=float).reshape(3, 3)
+    p = np.asarray(p_nav_body, dtype=float).reshape(3)
+
+    def source(t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n = np.asarray(t_s).shape[0]
+        return np.repeat(R[None], n, axis=0), np.repeat(p[None], n, axis=0)
+
+    return source
+
+
+def _pose_matrix(R: np.ndarray, p: np.ndarray) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p
+    return T
+
+
+def _rotation_vector(R: np.ndarray) -> np.ndarray:
+    """log map of a rotation matrix (rad)."""
+    cos = np.clip((np.trace(R) - 1.0) * 0.5, -1.0, 1.0)
+    angle = float(np.arccos(cos))
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-9:
+        return 0.5 * w
+    return angle / (2.0 * np.sin(angle)) * w
+
+
+def _make_netns(name_prefix: str, count: int) -> str:
+    """Creates /run/netns/<name> with lo up and 127.0.0.1..count; returns the path (raises OSError)."""
+    ip = shutil.which("ip")
+    if ip is None:
+        raise OSError("the 'ip' tool (iproute2) is not installed")
+    for suffix in [""] + [f"-{k}" for k in range(1, 50)]:
+        name = name_prefix + suffix
+        if not os.path.exists(f"/run/netns/{name}"):
+            break
+    else:
+        raise OSError("no free network namespace name")
+    result = subprocess.run([ip, "netns", "add", name], capture_output=True, text=True, timeout=10)
+    if result.returncode != 0:
+        raise OSError(f"ip netns add {name}: {result.stderr.strip()}")
+    try:
+        commands = [[ip, "-n", name, "link", "set", "lo", "up"]]
+        commands += [[ip, "-n", name, "addr", "add", f"127.0.0.{k}/8", "dev", "lo"] for k in range(2, count + 1)]
+        for command in commands:
+            r = subprocess.run(command, capture_output=True, text=True, timeout=10)
+            if r.returncode != 0:
+                raise OSError(f"{' '.join(command)}: {r.stderr.strip()}")
+    except BaseException:
+        _delete_netns(f"/run/netns/{name}")
+        raise
+    return f"/run/netns/{name}"
+
+
+def _delete_netns(path: str) -> None:
+    ip = shutil.which("ip")
+    if ip is not None and path.startswith("/run/netns/"):
+        subprocess.run([ip, "netns", "del", os.path.basename(path)], capture_output=True, timeout=10)
+
+
+class EmulatedCameraSet:
+    """A world component (name ``cameras``) that renders the rig's frames on simulated time and serves them as
+    GigE Vision cameras (or through the in-process fallback)."""
+
+    name = "cameras"
+
+    def __init__(
+        self,
+        world: World,
+        rig: Any,
+        fps: float = 20.0,
+        pose_source: PoseSource | None = None,
+        interface: str = "auto",
+        netns: bool | None = None,
+        render_options: Any = None,
+        markers: list[dict[str, Any]] | None = None,
+        serial_prefix: str = "TIPTRACK",
+        stall_wait_s: float = 0.15,
+    ) -> None:
+        if not fps > 0:
+            raise ValueError(f"fps must be positive, got {fps!r}")
+        if interface not in ("auto", "gige", "fake"):
+            raise ValueError(f"interface must be 'auto', 'gige' or 'fake', got {interface!r}")
+        if len(rig) < 1:
+            raise ValueError("the rig has no cameras")
+        self.world = world
+        self.rig = rig
+        self.fps = float(fps)
+        self.period_ns = int(round(1e9 / fps))
+        self.pose_source = pose_source
+        self.interface = interface
+        self.use_netns = netns
+        self.serials = [f"{serial_prefix}{i}" for i in range(len(rig))]
+        self.stall_wait_s = stall_wait_s
+        self._options = render_options or _core.RenderOptions(noise_outside_rois=False, subframes=4, exposure_s=0.004)
+        self._renderer = _core.FrameRenderer(self._options)
+        self._scene = _core.RenderScene(markers=markers) if markers is not None else _core.RenderScene()
+        self._T_world_nav = np.linalg.inv(np.asarray(rig.T_nav_world))
+        self._feeds: list[Any] = []
+        self._servers: list[Any] = []
+        self._netns_path: str | None = None
+        self._endpoints: dict[str, Any] | None = None
+        self._next_frame = 0
+        self._history: OrderedDict[int, tuple[list[np.ndarray], np.ndarray]] = OrderedDict()
+        self._running = False
+
+    # --- life cycle ---
+    def start(self) -> dict[str, Any]:
+        """Creates the feeds and cameras, joins the world; returns {"addresses", "netns", "interface",
+        "serial_numbers", "fps"}."""
+        if self._endpoints is not None:
+            return self._endpoints
+        count = len(self.rig)
+        self._feeds = [
+            _core.EmulatedCameraFeed(self.rig.model(i).width, self.rig.model(i).height, queue_depth=8)
+            for i in range(count)
+        ]
+        interface = self.interface
+        addresses: list[str] = []
+        if interface in ("auto", "gige"):
+            try:
+                want_netns = self.use_netns if self.use_netns is not None else count > 1
+                if want_netns:
+                    self._netns_path = _make_netns(f"tiptrack-{os.getpid()}", count)
+                addresses = [f"127.0.0.{i + 1}" for i in range(count)]
+                for i, (address, feed) in enumerate(zip(addresses, self._feeds)):
+                    self._servers.append(
+                        _core.EmulatedGigeCamera(address, self.serials[i], feed, self._netns_path or "", self.stall_wait_s)
+                    )
+                interface = "gige"
+            except (OSError, _core.CameraError):
+                self._stop_servers()
+                if self.interface == "gige":
+                    raise
+                interface = "fake"
+        if interface == "fake":
+            for serial, feed in zip(self.serials, self._feeds):
+                _core.register_in_process_feed(serial, feed)
+            addresses = [f"fake:{s}" for s in self.serials]
+        with self.world.lock:
+            self._next_frame = -(-self.world.clock.now_ns() // self.period_ns)  # first instant not in the past
+            self._running = True
+        self.world.add(self)
+        self._endpoints = {
+            "addresses": addresses,
+            "netns": self._netns_path,
+            "interface": interface,
+            "serial_numbers": list(self.serials),
+            "fps": self.fps,
+        }
+        return self._endpoints
+
+    @property
+    def endpoints(self) -> dict[str, Any] | None:
+        return self._endpoints
+
+    def _stop_servers(self) -> None:
+        for feed in self._feeds:
+            feed.close()
+        for server in self._servers:
+            server.stop()
+        self._servers = []
+        if self._netns_path is not None:
+            _delete_netns(self._netns_path)
+            self._netns_path = None
+
+    def stop(self) -> None:
+        with self.world.lock:
+            self._running = False
+        if self._endpoints is not None and self._endpoints["interface"] == "fake":
+            for serial in self.serials:
+                _core.unregister_in_process_feed(serial)
+        self._stop_servers()
+        self._endpoints = None
+
+    def __enter__(self) -> EmulatedCameraSet:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # --- physics ---
+    def tool_pose_world(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """T_world_tool at t_s and the world velocity (m/s) and angular velocity (rad/s) about the tip
+        (central differences over ±1 ms), for motion blur over the exposure."""
+        assert self.pose_source is not None
+        h = _VELOCITY_STEP_S
+        R, p = self.pose_source(np.array([t_s, t_s - h, t_s + h]))
+        T = [self._T_world_nav @ _pose_matrix(R[k], p[k]) for k in range(3)]
+        velocity = (T[2][:3, 3] - T[1][:3, 3]) / (2 * h)
+        omega = _rotation_vector(T[2][:3, :3] @ T[1][:3, :3].T) / (2 * h)
+        return T[0], velocity, omega
+
+    def marker_pixels(self, t_s: float) -> np.ndarray:
+        """(N cameras, M markers, 2): each marker centre's projection at t_s through the rig's camera models
+        (the truth the detectors are compared with)."""
+        T_world_tool, _, _ = self.tool_pose_world(t_s)
+        centres_tool = np.array([m["centre_tool"] for m in self._scene.markers], dtype=float)
+        world = (T_world_tool[:3, :3] @ centres_tool.T).T + T_world_tool[:3, 3]
+        return np.stack(
+            [self.rig.model(i).project_world(world, self.rig.T_world_cam(i)) for i in range(len(self.rig))]
+        )
+
+    def rendered(self, t_ns: int) -> list[np.ndarray] | None:
+        """The images rendered for the frame instant t_ns (the last few dozen are kept), or None."""
+        with self.world.lock:
+            entry = self._history.get(int(t_ns))
+        return None if entry is None else entry[0]
+
+    def step(self, t_ns: int, dt_ns: int) -> None:
+        """Renders and publishes every frame instant up to the current time t_ns."""
+        if not self._running or self.pose_source is None:
+            return
+        while self._next_frame * self.period_ns <= t_ns:
+            instant_ns = self._next_frame * self.period_ns
+            t_s = instant_ns * 1e-9
+            T_world_tool, velocity, omega = self.tool_pose_world(t_s)
+            self._scene.set_tool_pose(T_world_tool, velocity=velocity, angular_velocity=omega, t0=t_s)
+            images, _ = self._renderer.render_rig(self.rig, self._scene, t_s, self._next_frame)
+            for feed, image in zip(self._feeds, images):
+                feed.publish(instant_ns, image)
+            self._history[instant_ns] = (images, T_world_tool)
+            while len(self._history) > _HISTORY:
+                self._history.popitem(last=False)
+            self._next_frame += 1
+
+    # --- backdoor ---
+    def inject(self, fault: CameraFault) -> None:
+        cameras = range(len(self._feeds)) if fault.camera is None else [fault.camera]
+        for i in cameras:
+            feed = self._feeds[i]
+            if isinstance(fault, DropFrames):
+                feed.drop_frames(fault.count)
+            elif isinstance(fault, LosePackets):
+                if self._endpoints is not None and self._endpoints["interface"] == "fake":
+                    raise ValueError("LosePackets needs the GigE transport (the in-process fake has no packets)")
+                feed.lose_packets(fault.ratio, fault.frames)
+            elif isinstance(fault, ClearCameraFaults):
+                feed.clear_faults()
+            else:
+                raise TypeError(f"not a camera fault: {fault!r}")
+
+    def truth(self) -> dict[str, Any]:
+        """Feed counters per camera and the tool pose of the last rendered instant."""
+        with self.world.lock:
+            last = next(reversed(self._history.items()), None)
+        return {
+            "feeds": [feed.counters() for feed in self._feeds],
+            "last_frame_t_ns": None if last is None else last[0],
+            "T_world_tool": None if last is None else last[1][1].tolist(),
+        }
