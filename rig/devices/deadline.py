@@ -1,17 +1,28 @@
-"""A call's deadline: run time on the station's clock, waited for in wall time.
+"""A call's deadline: run time on the station's clock, with a wall-time backstop. Every driver uses this one.
 
-A driver's deadline is stated in run time ("the table answers within 0.5 s"), but a serial read blocks in wall
-time. The deadline therefore has two parts, both fixed when the call starts:
+A driver's deadline is stated in run time ("the table answers within 0.5 s"): it has passed when the station's
+clock (``Clock.now_ns``) has moved ``seconds`` past the start of the call. A serial read blocks in wall time,
+so the deadline also says how long to wait (``remaining``): the wall equivalent of the run time left
+(``Clock.wall_timeout``: one to one on the bench's wall clock, divided by the speed factor on the simulated
+clock, with its floor), in short slices once that is used up, so that a world that has fallen behind its speed
+factor is waited for rather than given up on.
 
-* the run-time budget on the station's clock (``Clock.now_ns``), and
-* its wall-clock equivalent, ``Clock.wall_timeout(seconds)`` (the bench's wall clock maps it one to one; the
-  simulated clock divides by its speed factor, with a floor).
+Expiry, fixed when the call starts:
 
-It expires when both have passed. On the bench they coincide. Against the emulators this keeps a deadline
-honest when the world falls behind its speed factor (a loaded machine): the device is given its budget in
-*simulated* time, which is what the emulator's answers are timed in, and never less than the wall equivalent.
-So that a stopped world (a frozen clock) cannot hang a call, the wait also ends after ``HARD_CAP_FACTOR``
-times the wall equivalent plus ``HARD_CAP_S`` of wall time.
+* run time: ``seconds`` have passed on the station's clock, *and* at least their wall equivalent has passed
+  (the simulated clock never runs faster than its speed factor for long, tiptrack.emulators.sim_clock; the
+  wall floor keeps a call from ending before a reply could physically cross the line). On the bench the two
+  coincide.
+* a stopped clock (the emulated world has ended, ``closed``): at once, once the wall equivalent has passed.
+* the backstop: ``BACKSTOP_FACTOR`` x the wall equivalent + ``BACKSTOP_S`` of wall time, whatever the clock
+  does. It only ends a wait on a clock that has stalled without stopping (a wedged world). A starved but live
+  emulator never reaches it: on a machine so loaded that simulated time falls far behind, the call is given its
+  budget in simulated time, the time in which the emulator's answers are timed. A dead device (no answer) fails
+  at its run-time deadline, which passes in bounded wall time while the world runs.
+
+Against the emulators a deadline is honest under load: the world's clock stands still while a request is
+being answered (tiptrack.emulators.line_hold), so a live emulator's answer is on the line before the run-time
+budget can pass, and a late answer (DelayBytes) or none (DropBytes, a silent node) is timed in simulated time.
 """
 
 from __future__ import annotations
@@ -20,16 +31,17 @@ import time
 
 from tiptrack.clock import Clock
 
-HARD_CAP_FACTOR = 20.0
-HARD_CAP_S = 2.0
-_POLL_S = 0.01
+BACKSTOP_FACTOR = 20.0
+BACKSTOP_S = 10.0
+POLL_S = 0.01  # wall slice while waiting for a world that is behind its speed factor
 
 
 class Deadline:
     """The end of one call. ``remaining()`` is the wall time worth waiting now (never negative), ``expired``
-    says whether the deadline has passed. ``seconds`` is the run-time budget (for error messages)."""
+    says whether the deadline has passed, ``run_remaining_s()`` the run time left. ``seconds`` is the run-time
+    budget (for error messages)."""
 
-    __slots__ = ("seconds", "_clock", "_run_end_ns", "_wall_end", "_cap")
+    __slots__ = ("seconds", "_clock", "_run_end_ns", "_wall_min", "_backstop")
 
     def __init__(self, clock: Clock, seconds: float) -> None:
         if not seconds > 0:
@@ -39,23 +51,42 @@ class Deadline:
         now = time.monotonic()
         wall = clock.wall_timeout(self.seconds)
         self._run_end_ns = clock.now_ns() + int(round(self.seconds * 1e9))
-        self._wall_end = now + wall
-        self._cap = now + HARD_CAP_FACTOR * wall + HARD_CAP_S
+        self._wall_min = now + wall
+        self._backstop = now + BACKSTOP_FACTOR * wall + BACKSTOP_S
 
     def _run_passed(self) -> bool:
-        return self._clock.now_ns() >= self._run_end_ns
+        return self._clock.now_ns() >= self._run_end_ns or bool(getattr(self._clock, "closed", False))
 
-    def remaining(self) -> float:
-        now = time.monotonic()
-        if now < self._wall_end:
-            return self._wall_end - now
-        if now >= self._cap or self._run_passed():
-            return 0.0
-        return min(_POLL_S, self._cap - now)
+    def run_remaining_s(self) -> float:
+        """Run time left on the station's clock (0 once it has passed)."""
+        return max(0.0, (self._run_end_ns - self._clock.now_ns()) * 1e-9)
+
+    def backstop_remaining(self) -> float:
+        """Wall time left until the backstop."""
+        return max(0.0, self._backstop - time.monotonic())
 
     @property
     def expired(self) -> bool:
         now = time.monotonic()
-        if now < self._wall_end:
-            return False
-        return now >= self._cap or self._run_passed()
+        if now >= self._backstop:
+            return True
+        return now >= self._wall_min and self._run_passed()
+
+    def remaining(self) -> float:
+        """Wall time worth waiting now: the wall equivalent of the run time left, then short slices while the
+        run time has not passed; 0 once expired."""
+        now = time.monotonic()
+        if now >= self._backstop:
+            return 0.0
+        if now < self._wall_min:
+            return self._wall_min - now
+        if self._run_passed():
+            return 0.0
+        left = self._clock.wall_timeout(self.run_remaining_s())
+        return max(0.0, min(left, POLL_S, self._backstop - now))
+
+    def wait(self) -> None:
+        """Let a little wall time pass (at most ``remaining()``), for loops that poll without I/O to block on."""
+        pause = min(self.remaining(), POLL_S)
+        if pause > 0:
+            time.sleep(pause)

@@ -162,14 +162,32 @@ class SerialPort:
 
 
 class ClockedSerial(serial.Serial):
-    """A pyserial port whose ``read`` waits until a Deadline on the station's clock (run-time budget
-    ``budget_s``), for third-party protocol masters that only know pyserial (minimalmodbus): they keep their
-    framing and checks, the wait follows the station's clock like every other driver call."""
+    """A pyserial port whose ``read`` and ``write`` wait until a Deadline on the station's clock (run-time
+    budget ``budget_s``), for third-party protocol masters that only know pyserial (minimalmodbus): they keep
+    their framing and checks, the waits follow the station's clock like every other driver call. A write that
+    cannot be completed in time raises serial.SerialTimeoutException."""
 
     def __init__(self, port: str, clock: Clock, budget_s: float, **settings: object) -> None:
         self.clock = clock
         self.budget_s = budget_s
-        super().__init__(port, timeout=0, **settings)  # type: ignore[arg-type]
+        super().__init__(port, timeout=0, write_timeout=0, **settings)  # type: ignore[arg-type]
+
+    def write(self, data: bytes) -> int:  # type: ignore[override]
+        deadline = Deadline(self.clock, self.budget_s)
+        view = memoryview(bytes(data))
+        total = len(view)
+        while view:
+            _, writable, _ = select.select([], [self.fileno()], [], deadline.remaining())
+            if writable:
+                try:
+                    written = os.write(self.fileno(), view)
+                except BlockingIOError:
+                    continue
+                view = view[written:]
+            elif deadline.expired:
+                raise serial.SerialTimeoutException(f"Write timeout: {len(view)} of {total} bytes unsent "
+                                                    f"within {deadline.seconds:g} s")
+        return total
 
     def read(self, size: int = 1) -> bytes:
         deadline = Deadline(self.clock, self.budget_s)

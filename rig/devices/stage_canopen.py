@@ -16,13 +16,15 @@ What the driver does on the wire (all by SDO, no PDO mapping needed):
 * ``fault_reset``: controlword 0x00 then 0x80 (rising edge of bit 7), confirmed by leaving FAULT;
 * ``safe``: quick stop 0x02 (ramp at 0x6085), then disable voltage 0x00, on every axis.
 
-Every call has a deadline in run time from the station's clock (``timeout_s``, default from the settings);
-each SDO request waits at most ``sdo_timeout_s`` of it (converted to wall time by the clock) and a lost
-answer is asked again while time remains. Errors: an SDO abort raises DeviceRejected with the abort code; no
-answer within the deadline DeviceTimeout; a dead port DeviceDisconnected; a drive fault DeviceFault with the
-error code; a malformed answer DeviceProtocolError; a request outside the limits DeviceLimitError before
-anything is sent. A garbled line from the adapter stops python-can's receive thread; the driver notices,
-counts it, restarts the thread and asks again.
+Every call has a deadline in run time from the station's clock (``timeout_s``, default from the settings;
+tiptrack.devices.deadline, as every driver); each SDO request waits at most ``sdo_timeout_s`` of it (converted
+to wall time by the clock, stretched while the clock stalls) and a lost answer is asked again while time
+remains. Errors: an SDO abort raises DeviceRejected with the abort code; no answer within the deadline
+DeviceTimeout (a late answer to a request already asked again is discarded and the request asked once more);
+a dead port DeviceDisconnected; a drive fault DeviceFault with the error code; a malformed answer
+DeviceProtocolError; a request outside the limits DeviceLimitError before anything is sent. A garbled line
+from the adapter stops python-can's receive thread; the driver notices, counts it, restarts the thread and asks
+again.
 """
 
 from __future__ import annotations
@@ -30,7 +32,6 @@ from __future__ import annotations
 import collections
 import struct
 import threading
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
@@ -39,6 +40,7 @@ import canopen
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 
 from tiptrack.clock import Clock
+from tiptrack.devices.deadline import Deadline
 from tiptrack.devices.errors import (
     DeviceDisconnected,
     DeviceError,
@@ -77,7 +79,9 @@ CW_CHANGE_IMMEDIATELY = 0x20
 CW_FAULT_RESET = 0x80
 
 MODE_PROFILE_POSITION = 1
-_WALL_BACKSTOP = 4.0  # a call also ends after this many times its budget in wall time (a stalled world)
+_MAX_STALE_ANSWERS = 3  # per request; beyond that a node answering other objects is a protocol error
+_STALLED = 0.1  # an SDO wait in which less than this share of it passed on the station's clock: a stalled world
+_MAX_STRETCH = 16.0  # the most an SDO wait is stretched (in wall time) while the clock stalls
 
 
 def state_of(statusword: int) -> str:
@@ -143,6 +147,7 @@ class StageStatistics:
     sdo_requests: int = 0
     sdo_retries: int = 0
     garbled_lines: int = 0  # receive-thread restarts after an undecodable adapter line
+    stale_answers: int = 0  # answers to an earlier request, arrived after it was asked again (discarded)
 
 
 @dataclass(frozen=True)
@@ -151,23 +156,6 @@ class Emergency:
     code: int
     register: int
     data: bytes
-
-
-class _Budget:
-    """A call's deadline in run time, with a wall-time backstop against a stalled world."""
-
-    def __init__(self, clock: Clock, seconds: float) -> None:
-        self.clock = clock
-        self.seconds = seconds
-        self.end_ns = clock.now_ns() + int(round(seconds * 1e9))
-        self.wall_end = time.monotonic() + _WALL_BACKSTOP * clock.wall_timeout(seconds)
-
-    def remaining_s(self) -> float:
-        return max(0.0, (self.end_ns - self.clock.now_ns()) * 1e-9)
-
-    @property
-    def expired(self) -> bool:
-        return self.clock.now_ns() >= self.end_ns or time.monotonic() >= self.wall_end
 
 
 @dataclass
@@ -218,7 +206,7 @@ class CanopenStage:
         try:
             budget_s = open_timeout_s or settings.timeout_s
             for name in self._axes:
-                self._configure(name, _Budget(clock, budget_s))
+                self._configure(name, Deadline(clock, budget_s))
         except BaseException:
             self.close()
             raise
@@ -425,11 +413,11 @@ class CanopenStage:
         ax = self._axes.get(axis)
         return f"stage axis {axis} (node {ax.settings.node_id}, {self.settings.port})" if ax else self._device
 
-    def _budget(self, timeout_s: float | None) -> _Budget:
+    def _budget(self, timeout_s: float | None) -> Deadline:
         seconds = self.settings.timeout_s if timeout_s is None else timeout_s
         if not seconds > 0:
             raise ValueError(f"timeout_s must be positive, got {timeout_s!r}")
-        return _Budget(self.clock, seconds)
+        return Deadline(self.clock, seconds)
 
     def _on_heartbeat(self, axis: str, state: int) -> None:
         ax = self._axes[axis]
@@ -455,7 +443,7 @@ class CanopenStage:
                 raise DeviceLimitError(self._name(ax.name), f"velocity {velocity_m_s!r} m/s outside 0..{top} m/s; "
                                        "nothing was sent")
 
-    def _configure(self, axis: str, budget: _Budget) -> None:
+    def _configure(self, axis: str, budget: Deadline) -> None:
         """NMT start, heartbeat, self-check, limits and profile position mode for one drive."""
         ax = self._axis(axis)
         c = ax.settings.counts_per_m
@@ -487,7 +475,7 @@ class CanopenStage:
         ax.profile_velocity_counts = None
         ax.controlword = 0
 
-    def _wait_heartbeat(self, axis: str, seen: int, budget: _Budget) -> None:
+    def _wait_heartbeat(self, axis: str, seen: int, budget: Deadline) -> None:
         """Wait for a heartbeat newer than the ``seen``-th that says OPERATIONAL (0x05)."""
         ax = self._axis(axis)
         node = ax.node
@@ -499,7 +487,7 @@ class CanopenStage:
                 raise DeviceTimeout(self._name(axis), f"no OPERATIONAL heartbeat within {budget.seconds:g} s "
                                     f"(NMT state {node.nmt.state})")
 
-    def _require_enabled(self, axis: str, budget: _Budget) -> None:
+    def _require_enabled(self, axis: str, budget: Deadline) -> None:
         statusword = self._statusword(axis, budget)
         # read after the statusword: a boot-up or heartbeat sent before its answer has been seen by now
         nmt = self._axis(axis).node.nmt.state
@@ -511,60 +499,74 @@ class CanopenStage:
         if state != "OPERATION ENABLED":
             raise DeviceRejected(self._name(axis), f"not enabled (state {state}); call enable()", code=statusword)
 
-    def _error_code(self, axis: str, budget: _Budget) -> int | None:
+    def _error_code(self, axis: str, budget: Deadline) -> int | None:
         """The drive's error code 0x603F if there is time to read it, else the last one read or sent by EMCY."""
         ax = self._axis(axis)
-        if budget.remaining_s() > 0 and not budget.expired:
+        if not budget.expired:
             try:
                 ax.error_code = int(self._upload(axis, 0x603F, 0, "<H", budget)) or None
             except DeviceError:
                 pass
         return ax.error_code or self._last_emergency_code(axis)
 
-    def _fault_error(self, axis: str, budget: _Budget, what: str) -> DeviceFault:
+    def _fault_error(self, axis: str, budget: Deadline, what: str) -> DeviceFault:
         code = self._error_code(axis, budget)
         text = f"0x{code:04X}" if code is not None else "unknown"
         return DeviceFault(self._name(axis), f"{what}: drive error code {text}", code=code)
 
-    def _fault_reset(self, axis: str, budget: _Budget) -> None:
+    def _fault_reset(self, axis: str, budget: Deadline) -> None:
         if state_of(self._statusword(axis, budget)) not in ("FAULT", "FAULT REACTION ACTIVE"):
             return
         self._error_code(axis, budget)  # remembered for the error below, should the deadline pass
-        self._wait_state_change(axis, "FAULT REACTION ACTIVE", budget)
-        self._controlword(axis, CW_DISABLE_VOLTAGE, budget)
-        self._controlword(axis, CW_FAULT_RESET, budget)
-        _, cleared = self._poll(axis, budget, lambda sw: not sw & SW_FAULT)
+        try:
+            self._wait_state_change(axis, "FAULT REACTION ACTIVE", budget)
+            self._controlword(axis, CW_DISABLE_VOLTAGE, budget)
+            self._controlword(axis, CW_FAULT_RESET, budget)
+            _, cleared = self._poll(axis, budget, lambda sw: not sw & SW_FAULT)
+        except DeviceTimeout:
+            if not budget.expired:  # the drive stopped answering
+                raise
+            cleared = False  # the deadline passed with the drive still faulted, as far as anyone knows
         if not cleared:
             raise self._fault_error(axis, budget, f"fault persists after reset ({budget.seconds:g} s)")
         ax = self._axis(axis)
         ax.target_m, ax.error_code = None, None
 
-    def _wait_state_change(self, axis: str, state: str, budget: _Budget) -> bool:
+    def _wait_state_change(self, axis: str, state: str, budget: Deadline) -> bool:
         return self._poll(axis, budget, lambda sw: state_of(sw) != state)[1]
 
-    def _sleep(self, budget: _Budget) -> bool:
+    def _sleep(self, budget: Deadline) -> bool:
         """Let one poll period pass (less if the deadline comes sooner); False once the deadline has passed."""
-        remaining = budget.remaining_s()
-        if remaining <= 0 or budget.expired:
+        if budget.expired:
             return False
-        self.clock.sleep(min(self.settings.poll_s, remaining))
+        remaining = budget.run_remaining_s()
+        if remaining > 0:
+            self.clock.sleep(min(self.settings.poll_s, remaining))
+        else:  # run time is up but not yet its wall floor: wait that out in wall time
+            budget.wait()
         return not budget.expired
 
-    def _poll(self, axis: str, budget: _Budget, done: Callable[[int], object]) -> tuple[int, bool]:
+    def _poll(self, axis: str, budget: Deadline, done: Callable[[int], object]) -> tuple[int, bool]:
         """Read the statusword until ``done(statusword)``; returns the last one and whether ``done`` held before
         the deadline."""
+        statusword = self._statusword(axis, budget)
         while True:
-            statusword = self._statusword(axis, budget)
             if done(statusword):
                 return statusword, True
             if not self._sleep(budget):
                 return statusword, False
+            try:
+                statusword = self._statusword(axis, budget)
+            except DeviceTimeout:
+                if not budget.expired:  # the drive stopped answering
+                    raise
+                return statusword, False  # the deadline passed during the read: the last one stands
 
-    def _controlword(self, axis: str, value: int, budget: _Budget) -> None:
+    def _controlword(self, axis: str, value: int, budget: Deadline) -> None:
         self._download(axis, 0x6040, 0, "<H", value, budget)
         self._axis(axis).controlword = value
 
-    def _statusword(self, axis: str, budget: _Budget) -> int:
+    def _statusword(self, axis: str, budget: Deadline) -> int:
         return int(self._upload(axis, 0x6041, 0, "<H", budget))
 
     # ----------------------------------------------------------------------------------------------- SDO
@@ -582,27 +584,37 @@ class CanopenStage:
             return
         raise DeviceDisconnected(self._name(axis), f"CAN adapter lost: {error}")
 
-    def _sdo(self, axis: str, budget: _Budget, what: str, action):  # noqa: ANN001, ANN202
+    def _sdo(self, axis: str, budget: Deadline, what: str, action):  # noqa: ANN001, ANN202
         ax = self._axis(axis)
-        attempt = 0
+        stale = 0
+        stretch = 1.0
         while True:
             self._check_transport(axis)
-            remaining = budget.remaining_s()
-            if remaining <= 0 or budget.expired:
+            if budget.expired:
                 raise DeviceTimeout(self._name(axis), f"no answer to {what} within {budget.seconds:g} s")
-            wait_s = min(self.settings.sdo_timeout_s, remaining)
-            ax.node.sdo.RESPONSE_TIMEOUT = max(0.0, min(self.clock.wall_timeout(wait_s),
-                                                        budget.wall_end - time.monotonic()))
+            wait_s = min(self.settings.sdo_timeout_s, budget.run_remaining_s())
+            # one request waits the wall equivalent of its share of the run time (the clock's floor at least),
+            # stretched while the station's clock does not keep up with it (a loaded machine, below)
+            ax.node.sdo.RESPONSE_TIMEOUT = min(stretch * self.clock.wall_timeout(wait_s), budget.backstop_remaining())
             self.statistics.sdo_requests += 1
+            asked_ns = self.clock.now_ns()
             try:
                 with self._lock:  # one request at a time on the bus (canopen's SDO client is not thread-safe)
                     return action(ax.node.sdo)
             except SdoAbortedError as abort:
                 raise DeviceRejected(self._name(axis), f"SDO abort on {what}: {abort}", code=int(abort.code)) from None
             except SdoCommunicationError as error:
-                if not str(error).startswith("No SDO response"):
+                text = str(error)
+                if ("instead" in text or text.startswith("Unexpected response")) and stale < _MAX_STALE_ANSWERS:
+                    # the late answer to an earlier request (asked again after its wait ran out): ask again
+                    stale += 1
+                    self.statistics.stale_answers += 1
+                elif not text.startswith("No SDO response"):
                     raise DeviceProtocolError(self._name(axis), f"{what}: {error}") from None
-                attempt += 1
+                elif (self.clock.now_ns() - asked_ns) * 1e-9 < _STALLED * wait_s:
+                    # the wait ran out in wall time while the station's clock hardly moved (the world held for
+                    # an answer this starved process has not read yet): not lost; wait longer before asking again
+                    stretch = min(2.0 * stretch, _MAX_STRETCH)
                 self.statistics.sdo_retries += 1
             except can.CanError as error:
                 raise DeviceDisconnected(self._name(axis), f"{what}: {error}") from None
@@ -612,13 +624,10 @@ class CanopenStage:
                     # canopen re-raises the receive thread's error on the next send: a garbled line; the loop
                     # restarts reception (_check_transport) and asks again
                     self.statistics.sdo_retries += 1
-                    attempt += 1
                     continue
                 raise DeviceProtocolError(self._name(axis), f"{what}: malformed answer ({error})") from None
-            if attempt > 8:  # budget-bound anyway; this only caps the log noise of a dead node
-                raise DeviceTimeout(self._name(axis), f"no answer to {what} after {attempt} requests")
 
-    def _upload(self, axis: str, index: int, subindex: int, fmt: str | None, budget: _Budget):  # noqa: ANN202
+    def _upload(self, axis: str, index: int, subindex: int, fmt: str | None, budget: Deadline):  # noqa: ANN202
         what = f"reading 0x{index:04X}:{subindex:02X}"
         data = self._sdo(axis, budget, what, lambda sdo: sdo.upload(index, subindex))
         if fmt == "raw":
@@ -630,7 +639,7 @@ class CanopenStage:
             raise DeviceProtocolError(self._name(axis), f"{what}: {len(data)} bytes, expected {size}")
         return struct.unpack(fmt, data[:size])[0]
 
-    def _download(self, axis: str, index: int, subindex: int, fmt: str, value: int, budget: _Budget) -> None:
+    def _download(self, axis: str, index: int, subindex: int, fmt: str, value: int, budget: Deadline) -> None:
         what = f"writing 0x{index:04X}:{subindex:02X} = {value}"
         payload = struct.pack(fmt, value)
         self._sdo(axis, budget, what, lambda sdo: sdo.download(index, subindex, payload))

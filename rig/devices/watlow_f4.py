@@ -141,7 +141,7 @@ class WatlowF4Chamber(SafeOnExit):
         self.device = f"{config.name} {config.port}"
         try:
             port = ClockedSerial(config.port, clock, config.timeout_s, baudrate=config.baudrate, bytesize=8,
-                                 parity=serial.PARITY_NONE, stopbits=1, write_timeout=2.0)
+                                 parity=serial.PARITY_NONE, stopbits=1)
             self._instrument = minimalmodbus.Instrument(port, config.address)
         except (serial.SerialException, OSError) as error:
             raise DeviceDisconnected(self.device, f"cannot open {config.port}: {error}") from None
@@ -185,6 +185,9 @@ class WatlowF4Chamber(SafeOnExit):
                 self.retried += 1
             except minimalmodbus.SlaveReportedException as error:
                 raise DeviceRejected(self.device, f"Modbus exception: {error}", code=_exception_code(error)) from None
+            except serial.SerialTimeoutException as error:
+                raise DeviceTimeout(self.device, f"request not sent within {self.config.timeout_s:g} s "
+                                    f"({error})") from None
             except (serial.SerialException, OSError, termios.error) as error:
                 raise DeviceDisconnected(self.device, str(error)) from None
         raise AssertionError("unreachable")  # pragma: no cover

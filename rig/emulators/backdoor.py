@@ -7,6 +7,10 @@ JSON lines on a Unix socket (one request per line, one reply per line) for tools
     {"op": "inject", "endpoint": "imu", "fault": {"type": "GarbleBytes", "count": 1, "skip": 6}}
     {"op": "inject", "endpoint": "chamber", "fault": {"type": "ChamberStuck"}}
     {"op": "clear", "endpoint": "imu"}
+    {"op": "stage", "call": "inject_drive_fault", "axis": "y", "code": 8976}   (see _STAGE_CALLS)
+
+The stage's serial line is the endpoint ``"stage"`` (byte faults, Disconnect); its drive faults are the
+``"stage"`` op's calls on the EmulatedStage.
 
 Byte faults and disconnects go to the named endpoint, ``ErrorReply`` to its protocol server, chamber faults
 to the chamber physics. The truth is read under the world's lock, so it is one consistent instant.
@@ -36,6 +40,19 @@ _FAULTS = {
 }
 
 
+_STAGE_CALLS = {  # socket "stage" op: call -> the EmulatedStage method's keyword arguments
+    "inject_drive_fault": ("axis", "code", "persistent"),
+    "clear_fault_cause": ("axis",),
+    "jam": ("axis", "jammed"),
+    "silence_node": ("axis", "silent"),
+    "power_cycle_drive": ("axis",),
+    "force_sdo_abort": ("axis", "index", "code", "count"),
+    "cut_cable": ("cut",),
+    "drop_frames_to_host": ("frames",),
+    "garble_frames_to_host": ("frames",),
+}
+
+
 @dataclass
 class Backdoor:
     world: World
@@ -44,6 +61,8 @@ class Backdoor:
     imu: ImuPhysics | None = None
     table: TurntablePhysics | None = None
     chamber: ChamberPhysics | None = None
+    stage: Any = None  # an EmulatedStage (tiptrack.emulators.emulated_stage), when the world has one
+    cameras: Any = None  # an EmulatedCameraSet (tiptrack.emulators.gige_cameras), when the world has one
 
     # ------------------------------------------------------------------------------------------------ truth
     def truth(self) -> dict[str, Any]:
@@ -81,6 +100,14 @@ class Backdoor:
                     "accel_bias_m_s2": np.asarray(imu.model.true_accel_bias).tolist(),
                     "true_rate_rad_s": (batch.true_dtheta[-1] / batch.dt_s).tolist() if batch is not None else None,
                 }
+            if self.stage is not None:
+                out["stage"] = {
+                    "position_m": self.stage.truth_m(),
+                    "drive_state": {axis: drive.state.name for axis, drive in self.stage.drives.items()},
+                    "nmt_state": {axis: drive.nmt_state for axis, drive in self.stage.drives.items()},
+                }
+            if self.cameras is not None:
+                out["cameras"] = self.cameras.truth()
             out["endpoints"] = {
                 name: {
                     "path": e.path,
@@ -95,6 +122,11 @@ class Backdoor:
 
     # --------------------------------------------------------------------------------------------- faults
     def inject(self, endpoint: str, fault: fault_types.Fault) -> None:
+        if endpoint == "cameras":  # DropFrames, LosePackets, ClearCameraFaults (tiptrack.emulators.gige_cameras)
+            if self.cameras is None:
+                raise KeyError("no cameras in this world")
+            self.cameras.inject(fault)
+            return
         if isinstance(fault, (fault_types.ChamberStuck, fault_types.ChamberOvershoot)):
             if self.chamber is None:
                 raise KeyError("no chamber in this world")
@@ -119,14 +151,35 @@ class Backdoor:
         target.wake()
 
     def clear(self, endpoint: str) -> None:
+        if endpoint not in self.endpoints:
+            raise KeyError(f"no endpoint {endpoint!r}; have {sorted(self.endpoints)}")
         self.endpoints[endpoint].faults.clear()
+
+    def stage_call(self, call: str, **arguments: Any) -> None:
+        """A stage fault by name (``_STAGE_CALLS``), e.g.
+        ``stage_call("inject_drive_fault", axis="y", code=0x2310)``."""
+        if self.stage is None:
+            raise KeyError("no stage in this world")
+        if call not in _STAGE_CALLS:
+            raise ValueError(f"unknown stage call {call!r}; known: {sorted(_STAGE_CALLS)}")
+        unknown = set(arguments) - set(_STAGE_CALLS[call])
+        if unknown:
+            raise ValueError(f"stage call {call!r} takes {list(_STAGE_CALLS[call])}, not {sorted(unknown)}")
+        getattr(self.stage, call)(**arguments)
+
+
+_CAMERA_FAULTS = ("DropFrames", "LosePackets", "ClearCameraFaults")
 
 
 def fault_from_json(spec: dict[str, Any]) -> fault_types.Fault:
     kind = spec.get("type")
-    if kind not in _FAULTS:
-        raise ValueError(f"unknown fault type {kind!r}; known: {sorted(_FAULTS)}")
     arguments = {k: v for k, v in spec.items() if k != "type"}
+    if kind in _CAMERA_FAULTS:
+        from tiptrack.emulators import gige_cameras
+
+        return getattr(gige_cameras, kind)(**arguments)
+    if kind not in _FAULTS:
+        raise ValueError(f"unknown fault type {kind!r}; known: {sorted(_FAULTS) + list(_CAMERA_FAULTS)}")
     if "direction" in arguments:
         arguments["direction"] = fault_types.Direction(arguments["direction"])
     return _FAULTS[kind](**arguments)
@@ -165,6 +218,10 @@ class BackdoorSocket:
             return {"ok": True}
         if op == "clear":
             self.backdoor.clear(str(request["endpoint"]))
+            return {"ok": True}
+        if op == "stage":
+            arguments = {k: v for k, v in request.items() if k not in ("op", "call")}
+            self.backdoor.stage_call(str(request.get("call", "")), **arguments)
             return {"ok": True}
         raise ValueError(f"unknown op {op!r}")
 

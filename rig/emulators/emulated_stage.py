@@ -10,7 +10,8 @@ and an slcan adapter on a pseudo-terminal, plus the backdoor that reads truth an
 
 Every backdoor call takes ``world.lock``, so it lands between two physics steps. To put the stage behind the
 station's socket backdoor, register ``stage.adapter.endpoint`` as its ``"stage"`` endpoint (byte faults and the
-disconnect then work as for the serial devices); the drive faults are the methods below.
+disconnect then work as for the serial devices); the drive faults are the methods below (and the backdoor's
+``stage`` op). While a host's command is being answered the world's clock holds (tiptrack.emulators.line_hold).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from dataclasses import dataclass, field
 
 from tiptrack.emulators.canopen_node402 import DriveSettings, Node402
 from tiptrack.emulators.faults import ByteFault
+from tiptrack.emulators.line_hold import line_busy
 from tiptrack.emulators.slcan_adapter import SlcanAdapter, VirtualCanBus
 from tiptrack.emulators.stage_physics import StagePhysics, StageSpec
 from tiptrack.emulators.world import DEFAULT_STEP_NS, World
@@ -51,12 +53,22 @@ class EmulatedStage:
                 for axis, node_id in self.config.node_ids.items()
             }
         self.adapter = SlcanAdapter(self.bus, world.clock, lock=world.lock)
+        self._hold = None
 
     def start(self) -> dict:
-        self.adapter.start()
+        """Open the adapter's pty; the world's clock then holds while a host's command is being answered."""
+        if self.adapter.endpoint is None:
+            self.adapter.start()
+            assert self.adapter.endpoint is not None
+            self._hold = line_busy(self.adapter.endpoint, count_output=True)
+            self.world.add_hold(self._hold)
         return self.endpoint()
 
     def stop(self) -> None:
+        hold = getattr(self, "_hold", None)
+        if hold is not None:
+            self.world.remove_hold(hold)
+            self._hold = None
         self.adapter.stop()
 
     def endpoint(self) -> dict:

@@ -8,6 +8,12 @@ mounted on the table inside it, and each device on its own pseudo-terminal in it
 Components are stepped in the order table, chamber, chamber controller, IMU, so that the IMU's batch for a step
 sees the table's motion and the case temperature of that same step. The station factory (and ``tiptrack
 emulate``) build on this; drivers never import it.
+
+Every line holds the world's clock while a request is in flight (``hold_while_busy``, World.add_hold): bytes
+from the host not yet read by the endpoint, or being answered, or an answer (or stream data) the host is still
+reading. So a device answers at the simulated time its request arrived, and a stream never outruns a live
+reader, even when the machine gives the endpoint and host threads little CPU. A host that stops reading
+releases the hold after tiptrack.emulators.line_hold.OUTPUT_HOLD_S (its UART then overruns, as a real one).
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from tiptrack.emulators.esp300_server import Esp300Server
 from tiptrack.emulators.imu_gx1_server import Gx1DeviceConfig, Gx1ImuServer
 from tiptrack.emulators.imu_mip_server import MipDeviceConfig, MipImuServer
 from tiptrack.emulators.imu_physics import ImuPhysics, ImuPhysicsConfig
+from tiptrack.emulators.line_hold import line_busy
 from tiptrack.emulators.pty_endpoint import PtyEndpoint
 from tiptrack.emulators.sim_clock import SimulatedClock
 from tiptrack.emulators.turntable_physics import TableAxisSpec, TurntablePhysics
@@ -73,8 +80,14 @@ class SerialBench:
         for name in ("imu", "imu_gx1"):
             if name in self.ports:
                 self.world.add_listener(lambda _now, port=self.ports[name]: port.wake())
+        for port in self.ports.values():
+            self.hold_while_busy(port)
         self.backdoor = Backdoor(self.world, self.ports, self.servers, self.imu, self.table, self.chamber)
         self._started = False
+
+    def hold_while_busy(self, endpoint: PtyEndpoint, count_output: bool = True) -> None:
+        """Keep the world's clock still while a request to ``endpoint`` is in flight (see ``line_busy``)."""
+        self.world.add_hold(line_busy(endpoint, count_output))
 
     def endpoints(self) -> dict[str, str]:
         return {name: port.path for name, port in self.ports.items()}

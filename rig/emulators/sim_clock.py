@@ -3,12 +3,18 @@
 The world advances the clock in fixed physics steps (``advance``); everyone else waits on it (``sleep``,
 ``wait_until_ns``). With a finite speed factor s the world paces itself so that simulated time runs s times
 faster than wall time (``pace``); with ``speed=None`` it runs as fast as it can (pure event time).
+
+A world that falls behind its speed factor by more than ``MAX_LAG_S`` of wall time (the machine was busy) does
+not race to catch up: pacing restarts from where it is. Simulated time therefore never runs faster than the
+speed factor for longer than that, and a host's deadline in run time always has at least its wall equivalent.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+
+MAX_LAG_S = 0.2
 
 
 class SimulatedClock:
@@ -62,10 +68,18 @@ class SimulatedClock:
         """Sleep (wall time) until wall time has caught up with simulated time at the speed factor."""
         if self.speed is None:
             return
-        target_wall = self._wall_origin + (self.now_ns() - self._sim_origin_ns) * 1e-9 / self.speed
+        now_ns = self.now_ns()
+        target_wall = self._wall_origin + (now_ns - self._sim_origin_ns) * 1e-9 / self.speed
         delay = target_wall - time.monotonic()
         if delay > 0:
             time.sleep(delay)
+        elif delay < -MAX_LAG_S:  # behind: go on at the speed factor from here, do not race
+            self._wall_origin, self._sim_origin_ns = time.monotonic(), now_ns
+
+    @property
+    def closed(self) -> bool:
+        """The world has stopped: simulated time will not move again."""
+        return self._closed
 
     def close(self) -> None:
         with self._condition:

@@ -11,6 +11,13 @@ analytically (the rate table's motion profiles) or in sub-steps (the stage's ser
 samples that fall inside a step as one batch. A long soak therefore costs a few Python calls per step, not per
 sample. Commands that endpoints apply between steps take effect at the current clock time, i.e. on the step
 boundary.
+
+Time does not pass while a request is in flight. Before each step the world thread waits (in wall time, at
+most ``MAX_HOLD_S`` per step) while any hold (``add_hold``: a predicate, e.g. "the turntable's line has bytes the
+endpoint has not answered yet") says busy. A device answers its host in the simulated time at which the request
+arrived, however little CPU the endpoint threads get on a loaded machine; a host's deadline in run time is then
+never used up by the emulator's own scheduling delays. A hold that stays busy (a wedged endpoint) only slows the
+world down, to one step per ``MAX_HOLD_S``.
 """
 
 from __future__ import annotations
@@ -23,6 +30,8 @@ from typing import Protocol
 from tiptrack.emulators.sim_clock import SimulatedClock
 
 DEFAULT_STEP_NS = 50_000_000
+MAX_HOLD_S = 2.0  # wall time one step waits at most for the holds
+_HOLD_POLL_S = 0.0005
 
 
 class Component(Protocol):
@@ -40,6 +49,8 @@ class World:
         self.lock = threading.RLock()
         self._components: list[Component] = []
         self._listeners: list[Callable[[int], None]] = []
+        self._holds: list[Callable[[], bool]] = []
+        self.held_s = 0.0  # wall time spent waiting for holds (diagnostics)
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._error: BaseException | None = None
@@ -66,6 +77,30 @@ class World:
         with self.lock:
             if listener in self._listeners:
                 self._listeners.remove(listener)
+
+    def add_hold(self, busy: Callable[[], bool]) -> None:
+        """``busy()`` True keeps the world thread from starting the next step (see the module docstring). It
+        is called from the world thread, outside the lock, and must return at once."""
+        with self.lock:
+            self._holds.append(busy)
+
+    def remove_hold(self, busy: Callable[[], bool]) -> None:
+        with self.lock:
+            if busy in self._holds:
+                self._holds.remove(busy)
+
+    def _wait_for_holds(self) -> None:
+        with self.lock:
+            holds = tuple(self._holds)
+        if not holds:
+            return
+        start = time.monotonic()
+        while any(busy() for busy in holds):
+            now = time.monotonic()
+            if now - start >= MAX_HOLD_S or self._stop.is_set():
+                break
+            time.sleep(_HOLD_POLL_S)
+        self.held_s += time.monotonic() - start
 
     def step_once(self) -> int:
         with self.lock:
@@ -103,6 +138,7 @@ class World:
     def _loop(self) -> None:
         try:
             while not self._stop.is_set():
+                self._wait_for_holds()
                 self.step_once()
                 self.clock.pace()
                 # Hand the interpreter to the endpoint and driver threads after every step: a world that is

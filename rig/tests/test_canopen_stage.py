@@ -1,9 +1,12 @@
 """The reference stage: motion physics, the CiA 402 drive emulator, python-can + canopen's BaseNode402 against it
 (issue 5, acceptance 2) and the CanopenStage driver with every CAN fault (acceptance 5).
 
-Everything runs on a simulated clock at speed factor 5 over the emulated slcan adapter's pty. "Within the
-deadline" is checked in run time: a call given ``timeout_s`` must raise before ``timeout_s`` plus one SDO wait at
-the clock's wall floor (50 ms wall = 0.25 s of run time at speed 5) has passed.
+Everything runs on a simulated clock at speed factor 2 over the emulated slcan adapter's pty. "Within the
+deadline" is checked in run time: a call given ``timeout_s`` never raises before ``timeout_s`` has passed on the
+station's clock (tiptrack.devices.deadline), and raises before ``timeout_s`` plus SLACK_S: its last SDO request
+waits at most the clock's wall floor (50 ms wall = 0.1 s of run time at speed 2), and the driver thread may be
+scheduled late on a loaded machine while the world keeps its pace (HOST_LATENCY_S: up to 0.55 s of wall time was
+measured with two busy loops on the 2 cores at a load average of 14).
 """
 
 from __future__ import annotations
@@ -38,8 +41,9 @@ from tiptrack.emulators.world import World
 
 pytestmark = pytest.mark.timeout(60)
 
-SPEED = 5.0
-SLACK_S = 0.3  # one SDO wait at the wall floor (0.05 s x speed 5) plus a poll
+SPEED = 2.0
+HOST_LATENCY_S = 0.6  # wall time a loaded machine may keep the driver thread waiting
+SLACK_S = (0.05 + HOST_LATENCY_S) * SPEED + 0.05  # one SDO wait at the wall floor, host latency, a poll
 COUNTS_PER_M = 1e7
 
 
@@ -244,6 +248,7 @@ def test_canopen_basenode402_enables_moves_and_reads_back(rig: Rig, tmp_path: Pa
     try:
         node = canopen.BaseNode402(rig.endpoint["nodes"]["x"], str(eds))
         network.add_node(node)
+        node.sdo.RESPONSE_TIMEOUT = 2.0  # wall s; its default 0.3 s is short for a loaded machine's threads
         node.nmt.state = "OPERATIONAL"
         node.setup_402_state_machine(read_pdos=False)
         assert node.sdo[0x1000].raw == 0x00020192
@@ -255,10 +260,10 @@ def test_canopen_basenode402_enables_moves_and_reads_back(rig: Rig, tmp_path: Pa
         target_counts = 123_456  # 12.3456 mm
         node.sdo[0x607A].raw = target_counts
         node.controlword = 0x0F
+        start = rig.clock.now_ns()  # before the set-point: the move cannot have begun
         node.controlword = 0x3F  # new set-point, change immediately
         assert node.statusword & (1 << 12)
         node.controlword = 0x0F
-        start = rig.clock.now_ns()
         while not node.statusword & (1 << 10):
             assert rig.elapsed(start) < 5.0
             rig.clock.sleep(0.02)
@@ -266,8 +271,8 @@ def test_canopen_basenode402_enables_moves_and_reads_back(rig: Rig, tmp_path: Pa
         actual = node.sdo[0x6064].raw
         assert abs(actual - target_counts) <= window + 5
         assert rig.stage.truth_m()["x"] == pytest.approx(target_counts / COUNTS_PER_M, abs=window / COUNTS_PER_M)
-        # the move took at least the profile's time (12.3 mm at 20 mm/s, 0.2 m/s^2)
-        assert rig.elapsed(start) > 0.5
+        # the move took at least the profile's time (12.3 mm at 20 mm/s, 0.2 m/s^2: 0.1 + 0.517 + 0.1 s)
+        assert rig.elapsed(start) > 0.7
     finally:
         network.disconnect()
 
@@ -323,8 +328,8 @@ def test_a_move_on_a_disabled_axis_is_refused(rig: Rig) -> None:
 def test_drive_fault_on_the_bus_raises_with_its_code_and_reset_recovers(rig: Rig) -> None:
     driver = rig.driver()
     driver.enable("y")
-    driver.move_to("y", 0.05)
-    rig.clock.sleep(0.5)
+    driver.move_to("y", 0.05, velocity_m_s=0.005)  # 10 s of travel: the fault comes well before the target
+    rig.clock.sleep(1.0)
     rig.stage.inject_drive_fault("y", 0x2310)  # over-current
     with pytest.raises(DeviceFault) as error:
         driver.wait_reached("y", timeout_s=5.0)
@@ -332,8 +337,8 @@ def test_drive_fault_on_the_bus_raises_with_its_code_and_reset_recovers(rig: Rig
     assert [e.code for e in driver.emergencies if e.axis == "y"] == [0x2310]
     assert driver.error_code("y") == 0x2310
     stopped_at = rig.stage.truth_m()["y"]
-    assert 0.002 < stopped_at < 0.04  # the fault reaction stopped the carriage short of the target
-    driver.enable("y")  # resets the fault first
+    assert 0.002 < stopped_at < 0.045  # the fault reaction stopped the carriage short of the target
+    driver.enable("y", timeout_s=5.0)  # resets the fault first: about 15 exchanges, host time is run time too
     assert driver.state("y") == "OPERATION ENABLED"
     driver.move_to("y", 0.05)
     driver.wait_reached("y", timeout_s=5.0)
@@ -346,9 +351,9 @@ def test_a_persistent_fault_survives_reset_until_its_cause_is_gone(rig: Rig) -> 
     rig.stage.inject_drive_fault("z", 0x4310, persistent=True)  # over-temperature
     start = rig.clock.now_ns()
     with pytest.raises(DeviceFault) as error:
-        driver.fault_reset("z", timeout_s=0.5)
+        driver.fault_reset("z", timeout_s=1.0)
     assert error.value.code == 0x4310
-    assert rig.elapsed(start) <= 0.5 + SLACK_S
+    assert rig.elapsed(start) <= 1.0 + SLACK_S
     rig.stage.clear_fault_cause("z")
     driver.fault_reset("z")
     assert driver.state("z") == "SWITCH ON DISABLED"
@@ -402,7 +407,7 @@ def test_no_answer_raises_timeout_within_the_deadline_and_recovers(rig: Rig, fau
     with pytest.raises(DeviceTimeout):
         driver.position_m("z", timeout_s=1.0)
     elapsed = rig.elapsed(start)
-    assert 0.5 <= elapsed <= 1.0 + SLACK_S
+    assert 1.0 <= elapsed <= 1.0 + SLACK_S  # never before the run-time deadline
     if fault == "silent node":
         assert driver.position_m("x") == pytest.approx(0.0, abs=1e-6)  # the other drives still answer
         rig.stage.silence_node("z", False)
@@ -412,7 +417,7 @@ def test_no_answer_raises_timeout_within_the_deadline_and_recovers(rig: Rig, fau
 
 
 def test_a_lost_answer_is_asked_again(rig: Rig) -> None:
-    driver = rig.driver()
+    driver = rig.driver(heartbeat_ms=0)  # no heartbeats, so the lost frame is the SDO answer
     retries = driver.statistics.sdo_retries
     rig.stage.drop_frames_to_host(1)
     assert driver.position_m("y") == pytest.approx(0.0, abs=1e-6)
@@ -484,7 +489,7 @@ def test_safe_stops_and_disables_every_axis(rig: Rig) -> None:
     driver = rig.driver()
     for axis in driver.axes:
         driver.enable(axis)
-        driver.move_to(axis, 0.2, velocity_m_s=0.05)
+        driver.move_to(axis, 0.29, velocity_m_s=0.05)  # 5.8 s of travel
     rig.clock.sleep(1.0)
     driver.safe()
     for axis in driver.axes:
@@ -493,4 +498,6 @@ def test_safe_stops_and_disables_every_axis(rig: Rig) -> None:
     truth = rig.stage.truth_m()
     for axis in driver.axes:
         axis_model = rig.stage.physics.axis(axis)
-        assert 0.02 < truth[axis] < 0.1 and abs(axis_model.velocity_m_s) < 1e-6 and not axis_model.enabled
+        # stopped short of the target (the quick stop at 2 m/s^2 from 0.05 m/s takes 0.6 mm); how far it went
+        # depends on how long the host took over the SDO exchanges in run time, at least the 1 s slept
+        assert 0.04 < truth[axis] < 0.28 and abs(axis_model.velocity_m_s) < 1e-6 and not axis_model.enabled

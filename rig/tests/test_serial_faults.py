@@ -34,11 +34,18 @@ from tiptrack.emulators.serial_bench import SerialBench, SerialBenchConfig
 pytestmark = pytest.mark.timeout(60)
 
 TIMEOUT_S = 0.5  # every driver's per-exchange deadline here, run time
+SPEED = 5.0
+# A deadline never passes before TIMEOUT_S of run time (tiptrack.devices.deadline). It is noticed within the last
+# wait at the simulated clock's wall floor (50 ms), plus the time a loaded machine keeps the driver thread
+# waiting (HOST_LATENCY_S; one exchange per call here, so less than the stage's in test_canopen_stage.py), both
+# turned into run time by the speed factor.
+HOST_LATENCY_S = 0.25
+SLACK_S = (0.05 + HOST_LATENCY_S) * SPEED + 0.05
 
 
 @pytest.fixture
 def bench():
-    with SerialBench(SerialBenchConfig(speed=10.0)) as running:
+    with SerialBench(SerialBenchConfig(speed=SPEED)) as running:
         yield running
 
 
@@ -80,7 +87,7 @@ def test_mip_dropped_reply_times_out_within_the_deadline(bench: SerialBench, imu
     start = bench.clock.now_ns()
     with pytest.raises(DeviceTimeout):
         imu.ping()
-    assert TIMEOUT_S <= _elapsed_s(bench, start) < 10 * TIMEOUT_S + 1.0
+    assert TIMEOUT_S <= _elapsed_s(bench, start) <= TIMEOUT_S + SLACK_S
 
 
 def test_mip_delay_inside_the_deadline_succeeds_beyond_it_times_out(bench: SerialBench, imu: MipImu) -> None:
@@ -206,7 +213,9 @@ def test_f4_disconnect(bench: SerialBench, chamber: WatlowF4Chamber) -> None:
 
 @pytest.fixture
 def fast_bench():
-    with SerialBench(SerialBenchConfig(speed=1000.0, step_ns=1_000_000_000, serve_gx1=False)) as running:
+    # minutes of chamber time in about a second; steps well under the 1 s Modbus deadline, so that a step the
+    # world takes while the emulator's thread waits for the CPU costs a fraction of it (rig/emulators/line_hold.py)
+    with SerialBench(SerialBenchConfig(speed=250.0, step_ns=250_000_000, serve_gx1=False)) as running:
         yield running
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 
 import pytest
 
@@ -61,3 +62,90 @@ def test_wall_clock_is_monotonic() -> None:
     first = clock.now_ns()
     clock.sleep(0.001)
     assert clock.now_ns() > first
+
+
+# ----------------------------------------------------------------------------- deadlines (rig/devices/deadline.py)
+def test_a_deadline_never_passes_before_its_run_time() -> None:
+    from tiptrack.devices.deadline import Deadline
+
+    clock = SimulatedClock(speed=20.0)  # a world that does not advance: far behind its speed factor
+    deadline = Deadline(clock, 0.5)  # wall equivalent 0.025 s, floored at 0.05 s
+    time.sleep(0.1)
+    assert not deadline.expired and 0 < deadline.remaining() <= 0.01  # waited for in short slices
+    clock.advance(400_000_000)
+    assert not deadline.expired and deadline.run_remaining_s() == pytest.approx(0.1)
+    clock.advance(100_000_000)
+    assert deadline.expired and deadline.remaining() == 0.0
+
+
+def test_a_deadline_has_at_least_its_wall_equivalent() -> None:
+    from tiptrack.devices.deadline import Deadline
+
+    clock = SimulatedClock(speed=20.0)
+    started = time.monotonic()
+    deadline = Deadline(clock, 0.5)
+    clock.advance(10**9)  # the run time passed at once (faster than the speed factor)
+    while not deadline.expired:
+        assert deadline.remaining() > 0
+        deadline.wait()
+    assert deadline.remaining() == 0.0
+    assert time.monotonic() - started >= 0.05  # it lasted its wall floor
+
+
+def test_a_stopped_world_ends_a_deadline_without_its_run_time() -> None:
+    from tiptrack.devices.deadline import Deadline
+
+    clock = SimulatedClock(speed=1.0)
+    deadline = Deadline(clock, 3600.0)
+    clock.close()  # the world stopped: its time will not move again
+    assert not deadline.expired  # the wall equivalent (1 h) has not passed
+    short = Deadline(clock, 0.01)
+    time.sleep(0.06)
+    assert short.expired
+
+
+def test_a_deadline_on_the_wall_clock_is_its_budget() -> None:
+    from tiptrack.devices.deadline import Deadline
+
+    deadline = Deadline(WallClock(), 0.05)
+    assert 0 < deadline.remaining() <= 0.05 and not deadline.expired
+    time.sleep(0.06)
+    assert deadline.expired and deadline.remaining() == 0.0
+    with pytest.raises(ValueError):
+        Deadline(WallClock(), 0.0)
+
+
+# ------------------------------------------------------------------------------------------ world holds, pacing
+def test_the_world_holds_while_a_request_is_in_flight() -> None:
+    clock = SimulatedClock(speed=None)
+    world = World(clock, step_ns=1_000_000)
+    busy = threading.Event()
+    busy.set()
+    world.add_hold(busy.is_set)
+    world.start()
+    try:
+        time.sleep(0.2)
+        held_at = clock.now_ns()
+        assert held_at <= world.step_ns  # at most the step that had begun
+        busy.clear()
+        assert clock.wait_until_ns(held_at + 100 * world.step_ns, wall_timeout_s=30.0)
+    finally:
+        world.stop()
+    assert world.held_s >= 0.15
+
+
+def test_a_world_behind_its_speed_does_not_race_to_catch_up() -> None:
+    clock = SimulatedClock(speed=10.0)
+    world = World(clock, step_ns=10_000_000)
+    world.start()
+    try:
+        assert clock.wait_until_ns(100_000_000, wall_timeout_s=30.0)
+        with world.lock:  # the world thread stalls for 0.5 s of wall time (a busy machine)
+            time.sleep(0.5)
+            stalled_at = clock.now_ns()
+        time.sleep(0.1)
+        caught_up = (clock.now_ns() - stalled_at) * 1e-9
+    finally:
+        world.stop()
+    # at its speed 0.1 s of wall time is 1 s of run time; racing would first make up the 5 s it lost
+    assert caught_up < 3.0

@@ -273,6 +273,10 @@ def test_closing_the_channel_stops_frames_and_unplugging_kills_the_port(wire) ->
     node.inject_fault(0x2310)  # an EMCY while closed is not forwarded
     assert client.read_lines(1, wall_s=0.2) == []
     adapter.unplug()
+    end = time.monotonic() + 5.0  # the endpoint thread closes the pty when it next runs (later on a loaded machine)
+    while adapter.endpoint.connected and time.monotonic() < end:
+        time.sleep(0.01)
+    assert not adapter.endpoint.connected
     with pytest.raises(serial.SerialException):
         client.send("O\r")
         client.read_lines(1, wall_s=0.2)

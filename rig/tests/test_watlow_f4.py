@@ -102,11 +102,17 @@ def test_modbus_exception_carries_its_code(chamber: WatlowF4Chamber) -> None:
 def test_profile_ramp_runs_at_its_rate_then_holds(bench: SerialBench, chamber: WatlowF4Chamber) -> None:
     chamber.ramp_to(33.0, rate_c_per_min=2.0)
     assert chamber.status_name() == "profile running"
-    t0, start = bench.clock.now_s(), chamber.setpoint_c()
+    before0 = bench.clock.now_s()
+    start = chamber.setpoint_c()
+    after0 = bench.clock.now_s()
     bench.clock.sleep(60.0)
-    t1, ramped = bench.clock.now_s(), chamber.setpoint_c() - start
-    # each reading lands somewhere in its round trip: allow one of them in simulated time, at 300x
-    assert 2.0 / 60.0 * (t1 - t0 - 3.0) - 0.1 <= ramped <= 2.0 / 60.0 * (t1 - t0 + 3.0) + 0.1
+    before1 = bench.clock.now_s()
+    ramped = chamber.setpoint_c() - start
+    after1 = bench.clock.now_s()
+    # each reading is taken somewhere inside its own round trip (bracketed in simulated time; at 300x a loaded
+    # host's round trip can be seconds of it), and the set point has one decimal
+    rate = 2.0 / 60.0
+    assert rate * (before1 - after0) - 0.1 <= ramped <= rate * (after1 - before0) + 0.1
     bench.clock.sleep(300.0)  # 10 degC at 2 degC/min takes 5 min
     assert chamber.status_name() == "constant"  # the end step holds the target as the static set point
     assert chamber.setpoint_c() == pytest.approx(33.0)

@@ -1,0 +1,133 @@
+"""The whole emulated station on one world: the serial bench (IMU on the rate table inside the chamber, each on
+its pseudo-terminal), the XYZ stage (CiA 402 drives behind an slcan adapter) and, once they exist, the emulated
+cameras, all stepped on one simulated clock, with one backdoor.
+
+    station = EmulatedStation(EmulatedStationSpec(bench=SerialBenchConfig(speed=None)))
+    endpoints = station.start()   # {"imu": "/dev/pts/4", ..., "stage": {"port": ..., "nodes": {...}}, "cameras": ...}
+    station.backdoor.truth()      # the table, the chamber, the IMU's true errors, the stage, the endpoints
+    station.stop()
+
+The station factory (rig/station/factory.py) and ``tiptrack emulate`` build on this; drivers never import it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from tiptrack.emulators.backdoor import Backdoor, BackdoorSocket
+from tiptrack.emulators.emulated_stage import EmulatedStage, StageEmulatorConfig
+from tiptrack.emulators.serial_bench import SerialBench, SerialBenchConfig
+from tiptrack.emulators.sim_clock import SimulatedClock
+from tiptrack.emulators.world import World
+
+
+@dataclass(frozen=True)
+class EmulatedStationSpec:
+    bench: SerialBenchConfig = field(default_factory=SerialBenchConfig)  # its speed and step are the world's
+    stage: StageEmulatorConfig | None = field(default_factory=StageEmulatorConfig)  # None: no stage
+    cameras: bool = True  # serve the emulated cameras when the core supports them (see camera_support)
+    geometry: Any = None  # the camera rig the cameras render (a _core.CameraRig); None: no cameras
+    camera_interface: str = "auto"  # tiptrack.emulators.gige_cameras: "auto" | "gige" | "fake"
+    camera_fps: float = 20.0
+
+
+def camera_support() -> bool:
+    """Whether the installed core has the emulated GigE cameras and the acquisition layer (the cameras work,
+    rig/emulators/gige_cameras.py + core/.../emulated_gige_camera.hpp)."""
+    try:
+        from tiptrack import _core
+    except ImportError:
+        return False
+    return all(hasattr(_core, name) for name in ("EmulatedCameraFeed", "EmulatedGigeCamera", "FrameRenderer",
+                                                   "CameraSet"))
+
+
+def _no_cameras() -> dict[str, Any]:
+    return {"addresses": [], "netns": None}
+
+
+class EmulatedStation:
+    def __init__(self, spec: EmulatedStationSpec | None = None) -> None:
+        self.spec = spec or EmulatedStationSpec()
+        self.bench = SerialBench(self.spec.bench)
+        self.world: World = self.bench.world
+        self.clock: SimulatedClock = self.bench.clock
+        self.stage = EmulatedStage(self.world, self.spec.stage) if self.spec.stage is not None else None
+        self.backdoor: Backdoor = self.bench.backdoor
+        self.backdoor.stage = self.stage
+        self.cameras: Any = None  # the emulated camera set, once the camera hook starts one
+        self._camera_endpoint: dict[str, Any] = _no_cameras()
+        self._stage_endpoint: dict[str, Any] | None = None
+        self._socket: BackdoorSocket | None = None
+        self._started = False
+
+    # ------------------------------------------------------------------------------------------ life cycle
+    def start(self) -> dict[str, Any]:
+        """Open every endpoint, then start the world; returns the endpoints (see ``endpoints``)."""
+        if self._started:
+            return self.endpoints()
+        try:
+            if self.stage is not None:
+                self._stage_endpoint = self.stage.start()
+                assert self.stage.adapter.endpoint is not None
+                self.backdoor.endpoints["stage"] = self.stage.adapter.endpoint
+            self._camera_endpoint = self._start_cameras()
+            self.bench.start()
+        except BaseException:
+            self.stop()
+            raise
+        self._started = True
+        return self.endpoints()
+
+    def _start_cameras(self) -> dict[str, Any]:
+        # ---- CAMERA HOOK: the emulated GigE cameras (rig/emulators/gige_cameras.py) join the world here. They
+        # render once something gives them the tool's pose (``station.cameras.pose_source``, e.g. the tool-on-
+        # stage motion). Without the camera core, or without a rig, the station serves no cameras.
+        if not self.spec.cameras or self.spec.geometry is None or not camera_support():
+            return _no_cameras()
+        from tiptrack.emulators.gige_cameras import EmulatedCameraSet
+
+        self.cameras = EmulatedCameraSet(self.world, self.spec.geometry, fps=self.spec.camera_fps,
+                                         interface=self.spec.camera_interface)
+        served = self.cameras.start()
+        self.backdoor.cameras = self.cameras
+        return {"addresses": list(served["addresses"]), "netns": served["netns"],
+                "interface": served["interface"], "serial_numbers": list(served["serial_numbers"])}
+
+    def stop(self) -> None:
+        if self._socket is not None:
+            self._socket.close()
+            self._socket = None
+        if self.cameras is not None:
+            self.cameras.stop()
+            self.cameras = None
+            self.backdoor.cameras = None
+        self.bench.stop()
+        if self.stage is not None:
+            self.stage.stop()
+        self._started = False
+
+    def __enter__(self) -> EmulatedStation:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # ------------------------------------------------------------------------------------------- endpoints
+    def endpoints(self) -> dict[str, Any]:
+        """The devices' transports: ``imu``, ``turntable``, ``chamber`` (and ``imu_gx1``) pty paths; ``stage``
+        {"port", "interface", "bitrate", "nodes", "counts_per_m"} or None; ``cameras`` {"addresses", "netns"};
+        ``backdoor`` {"unix_socket": path} once ``serve_backdoor`` was called."""
+        out: dict[str, Any] = dict(self.bench.endpoints())
+        out["stage"] = dict(self._stage_endpoint) if self._stage_endpoint is not None else None
+        out["cameras"] = dict(self._camera_endpoint)
+        out["backdoor"] = {"unix_socket": self._socket.path} if self._socket is not None else None
+        return out
+
+    def serve_backdoor(self, path: str) -> BackdoorSocket:
+        """Serve the backdoor as JSON lines on a Unix socket at ``path`` (tiptrack.emulators.backdoor)."""
+        if self._socket is None:
+            self._socket = BackdoorSocket(self.backdoor, path)
+        return self._socket

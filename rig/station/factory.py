@@ -1,0 +1,395 @@
+"""The station factory: from a validated station file to open drivers, on the emulated world or on the bench.
+
+This is the one module that imports both the drivers (rig/devices) and the emulators (rig/emulators). Opening
+an emulated station starts the whole emulated world (serial bench + stage + cameras on one simulated clock),
+opens each driver on its emulated endpoint, and runs the self-check; a hardware station opens the same drivers
+on the ports of the file, on the wall clock. ``close()`` puts every device safe (reverse order of set-up),
+closes the drivers and stops the world.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from tiptrack.clock import Clock, WallClock
+from tiptrack.devices.errors import DeviceError
+from tiptrack.devices.esp300 import AxisLimits, Esp300Config, Esp300Table, error_message
+from tiptrack.devices.imu_gx1 import Gx1Imu, Gx1ImuConfig
+from tiptrack.devices.imu_mip import MipImu, MipImuConfig
+from tiptrack.devices.interfaces import DeviceIdentity
+from tiptrack.devices.stage_canopen import CanopenStage, CanopenStageSettings, StageAxisSettings, state_of
+from tiptrack.devices.watlow_f4 import ChamberLimits, WatlowF4Chamber, WatlowF4Config
+from tiptrack.emulators.canopen_node402 import DriveSettings
+from tiptrack.emulators.chamber_physics import ChamberSpec
+from tiptrack.emulators.emulated_stage import StageEmulatorConfig
+from tiptrack.emulators.emulated_station import EmulatedStation, EmulatedStationSpec, camera_support
+from tiptrack.emulators.faults import Fault
+from tiptrack.emulators.imu_mip_server import MipDeviceConfig
+from tiptrack.emulators.imu_physics import ImuPhysicsConfig
+from tiptrack.emulators.serial_bench import SerialBenchConfig
+from tiptrack.emulators.stage_physics import AxisSpec, StageSpec
+from tiptrack.emulators.turntable_physics import TableAxisSpec
+from tiptrack.emulators.world import World
+from tiptrack.errors import InputError, TipTrackError
+from tiptrack.station.config import (
+    CanopenStageSection,
+    Esp300Section,
+    Gx1ImuSection,
+    MipImuSection,
+    StationConfig,
+    WatlowF4Section,
+    load_station,
+)
+from tiptrack.station.report import DeviceCheck, SafeReport, SafeResult, SelfCheckReport
+
+
+class EmulatedOnly(TipTrackError):
+    """A backdoor call (truth, faults) on a hardware station."""
+
+
+class StationCheckFailed(TipTrackError):
+    """The self-check found a device that did not identify itself or reported errors; ``report`` has them."""
+
+    def __init__(self, report: SelfCheckReport) -> None:
+        super().__init__("station self-check failed:\n" + report.summary())
+        self.report = report
+
+
+@dataclass(frozen=True)
+class EmulatorOverrides:
+    """Test hooks: replace parts of the emulated world's configuration (None = the station's defaults). The
+    IMU's ``seed`` is always ``open_station``'s ``seed``."""
+
+    imu: ImuPhysicsConfig | None = None
+    mip: MipDeviceConfig | None = None
+    chamber: ChamberSpec | None = None
+    table_axes: tuple[TableAxisSpec, ...] | None = None
+    stage: StageEmulatorConfig | None = None
+    step_ns: int | None = None
+
+
+# ---------------------------------------------------------------------------------- emulated world from config
+def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = None,
+                  overrides: EmulatorOverrides | None = None) -> EmulatedStationSpec:
+    """The emulated world a station file describes (its devices' addresses, node ids, the rig)."""
+    o = overrides or EmulatorOverrides()
+    imu = replace(o.imu or ImuPhysicsConfig(), seed=seed)
+    bench = SerialBenchConfig(
+        speed=speed,
+        step_ns=o.step_ns or int(round(config.emulator.step_ms * 1e6)),
+        imu=imu,
+        mip=o.mip or MipDeviceConfig(),
+        serve_gx1=config.emulator.serve_gx1 or isinstance(config.imu, Gx1ImuSection),
+        chamber=o.chamber or ChamberSpec(),
+        modbus_address=config.chamber.address if config.chamber is not None else 1,
+        **({"table_axes": o.table_axes} if o.table_axes is not None else {}),
+    )
+    stage: StageEmulatorConfig | None = o.stage
+    if stage is None and config.stage is not None:
+        axes = config.stage.axes
+        counts = {a.counts_per_m for a in axes.values()}
+        stage = StageEmulatorConfig(
+            node_ids={name: a.node_id for name, a in axes.items()},
+            bitrate=config.stage.bitrate,
+            physics=StageSpec(axes={name: AxisSpec() for name in axes}),
+            drive=DriveSettings(counts_per_m=counts.pop()) if len(counts) == 1 else DriveSettings(),
+        )
+    serve_cameras = config.cameras is not None and config.emulator.serve_cameras and camera_support()
+    geometry = None
+    if serve_cameras and config.geometry.rig is not None:  # a calibration file's rig is not rendered (yet)
+        from tiptrack.vision.rig_presets import rig_preset
+
+        geometry = rig_preset(config.geometry.rig)
+    return EmulatedStationSpec(bench=bench, stage=stage, cameras=serve_cameras, geometry=geometry,
+                               camera_interface=config.emulator.camera_interface)
+
+
+# -------------------------------------------------------------------------------------------- drivers
+def _imu_driver(section: MipImuSection | Gx1ImuSection, port: str, clock: Clock) -> MipImu | Gx1Imu:
+    if isinstance(section, MipImuSection):
+        return MipImu(MipImuConfig(port, baudrate=section.baudrate, timeout_s=section.timeout_s,
+                                   retries=section.retries), clock)
+    return Gx1Imu(Gx1ImuConfig(port, baudrate=section.baudrate, rate_hz=section.rate_hz,
+                               timeout_s=section.timeout_s, retries=section.retries), clock)
+
+
+def _table_driver(section: Esp300Section, port: str, clock: Clock) -> Esp300Table:
+    axes = {number: AxisLimits(a.min_deg, a.max_deg, a.max_velocity_dps, a.max_acceleration_dps2)
+            for number, a in section.axes.items()}
+    return Esp300Table(Esp300Config(port, baudrate=section.baudrate, axes=axes, timeout_s=section.timeout_s,
+                                    retries=section.retries, poll_s=section.poll_s,
+                                    stop_timeout_s=section.stop_timeout_s), clock)
+
+
+def _chamber_driver(section: WatlowF4Section, port: str, clock: Clock) -> WatlowF4Chamber:
+    limits = ChamberLimits(section.limits.min_c, section.limits.max_c, section.limits.max_ramp_c_per_min)
+    return WatlowF4Chamber(WatlowF4Config(port, address=section.address, baudrate=section.baudrate, limits=limits,
+                                          safe_ambient_c=section.safe_ambient_c, timeout_s=section.timeout_s,
+                                          retries=section.retries, poll_s=section.poll_s), clock)
+
+
+def _stage_settings(section: CanopenStageSection, port: str) -> CanopenStageSettings:
+    axes = {name: StageAxisSettings(a.node_id, a.counts_per_m, a.min_m, a.max_m, a.velocity_m_s,
+                                    a.acceleration_m_s2, a.position_window_m) for name, a in section.axes.items()}
+    return CanopenStageSettings(port=port, axes=axes, interface=section.interface, bitrate=section.bitrate,
+                                timeout_s=section.timeout_s, sdo_timeout_s=section.sdo_timeout_s,
+                                heartbeat_ms=section.heartbeat_ms)
+
+
+def _open_cameras(config: StationConfig, endpoint: dict[str, Any] | None, clock: Clock) -> Any:
+    # ---- CAMERA HOOK: the camera driver (rig/devices/cameras_aravis.py, a CameraSet) opens the station's
+    # cameras: on hardware the file's addresses (or serials), emulated the emulated cameras' endpoint
+    # {"addresses", "netns"}. None (Station.cameras is None) when there are none or the core lacks the camera
+    # layer.
+    section = config.cameras
+    if section is None or not camera_support():
+        return None
+    if config.emulated:
+        ids = list((endpoint or {}).get("addresses") or [])
+        netns = (endpoint or {}).get("netns")
+    else:
+        ids, netns = list(section.addresses or section.serials), None
+    if not ids:
+        return None
+    from tiptrack.devices.cameras_aravis import AravisCameraSet, CameraSettings
+
+    cameras = AravisCameraSet(ids, netns=netns, settings=CameraSettings(max_skew_s=section.max_skew_s), clock=clock)
+    return cameras.open()
+
+
+# -------------------------------------------------------------------------------------------- the station
+class Station:
+    """An open station. Use ``open_station``; close with ``close()`` or a ``with`` block."""
+
+    def __init__(self, config: StationConfig, clock: Clock, emulator: EmulatedStation | None) -> None:
+        self.config = config
+        self.clock = clock
+        self.emulator = emulator
+        self.imu: MipImu | Gx1Imu | None = None
+        self.table: Esp300Table | None = None
+        self.chamber: WatlowF4Chamber | None = None
+        self.stage: CanopenStage | None = None
+        self.cameras: Any = None
+        self.check_report: SelfCheckReport | None = None
+        self.safe_report: SafeReport | None = None
+        self._opened: list[str] = []  # device names in the order they were set up
+        self._closed = False
+
+    # ------------------------------------------------------------------------------------------- properties
+    @property
+    def emulated(self) -> bool:
+        return self.emulator is not None
+
+    @property
+    def world(self) -> World | None:
+        """The emulated world (to add components to), None on hardware."""
+        return self.emulator.world if self.emulator is not None else None
+
+    @property
+    def name(self) -> str:
+        return self.config.name
+
+    def endpoints(self) -> dict[str, Any]:
+        """Where each device is served (emulated) or connected (hardware)."""
+        if self.emulator is not None:
+            return self.emulator.endpoints()
+        return {name: getattr(section, "port", None) for name, section in self.config.devices().items()}
+
+    def device(self, name: str) -> Any:
+        return {"imu": self.imu, "turntable": self.table, "chamber": self.chamber, "stage": self.stage,
+                "cameras": self.cameras}[name]
+
+    def camera_rig(self) -> Any:
+        """The rig geometry: a preset's ``_core.CameraRig``, or the calibration file's RigFile."""
+        geometry = self.config.geometry
+        if geometry.rig is not None:
+            from tiptrack.vision.rig_presets import rig_preset
+
+            return rig_preset(geometry.rig)
+        from tiptrack.vision_calibration.opencv_yaml import load_rig_yaml
+
+        assert geometry.calibration is not None
+        return load_rig_yaml(geometry.calibration)
+
+    # ----------------------------------------------------------------------------------------------- opening
+    def _open_devices(self) -> None:
+        endpoints = self.emulator.endpoints() if self.emulator is not None else {}
+
+        def port(name: str, section: Any, endpoint: str | None = None) -> str:
+            if self.emulator is None:
+                return str(section.port)
+            served = endpoints.get(endpoint or name)
+            if not served:
+                raise InputError(f"the emulated world serves no {endpoint or name!r}",
+                                 where=f"{self.config.source}: {name}")
+            return served["port"] if isinstance(served, dict) else str(served)
+
+        c = self.config
+        builders = {
+            "stage": lambda s: CanopenStage(_stage_settings(s, port("stage", s)), self.clock),  # opens at once
+            "chamber": lambda s: _chamber_driver(s, port("chamber", s), self.clock),
+            "turntable": lambda s: _table_driver(s, port("turntable", s), self.clock),
+            "imu": lambda s: _imu_driver(s, port("imu", s, "imu_gx1" if isinstance(s, Gx1ImuSection) else "imu"),
+                                         self.clock),
+        }
+        attributes = {"stage": "stage", "chamber": "chamber", "turntable": "table", "imu": "imu"}
+        for name, section in c.devices().items():  # set-up order: stage, chamber, turntable, imu
+            driver = builders[name](section)
+            setattr(self, attributes[name], driver)
+            self._opened.append(name)
+            if hasattr(driver, "open"):
+                driver.open()
+        if c.cameras is not None:
+            self.cameras = _open_cameras(c, endpoints.get("cameras"), self.clock)
+            if self.cameras is not None:
+                self._opened.append("cameras")
+
+    # ------------------------------------------------------------------------------------------- self-check
+    def self_check(self) -> SelfCheckReport:
+        """Ask every device who it is (identity, firmware) and read its error queue / error registers."""
+        checks = []
+        for name in self._opened:
+            checks.append(self._check(name))
+        self.check_report = SelfCheckReport(tuple(checks))
+        return self.check_report
+
+    def _check(self, name: str) -> DeviceCheck:
+        identity: DeviceIdentity | None = None
+        errors: list[str] = []
+        problems: list[str] = []
+        details: dict[str, object] = {}
+        try:
+            if name == "imu":
+                assert self.imu is not None
+                identity = self.imu.identity()
+                stats = self.imu.statistics
+                if stats.rejected_frames:
+                    problems.append(f"{stats.rejected_frames} corrupt frames while opening")
+            elif name == "turntable":
+                assert self.table is not None
+                identity = self.table.identity()
+                errors += [f"TE {code}: {error_message(code)}" for code in self.table.errors()]
+            elif name == "chamber":
+                assert self.chamber is not None
+                identity = self.chamber.identity()
+                if not self.chamber.units_celsius():
+                    problems.append("the controller does not display degC")
+                details.update(pv_c=self.chamber.temperature_c(), setpoint_c=self.chamber.setpoint_c(),
+                               status=self.chamber.status_name())
+                limits = self.chamber.config.limits
+                if not limits.min_c <= float(details["pv_c"]) <= limits.max_c:  # type: ignore[arg-type]
+                    problems.append(f"PV {details['pv_c']} degC outside the limits {limits.min_c}..{limits.max_c}")
+            elif name == "stage":
+                assert self.stage is not None
+                identity = self.stage.identity()
+                for axis in self.stage.axes:
+                    register = self.stage.read_object(axis, 0x1001)[0]
+                    state = state_of(self.stage.statusword(axis))
+                    details[axis] = {"state": state, "nmt": self.stage.nmt_state(axis), "error_register": register}
+                    if register:
+                        errors.append(f"{axis}: error register 0x1001 = 0x{register:02X}, "
+                                      f"error code 0x{self.stage.error_code(axis):04X}")
+                    if state in ("FAULT", "FAULT REACTION ACTIVE"):
+                        errors.append(f"{axis}: drive in {state}")
+            elif name == "cameras":
+                identities = self.cameras.identities()
+                identity = DeviceIdentity("cameras", ", ".join(i.model for i in identities),
+                                          ", ".join(i.firmware for i in identities),
+                                          " ".join(i.serial_number for i in identities))
+                details["cameras"] = [i.port for i in identities]
+        except DeviceError as error:
+            problems.append(str(error))
+        return DeviceCheck(name, identity, tuple(errors), tuple(problems), details)
+
+    # ------------------------------------------------------------------------------------------- teardown
+    def safe(self) -> SafeReport:
+        """Every device to its safe state, in reverse order of set-up (IMU idle; table stopped, motors off;
+        chamber profile terminated, set point ambient; stage quick stop then disabled). Each step is bounded by
+        the driver's deadlines; a failure is reported in the result, never raised."""
+        results = []
+        for name in reversed(self._opened):
+            device = self.device(name)
+            try:
+                device.safe()
+                results.append(SafeResult(name, True))
+            except (DeviceError, OSError) as error:
+                results.append(SafeResult(name, False, str(error)))
+        self.safe_report = SafeReport(tuple(results))
+        return self.safe_report
+
+    def close(self) -> SafeReport | None:
+        """safe(), then close the drivers, then stop the emulated world. Idempotent."""
+        if self._closed:
+            return self.safe_report
+        self._closed = True
+        try:
+            report = self.safe() if self._opened else None
+        finally:
+            for name in reversed(self._opened):
+                try:
+                    self.device(name).close()
+                except (DeviceError, OSError):
+                    pass
+            self._opened.clear()
+            if self.emulator is not None:
+                self.emulator.stop()
+        return report
+
+    def __enter__(self) -> Station:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ---------------------------------------------------------------------------------------- backdoor
+    def _emulator(self, what: str) -> EmulatedStation:
+        if self.emulator is None:
+            raise EmulatedOnly(f"{what} needs an emulated station; {self.config.name!r} is hardware")
+        return self.emulator
+
+    def truth(self) -> dict[str, Any]:
+        """The emulated world's truth at one instant (tiptrack.emulators.backdoor.Backdoor.truth)."""
+        return self._emulator("truth()").backdoor.truth()
+
+    def inject(self, endpoint: str, fault: Fault) -> None:
+        """Inject a fault (tiptrack.emulators.faults) on an endpoint: 'imu', 'imu_gx1', 'turntable', 'chamber',
+        'stage' (its serial line). Drive faults: ``st.emulator.stage.inject_drive_fault(axis, code)``."""
+        self._emulator("inject()").backdoor.inject(endpoint, fault)
+
+    def clear(self, endpoint: str) -> None:
+        self._emulator("clear()").backdoor.clear(endpoint)
+
+
+def open_station(config: StationConfig | str | Path = "emulated", *, seed: int = 1, speed: float | None = None,
+                 overrides: EmulatorOverrides | None = None, require_ok: bool = True) -> Station:
+    """Open a station (a StationConfig, a built-in name or a file). Emulated: start the world (``seed`` seeds
+    the IMU's true errors, ``speed`` is simulated seconds per wall second, None = as fast as possible), open the
+    drivers on its endpoints. Then run the self-check; StationCheckFailed (with the report) if a device fails it
+    and ``require_ok``. The station is closed again if anything fails while opening."""
+    if not isinstance(config, StationConfig):
+        config = load_station(config)
+    if speed is not None and not speed > 0:
+        raise InputError("must be positive or None (as fast as possible)", where="speed", value=speed)
+    emulator: EmulatedStation | None = None
+    if config.emulated:
+        emulator = EmulatedStation(emulator_spec(config, seed, speed, overrides))
+        clock: Clock = emulator.clock
+    else:
+        if speed is not None or overrides is not None:
+            raise InputError("speed and emulator overrides apply to an emulated station only",
+                             where=str(config.source or config.name), value=speed)
+        clock = WallClock()
+    station = Station(config, clock, emulator)
+    try:
+        if emulator is not None:
+            emulator.start()
+        station._open_devices()  # noqa: SLF001 - the factory's own step
+        report = station.self_check()
+        if require_ok and not report.ok:
+            raise StationCheckFailed(report)
+    except BaseException:
+        station.close()
+        raise
+    return station
