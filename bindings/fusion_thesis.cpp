@@ -1,5 +1,5 @@
 // Python bindings of core/fusion's thesis filters (continuous, switch, modified) and the reference
-// estimators (vision-only, sdins-only), through the filter factory (which here also offers "eskf"):
+// estimators (vision-only, sdins-only), through the core's filter factory (which also makes "eskf"):
 //   settings = _core.TipFilterSettings(); settings.set_imu_noise(model)
 //   out = _core.run_tip_filter("switch", settings, initial, dtheta, dvel, dt, t_ns, meas_t_ns, meas_position,
 //                              meas_covariance)
@@ -31,20 +31,9 @@ namespace {
 using DoubleArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
 using IntArray = py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>;
 
-/// The factory the bindings use: the built-ins plus TipTrack's ESKF (core/fusion/eskf.hpp) under "eskf", built
-/// from the same settings (noise from the IMU model for a calibrated unit, lever arm, mechanization).
-TipFilterFactory binding_factory() {
-  TipFilterFactory factory;
-  factory.add("eskf", [](const TipFilterSettings& s) {
-    EskfOptions options = EskfOptions::from_imu(s.imu_noise);
-    options.lever_arm_b = s.lever_arm_b;
-    options.strapdown = s.strapdown;
-    options.gyro_range_rad_s = s.gyro_range_rad_s;
-    options.accel_range_m_s2 = s.accel_range_m_s2;
-    return std::make_unique<Eskf>(options);
-  });
-  return factory;
-}
+/// The factory the bindings use: the core's own, which makes the five thesis/reference filters and TipTrack's
+/// ESKF ("eskf", options from the IMU model and spec: core/fusion/filter_factory.cpp).
+TipFilterFactory binding_factory() { return TipFilterFactory(); }
 
 std::unique_ptr<TipFilter> make_filter(const std::string& name, const TipFilterSettings& settings) {
   try {

@@ -11,6 +11,8 @@ void bind_calibration(py::module_& m);
 void bind_render_detect(py::module_& m);
 void bind_fusion_eskf(py::module_& m);
 void bind_fusion_thesis(py::module_& m);
+void bind_fusion_trial(py::module_& m);
+void bind_devices_cameras(py::module_& m);
 
 PYBIND11_MODULE(_core, m) {
   m.doc() = "TipTrack C++ core: IMU model, trajectories and synthesis, strapdown navigation, vision, fusion";
@@ -22,4 +24,6 @@ PYBIND11_MODULE(_core, m) {
   bind_render_detect(m);
   bind_fusion_eskf(m);
   bind_fusion_thesis(m);
+  bind_fusion_trial(m);
+  bind_devices_cameras(m);
 }

@@ -50,6 +50,7 @@ struct ScenarioConfig {
   std::vector<std::pair<double, double>> outages;  ///< no frames in [a, b) s
   bool shaft = false;                 ///< also a shaft-direction measurement per frame
   bool saturation = false;            ///< the sensor's ±range clipping
+  double gyro_range_rad_s = 0.0;      ///< 0: the spec's ±range; else this one (to make a trajectory clip)
   double shaft_sigma_rad = 2e-3;
   double initial_position_sigma_m = 0.3e-3;
   double initial_velocity_sigma_m_s = 1e-3;
@@ -89,7 +90,8 @@ inline Scenario make_scenario(const ScenarioConfig& config) {
   synthesis.tip_offset_b = config.lever_arm_b;
   const sim::ImuSynthesizer synthesizer(trajectory, synthesis);
 
-  const imu::ImuSpec spec = imu::load_imu_spec(spec_path("3dm-gx1"));
+  imu::ImuSpec spec = imu::load_imu_spec(spec_path("3dm-gx1"));
+  if (config.gyro_range_rad_s > 0.0) spec.gyro.range = config.gyro_range_rad_s;
   imu::ErrorSwitches switches;
   switches.bandwidth = false;
   switches.thermal = false;

@@ -120,19 +120,20 @@ TEST(EskfIntegrity, RezeroInTheHolderResetsTheFilter) {
   EXPECT_LT(IntegrityMonitor::bound(filter.estimate().tip_position_covariance, 3.0), 1e-3);
 }
 
-// Gyro saturation: seed 4 of hand-3d swings at up to 330 °/s for 70 ms at t ≈ 4.5 s, beyond the 3DM-GX1's
-// ±300 °/s. Without the range check the clipped rate turns the attitude by ≈ 1.4° unnoticed, the next fixes
-// are gated out and the filter is lost (tip error > 10 cm). With it (EskfOptions::from_imu(…, spec)) the
-// covariance covers the clipped epochs: the fixes are accepted, no epoch has the true error above 1 mm
-// without an alarm, and the error is back below 1 mm in the last second. Measured: 37 clipped epochs, max
-// error after the swing 4.3 mm (alarm raised), 383 mm without the check.
+// Gyro saturation: seed 4 of hand-3d swings at up to 138 °/s about x at t ≈ 5.4 s; with the gyro's range
+// set to ±120 °/s (the 3DM-GX1's ±300 °/s is above every hand-3d draw since the trajectory's rates were
+// bounded to a hand's) the sensor clips for tens of milliseconds. Without the range check the clipped rate
+// turns the attitude unnoticed, the next fixes are gated out and the filter is lost (tip error > 10 mm). With
+// it (EskfOptions::from_imu(…, spec)) the covariance covers the clipped epochs: the fixes are accepted, no
+// epoch has the true error above 1 mm without an alarm, and the error is back below 1 mm in the last second.
 TEST(EskfIntegrity, SaturatedGyroIsCoveredByTheCovariance) {
   ScenarioConfig config;
   config.duration_s = 7.0;
   config.seed = 4;
   config.saturation = true;
+  config.gyro_range_rad_s = 120.0 * M_PI / 180.0;
   Scenario s = make_scenario(config);
-  const imu::ImuSpec spec = imu::load_imu_spec(testing::spec_path("3dm-gx1"));
+  const imu::ImuSpec spec = s.model->spec();
   double final_error_checked = 0.0;
   auto run = [&](bool check, double* max_error_after, int* missed, std::int64_t* saturated) {
     EskfOptions options = check ? EskfOptions::from_imu(s.model->noise_densities(), spec) : s.options;

@@ -136,22 +136,22 @@ TEST(FilterFactory, BuildsTheBuiltInsByName) {
     EXPECT_EQ(std::string(filter->name()), name);
   }
   try {
-    factory.make("eskf", settings);
-    FAIL() << "no eskf without an extension";
+    factory.make("kalman", settings);
+    FAIL() << "an unknown name is refused";
   } catch (const std::invalid_argument& error) {
-    EXPECT_NE(std::string(error.what()).find("unknown filter 'eskf'"), std::string::npos);
+    EXPECT_NE(std::string(error.what()).find("unknown filter 'kalman'"), std::string::npos);
     EXPECT_NE(std::string(error.what()).find("sdins-only"), std::string::npos);
   }
 }
 
 TEST(FilterFactory, TakesExtensionsAndNeedsTheImuNoise) {
   TipFilterFactory factory;
-  factory.add("eskf", [](const TipFilterSettings& s) {  // a stand-in: any TipFilter
+  factory.add("custom", [](const TipFilterSettings& s) {  // an extension: any TipFilter
     return std::make_unique<SdinsOnlyFilter>(sdins_only_options(s));
   });
-  EXPECT_TRUE(factory.has("eskf"));
-  EXPECT_EQ(factory.names().back(), "eskf");
-  EXPECT_NE(factory.make("eskf", TipFilterSettings{}), nullptr);
+  EXPECT_TRUE(factory.has("custom"));
+  EXPECT_EQ(factory.names().back(), "custom");
+  EXPECT_NE(factory.make("custom", TipFilterSettings{}), nullptr);
   EXPECT_THROW(factory.add("", [](const TipFilterSettings& s) { return std::make_unique<SdinsOnlyFilter>(sdins_only_options(s)); }),
                std::invalid_argument);
   EXPECT_THROW(factory.add("x", TipFilterMaker{}), std::invalid_argument);

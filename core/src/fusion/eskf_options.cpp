@@ -1,5 +1,7 @@
 #include "tiptrack/fusion/eskf_options.hpp"
 
+#include "tiptrack/imu/gauss_markov.hpp"
+
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -42,8 +44,23 @@ EskfOptions EskfOptions::from_imu(const imu::ImuNoiseDensities& densities) {
   return options;
 }
 
+double bank_drift_density(const imu::TriadNoiseDensities& triad, const imu::TriadSpec& spec) {
+  const int n = spec.bias_instability_processes;
+  double gm = 0.0;
+  if (n >= 1 && triad.bias_instability_sigma > 0.0 && spec.bias_instability_tau_min > 0.0) {
+    const double sigma_i2 = triad.bias_instability_sigma * triad.bias_instability_sigma / n;
+    for (int i = 0; i < n; ++i) {
+      gm += 2.0 * sigma_i2 /
+            imu::gauss_markov_bank_tau(spec.bias_instability_tau_min, spec.bias_instability_tau_max, n, i);
+    }
+  }
+  return std::sqrt(gm + triad.rate_random_walk * triad.rate_random_walk);
+}
+
 EskfOptions EskfOptions::from_imu(const imu::ImuNoiseDensities& densities, const imu::ImuSpec& spec) {
   EskfOptions options = from_imu(densities);
+  options.noise.gyro_bias_drift = bank_drift_density(densities.gyro, spec.gyro);
+  options.noise.accel_bias_drift = bank_drift_density(densities.accel, spec.accel);
   options.gyro_range_rad_s = spec.gyro.range;
   options.accel_range_m_s2 = spec.accel.range;
   return options;

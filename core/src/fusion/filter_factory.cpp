@@ -1,5 +1,7 @@
 #include "tiptrack/fusion/filter_factory.hpp"
 
+#include "tiptrack/fusion/eskf.hpp"
+
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
@@ -76,8 +78,30 @@ SdinsOnlyOptions sdins_only_options(const TipFilterSettings& s) {
   return o;
 }
 
+EskfOptions eskf_options(const TipFilterSettings& s) {
+  if (!(s.imu_noise.gyro.white_noise_density > 0.0) || !(s.imu_noise.accel.white_noise_density > 0.0)) {
+    throw std::invalid_argument(
+        "TipFilterSettings.imu_noise must be set (white-noise densities positive) for eskf; set it from "
+        "ImuErrorModel::noise_densities()");
+  }
+  if (!(s.eskf_bias_drift_inflation >= 0.0)) {
+    throw std::invalid_argument("TipFilterSettings.eskf_bias_drift_inflation must not be negative (got " +
+                                std::to_string(s.eskf_bias_drift_inflation) + ")");
+  }
+  EskfOptions o = s.imu_spec ? EskfOptions::from_imu(s.imu_noise, *s.imu_spec) : EskfOptions::from_imu(s.imu_noise);
+  o.noise.gyro_bias_drift *= s.eskf_bias_drift_inflation;
+  o.noise.accel_bias_drift *= s.eskf_bias_drift_inflation;
+  o.lever_arm_b = s.lever_arm_b;
+  o.strapdown = s.strapdown;
+  if (s.gyro_range_rad_s > 0.0) o.gyro_range_rad_s = s.gyro_range_rad_s;
+  if (s.accel_range_m_s2 > 0.0) o.accel_range_m_s2 = s.accel_range_m_s2;
+  o.gate_probability = s.eskf_gate_probability;
+  return o;
+}
+
 const std::vector<std::string>& builtin_tip_filter_names() {
-  static const std::vector<std::string> names = {"continuous", "switch", "modified", "vision-only", "sdins-only"};
+  static const std::vector<std::string> names = {"continuous",  "switch",     "modified",
+                                                 "vision-only", "sdins-only", "eskf"};
   return names;
 }
 
@@ -91,6 +115,7 @@ TipFilterFactory::TipFilterFactory() {
   add("modified", [](const TipFilterSettings& s) { return std::make_unique<ModifiedEkf>(modified_ekf_options(s)); });
   add("vision-only", [](const TipFilterSettings& s) { return std::make_unique<VisionOnlyFilter>(s.vision_only); });
   add("sdins-only", [](const TipFilterSettings& s) { return std::make_unique<SdinsOnlyFilter>(sdins_only_options(s)); });
+  add("eskf", [](const TipFilterSettings& s) { return std::make_unique<Eskf>(eskf_options(s)); });
 }
 
 void TipFilterFactory::add(const std::string& name, TipFilterMaker maker) {

@@ -12,9 +12,14 @@
 //                   conservative only beyond T (≈ 100 s for the 3DM-GX1). BiasModel::kGaussMarkov makes the
 //                   nominal bias and its error decay with e^{−h/T} and drives it with 2σ²/T + K²: right for a
 //                   purely GM bias, wrong for a constant one.
-//   The model's GM bank (several processes over [T_min, T_max], imu_error_model.hpp) drifts faster at short
-//   times than its one-process summary (Σ 2σ_i²/T_i > 2σ²/T_geo, ≈ 3× for the 3DM-GX1's 5 over 10–1000 s);
-//   bias_drift_inflation multiplies the drift density to cover that when wanted (1 = as summarised).
+//   The model's GM bank (n processes of σ_i² = σ²/n over [T_min, T_max], imu_error_model.hpp) drifts faster
+//   at short times than its one-process summary: Σ 2σ_i²/T_i > 2σ²/T_geo, 2.93× in variance for the
+//   3DM-GX1's 5 over 10–1000 s. A random walk of density q bounds the bank's PSD Σ 2σ_i² T_i/(1 + (ωT_i)²)
+//   = Σ (2σ_i²/T_i) · ω²/(ω² + T_i⁻²) · ω⁻² ≤ (Σ 2σ_i²/T_i) ω⁻² at every ω iff q² ≥ Σ 2σ_i²/T_i (the sup is
+//   reached as ω → ∞, i.e. over short horizons, the ones between camera frames). EskfOptions::from_imu(
+//   densities, spec) therefore takes the drift density √(Σ 2σ_i²/T_i + K²) from the spec's bank
+//   (bank_drift_density); from_imu(densities) alone, without the bank, keeps the one-process summary, and
+//   bias_drift_inflation multiplies either when wanted (1 = as computed).
 #include "tiptrack/fusion/eskf_state.hpp"
 #include "tiptrack/imu/imu_error_model.hpp"
 #include "tiptrack/nav/strapdown.hpp"
@@ -43,6 +48,10 @@ struct EskfNoise {
   static EskfNoise from_imu(const imu::ImuNoiseDensities& densities, BiasModel model = BiasModel::kRandomWalk,
                             double bias_drift_inflation = 1.0);
 };
+
+/// √(Σ 2σ_i²/T_i + K²) of a triad's GM bank (σ_i² = σ_bank²/n, T_i log-spaced over the spec's [T_min, T_max],
+/// imu/gauss_markov.hpp) plus its rate random walk K: the random-walk density that bounds the bank's PSD.
+double bank_drift_density(const imu::TriadNoiseDensities& triad, const imu::TriadSpec& spec);
 
 /// 1σ at reset of the states that TipInitialState does not cover.
 struct EskfInitialUncertainty {
@@ -87,7 +96,8 @@ struct EskfOptions {
 
   /// Noise and bias sigmas from an IMU model (noise_densities()), a calibrated unit.
   static EskfOptions from_imu(const imu::ImuNoiseDensities& densities);
-  /// The same plus the sensor ranges of the spec (saturation check).
+  /// The same with the bias drift bounding the spec's GM bank (see top) and the sensor ranges of the spec
+  /// (saturation check).
   static EskfOptions from_imu(const imu::ImuNoiseDensities& densities, const imu::ImuSpec& spec);
 };
 

@@ -2,18 +2,19 @@
 // Building tool-tip estimators by the names the CLI uses, from one settings struct whose noise comes from
 // the IMU model (imu::ImuErrorModel::noise_densities()).
 //
-// Built in: continuous, switch (thesis §4.1/4.3, ThesisEkf), modified (§4.2, ModifiedEkf), vision-only,
-// sdins-only. Other estimators (TipTrack's ESKF) are added to a TipFilterFactory through add(), so that this
-// file does not depend on them:
+// Built in, in this order: continuous, switch (thesis §4.1/4.3, ThesisEkf), modified (§4.2, ModifiedEkf),
+// vision-only, sdins-only, eskf (TipTrack's error-state EKF, eskf.hpp; eskf_options() below) — the six names
+// of `tiptrack sim-trial --filter`, all made here (eskf last, where the bindings used to append it). Further estimators can be added with add():
 //   TipFilterFactory factory;
-//   factory.add("eskf", [](const TipFilterSettings& s) { return make_eskf_filter(/* from s */); });
-//   auto filter = factory.make("eskf", settings);
+//   factory.add("my-filter", [](const TipFilterSettings& s) { return make_my_filter(/* from s */); });
+//   auto filter = factory.make("my-filter", settings);
 //
 // The thesis' input noise η (eq. 4.2) is white and its model has no bias states; thesis_noise_from_imu()
 // folds the IMU's bias into the white densities so that the filter does not trust the SDINS beyond what the
 // bias allows: an unmodelled constant bias b makes a velocity (attitude) error b·t, variance σ_b² t², which a
 // white density q matches at t = h (q h = σ_b² h²), hence q_eff = N² + σ_b² h for a horizon h of the order
 // of the longest stretch the filter bridges (ThesisNoiseInflation::bias_horizon_s).
+#include "tiptrack/fusion/eskf_options.hpp"
 #include "tiptrack/fusion/modified_ekf.hpp"
 #include "tiptrack/fusion/sdins_only.hpp"
 #include "tiptrack/fusion/thesis_ekf.hpp"
@@ -48,6 +49,12 @@ struct TipFilterSettings {
   /// ESKF); the thesis' filters do not use them.
   double gyro_range_rad_s = 0.0;
   double accel_range_m_s2 = 0.0;
+  /// The IMU's spec, if known: the ESKF then bounds its GM bias bank (EskfOptions::from_imu(noise, spec)) and
+  /// takes the ranges from it where the two fields above are 0.
+  std::shared_ptr<const imu::ImuSpec> imu_spec;
+  // eskf (EskfOptions::from_imu; lever arm, mechanization and ranges from the fields above).
+  double eskf_bias_drift_inflation = 1.0;  ///< multiplies the bias drift densities
+  double eskf_gate_probability = 0.9999;   ///< χ² gate of the ESKF's updates
   // continuous, switch, modified (ThesisFilterOptions; noise = thesis_noise_from_imu(imu_noise, inflation)).
   ThesisNoiseInflation thesis_noise_inflation;
   ThesisPropagation thesis_propagation = ThesisPropagation::kStrapdown;
@@ -65,6 +72,9 @@ ThesisFilterOptions thesis_filter_options(const TipFilterSettings& settings);
 ThesisEkfOptions thesis_ekf_options(const TipFilterSettings& settings, ThesisEkfMode mode);
 ModifiedEkfOptions modified_ekf_options(const TipFilterSettings& settings);
 SdinsOnlyOptions sdins_only_options(const TipFilterSettings& settings);
+/// The ESKF's options: EskfOptions::from_imu(imu_noise[, *imu_spec]), then lever arm, mechanization, ranges,
+/// drift inflation and gate from the settings. Throws std::invalid_argument if imu_noise is not set.
+EskfOptions eskf_options(const TipFilterSettings& settings);
 
 using TipFilterMaker = std::function<std::unique_ptr<TipFilter>(const TipFilterSettings&)>;
 
@@ -84,7 +94,7 @@ class TipFilterFactory {
   std::vector<std::pair<std::string, TipFilterMaker>> makers_;
 };
 
-/// The built-in names: continuous, switch, modified, vision-only, sdins-only.
+/// The built-in names: continuous, switch, modified, vision-only, sdins-only, eskf.
 const std::vector<std::string>& builtin_tip_filter_names();
 
 /// A built-in filter by name (TipFilterFactory{}.make(name, settings)).
