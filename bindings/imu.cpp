@@ -71,6 +71,43 @@ py::dict triad_parameters_dict(const TriadParameters& p) {
   return d;
 }
 
+// The inverse of triad_parameters_dict: every key required, each of its shape, so that a calibration file
+// that lost or reshaped a field is refused with the field's name instead of loading a half-default unit.
+template <typename Fixed>
+Fixed fixed_field(const py::dict& d, const std::string& where, const char* key) {
+  if (!d.contains(key)) throw py::key_error(where + "." + key + " is missing");
+  try {
+    return d[key].cast<Fixed>();
+  } catch (const py::cast_error&) {
+    throw py::value_error(where + "." + key + " must be a " + std::to_string(Fixed::RowsAtCompileTime) + "x" +
+                          std::to_string(Fixed::ColsAtCompileTime) + " array of numbers, got " +
+                          py::repr(d[key]).cast<std::string>());
+  }
+}
+
+TriadParameters triad_parameters_from_dict(const py::dict& d, const std::string& where) {
+  TriadParameters p;
+  p.turn_on_bias = fixed_field<Vec3>(d, where, "turn_on_bias");
+  p.scale_factor = fixed_field<Vec3>(d, where, "scale_factor");
+  p.asymmetry = fixed_field<Vec3>(d, where, "asymmetry");
+  p.nonlinearity = fixed_field<Vec3>(d, where, "nonlinearity");
+  p.non_orthogonality = fixed_field<Mat3>(d, where, "non_orthogonality");
+  p.mounting = fixed_field<Vec3>(d, where, "mounting");
+  p.bias_temperature = fixed_field<ThermalCoefficients>(d, where, "bias_temperature");
+  p.scale_factor_temperature = fixed_field<ThermalCoefficients>(d, where, "scale_factor_temperature");
+  p.bias_hysteresis = fixed_field<Vec3>(d, where, "bias_hysteresis");
+  if (p.non_orthogonality.diagonal().cwiseAbs().maxCoeff() != 0.0) {
+    throw py::value_error(where + ".non_orthogonality must have a zero diagonal (the scale factors are separate)");
+  }
+  return p;
+}
+
+py::dict sub_dict(const py::dict& d, const char* key) {
+  if (!d.contains(key)) throw py::key_error(std::string(key) + " is missing");
+  if (!py::isinstance<py::dict>(d[key])) throw py::value_error(std::string(key) + " must be a mapping");
+  return d[key].cast<py::dict>();
+}
+
 py::dict triad_noise_dict(const TriadNoiseDensities& n) {
   py::dict d;
   d["white_noise_density"] = n.white_noise_density;
@@ -132,7 +169,18 @@ void bind_imu(py::module_& m) {
         d["accel"] = triad_parameters_dict(p.accel);
         d["g_sensitivity"] = p.g_sensitivity;
         return d;
-      });
+      })
+      .def_static(
+          "from_dict",
+          [](const py::dict& d) {
+            ImuParameters p;
+            p.gyro = triad_parameters_from_dict(sub_dict(d, "gyro"), "gyro");
+            p.accel = triad_parameters_from_dict(sub_dict(d, "accel"), "accel");
+            p.g_sensitivity = fixed_field<Mat3>(d, "imu", "g_sensitivity");
+            return p;
+          },
+          py::arg("parameters"),
+          "The inverse of to_dict (every field required, with its shape; KeyError/ValueError name the field).");
   m.def("draw_imu_parameters", &draw_imu_parameters, py::arg("spec"), py::arg("seed"));
 
   py::class_<ErrorSwitches>(m, "ErrorSwitches", "Which error groups the model applies (all on by default).")

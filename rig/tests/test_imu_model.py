@@ -90,3 +90,29 @@ def test_noise_densities_and_jitter_are_exposed() -> None:
     assert noise["gyro"]["white_noise_density"] == pytest.approx(spec.gyro.white_noise_density)
     assert noise["accel"]["bias_correlation_time_s"] == pytest.approx(100.0)
     assert model.sample_jitter_sigma == pytest.approx(50e-6)
+
+
+def test_parameters_round_trip_through_a_plain_dict() -> None:
+    """What a calibration file stores (lists, not arrays) loads back into the very same unit."""
+    drawn = _core.draw_imu_parameters(load_spec("3dm-gx1"), 7)
+    plain = {
+        "gyro": {k: np.asarray(v).tolist() for k, v in drawn.to_dict()["gyro"].items()},
+        "accel": {k: np.asarray(v).tolist() for k, v in drawn.to_dict()["accel"].items()},
+        "g_sensitivity": np.asarray(drawn.to_dict()["g_sensitivity"]).tolist(),
+    }
+    loaded = _core.ImuParameters.from_dict(plain).to_dict()
+    for triad in ("gyro", "accel"):
+        for key, value in drawn.to_dict()[triad].items():
+            np.testing.assert_array_equal(loaded[triad][key], value, err_msg=f"{triad}.{key}")
+    np.testing.assert_array_equal(loaded["g_sensitivity"], drawn.to_dict()["g_sensitivity"])
+
+
+def test_parameters_from_dict_names_the_bad_field() -> None:
+    plain = _core.ImuParameters.ideal().to_dict()
+    del plain["accel"]["mounting"]
+    with pytest.raises(KeyError, match=r"accel\.mounting"):
+        _core.ImuParameters.from_dict(plain)
+    plain = _core.ImuParameters.ideal().to_dict()
+    plain["gyro"]["scale_factor"] = [1.0, 2.0]
+    with pytest.raises(ValueError, match=r"gyro\.scale_factor must be a 3x1"):
+        _core.ImuParameters.from_dict(plain)
