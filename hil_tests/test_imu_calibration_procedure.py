@@ -1,0 +1,86 @@
+"""Acceptance 2 of issue 6 at the station level: the IMU calibration and the thermal tests, run through
+``open_station`` on the emulated station, against the emulator's truth.
+
+* five seeds (five units with different true errors): accel and gyro scale factors within 100 ppm,
+  misalignments within 0.01 deg, accel bias within 0.1 mg, gyro bias within 0.01 deg/s, the bias truth being
+  the emulator's bias averaged over the test (minus the g-sensitivity's share, which the calibration carries as
+  G); slow. One seed unmarked.
+* soak and ramp, each after the unit's own calibration: the bias residual over -20..60 degC after
+  compensation is at most 10 % of the uncompensated spread, for both triads; the simulated time of each is
+  recorded in the comparison. Slow.
+
+Speed: the calibration and the ramp run at a speed factor of 100 (bounds how far the world runs ahead of a
+starved host between two windows), the soak at None (it is chamber dwell with the stream off).
+The figures of a run are printed (pytest -s) for docs/procedures-imu.md.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from tiptrack.procedures.imu_calibration import ImuCalibrationConfig, run_imu_calibration
+from tiptrack.procedures.imu_calibration_truth import TruthRecorder, compare, thermal_bias_check
+from tiptrack.procedures.thermal import RampConfig, SoakConfig, compare_soak_ramp, run_ramp, run_soak
+
+LIMITS = {"accel_scale_ppm": 100.0, "gyro_scale_ppm": 100.0, "accel_misalignment_deg": 0.01,
+          "gyro_misalignment_deg": 0.01, "accel_bias_mg": 0.1, "gyro_bias_dps": 0.01}
+
+
+def _open(station_name: str, seed: int, speed: float | None):  # noqa: ANN202
+    from tiptrack.station import EmulatorOverrides, load_station, open_station
+
+    return open_station(load_station(station_name), seed=seed, speed=speed,
+                        overrides=EmulatorOverrides(step_ns=250_000_000))
+
+
+def _calibrate(station_name: str, seed: int) -> dict[str, float]:
+    if station_name != "emulated":
+        pytest.skip("the truth comparison needs the emulated station")
+    with _open(station_name, seed, 100.0) as st:
+        physics = st.emulator.bench.imu
+        truth = TruthRecorder(physics)
+        result = run_imu_calibration(st, ImuCalibrationConfig())
+        average = truth.stop()
+    worst = compare(result.calibration, physics, average).worst()
+    print(f"seed {seed}: {worst}, simulated {result.simulated_s:.0f} s, wall {result.wall_s:.1f} s")
+    return worst
+
+
+@pytest.mark.timeout(600)
+def test_calibration_recovers_one_unit(station_name: str) -> None:
+    worst = _calibrate(station_name, 31)
+    assert all(worst[k] <= LIMITS[k] for k in LIMITS), worst
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1200)
+@pytest.mark.parametrize("seed", [32, 33, 34, 35])  # with seed 31 above: five units (the bias-walk defaults
+# were chosen on seeds 1-4 and 11; these are fresh)
+def test_calibration_recovers_four_more_units(station_name: str, seed: int) -> None:
+    worst = _calibrate(station_name, seed)
+    assert all(worst[k] <= LIMITS[k] for k in LIMITS), worst
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(3600)
+def test_soak_and_ramp_compensate_the_bias_after_the_units_calibration(station_name: str) -> None:
+    if station_name != "emulated":
+        pytest.skip("the truth comparison needs the emulated station")
+    seed = 3
+    results = {}
+    for kind, speed in (("soak", None), ("ramp", 100.0)):
+        with _open(station_name, seed, speed) as st:
+            calibration = run_imu_calibration(st, ImuCalibrationConfig()).calibration
+            if kind == "soak":
+                result = run_soak(st, SoakConfig(calibration=calibration))
+            else:
+                result = run_ramp(st, RampConfig(calibration=calibration, rate_c_per_min=2.0))
+            physics = st.emulator.bench.imu
+            checks = {triad: thermal_bias_check(result.model, physics, triad) for triad in ("gyro", "accel")}
+        print(f"{kind}: simulated {result.simulated_s:.0f} s, wall {result.wall_s:.1f} s, "
+              + ", ".join(f"{t} {c.compensated:.4g} of {c.uncompensated:.4g}" for t, c in checks.items()))
+        for triad, check in checks.items():
+            assert check.fraction <= 0.10, (kind, triad, check)
+        results[kind] = result
+    comparison = {m["name"]: m["value"] for m in compare_soak_ramp(results["soak"], results["ramp"])}
+    assert comparison["thermal.soak.simulated_time"] > 0 and comparison["thermal.ramp.simulated_time"] > 0

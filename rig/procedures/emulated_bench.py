@@ -1,0 +1,76 @@
+"""A light emulated station for procedure tests: the serial bench alone (rate table, chamber, IMU; no stage, no
+cameras) behind the attributes the procedures use from ``tiptrack.station.Station`` (clock, imu, table,
+chamber, emulated, emulator.bench, endpoints(), truth(), safe()). The full station is ``open_station``; this
+one opens in a fraction of the time and has no CANopen traffic competing for the CPU."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from tiptrack.devices.esp300 import AxisLimits, Esp300Config, Esp300Table
+from tiptrack.devices.imu_mip import MipImu, MipImuConfig
+from tiptrack.devices.watlow_f4 import ChamberLimits, WatlowF4Chamber, WatlowF4Config
+from tiptrack.emulators.imu_physics import ImuPhysicsConfig
+from tiptrack.emulators.serial_bench import SerialBench, SerialBenchConfig
+
+
+@dataclass
+class _Emulator:
+    bench: SerialBench
+
+
+class EmulatedBench:
+    emulated = True
+
+    def __init__(self, seed: int, speed: float | None = None, step_ns: int = 250_000_000,
+                 imu: ImuPhysicsConfig | None = None) -> None:
+        imu_config = imu if imu is not None else ImuPhysicsConfig()
+        imu_config = ImuPhysicsConfig(**{**imu_config.__dict__, "seed": seed})
+        self.bench = SerialBench(SerialBenchConfig(speed=speed, step_ns=step_ns, imu=imu_config))
+        self.emulator = _Emulator(self.bench)
+        self.clock = self.bench.clock
+        self.world = self.bench.world
+        self.imu: Any = None
+        self.table: Any = None
+        self.chamber: Any = None
+
+    def endpoints(self) -> dict[str, str]:
+        return self.bench.endpoints()
+
+    def truth(self) -> dict[str, Any]:
+        return self.bench.backdoor.truth()
+
+    def __enter__(self) -> EmulatedBench:
+        self.bench.start()
+        ports = self.bench.endpoints()
+        # Reply deadlines are run time; at a finite speed factor a starved host turns 1 s of run time into 10 ms
+        # of wall time at 100x, so the bench's drivers get generous ones (the station's time coupling holds the
+        # world during a request instead; this light bench does not).
+        timeout = 1.0 if self.clock.speed is None else max(1.0, 0.5 * self.clock.speed)
+        self.table = Esp300Table(Esp300Config(ports["turntable"], axes={
+            1: AxisLimits(max_velocity_dps=300.0), 2: AxisLimits(min_deg=-90.0, max_deg=90.0, max_velocity_dps=300.0)},
+            timeout_s=timeout), self.clock)
+        self.imu = MipImu(MipImuConfig(ports["imu"], timeout_s=timeout), self.clock)
+        self.chamber = WatlowF4Chamber(WatlowF4Config(ports["chamber"], limits=ChamberLimits(-40.0, 130.0, 5.0),
+                                                      timeout_s=timeout), self.clock)
+        for device in (self.table, self.imu, self.chamber):
+            device.open()
+        return self
+
+    def safe(self) -> None:
+        for device in (self.imu, self.table, self.chamber):
+            if device is not None:
+                try:
+                    device.safe()
+                except Exception:  # noqa: BLE001 - teardown tries every device
+                    pass
+
+    def __exit__(self, *exc: object) -> None:
+        try:
+            self.safe()
+        finally:
+            for device in (self.imu, self.table, self.chamber):
+                if device is not None:
+                    device.close()
+            self.bench.stop()

@@ -1,0 +1,204 @@
+"""IMU calibration on the two-axis table (issue 6): the phase entry point, its configuration and its result.
+
+    result = run_imu_calibration(station, ImuCalibrationConfig(), progress)
+    result.calibration            # ImuCalibration: apply() to raw increments, to_core_dict() / to_core()
+    result.to_record()            # [{name, value, unit, low, high, marginal}]
+
+The sequence (imu_calibration_sequence.py) records static and spin windows in two mountings; the estimation
+(imu_calibration_estimation.py) fits both triads by the thesis' MIMO RLS (eq. 2.9) with a batch
+least-squares cross-check; hold-out orientations and rates validate the result. What the emulator's error
+model contains and how each term is handled: docs/procedures-imu.md.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from tiptrack.procedures.emulated_fixture import emulated_extras
+from tiptrack.procedures.imu_calibration_estimation import CalibrationFit, Window, fit_imu, predict
+from tiptrack.procedures.imu_calibration_model import ImuCalibration
+from tiptrack.procedures.imu_calibration_sequence import (
+    CalibrationRig,
+    Progress,
+    RawSink,
+    SequenceConfig,
+    _no_progress,
+    _no_sink,
+    run_sequence,
+)
+
+MG = 9.80665e-3
+DPS = math.pi / 180.0
+
+
+def measurement(name: str, value: Any, unit: str = "", low: float | None = None, high: float | None = None,
+                marginal: float | None = None) -> dict[str, Any]:
+    if isinstance(value, (np.floating, np.integer)):
+        value = value.item()
+    return {"name": name, "value": value, "unit": unit, "low": low, "high": high, "marginal": marginal}
+
+
+@dataclass(frozen=True)
+class CalibrationLimits:
+    """Plausibility of the estimates (a unit outside them is faulty, not calibrated) and the hold-out limits."""
+
+    scale_factor_ppm: float = 20_000.0  # 4 sigma of the 3DM-GX1's 0.5 %
+    misalignment_deg: float = 1.0
+    accel_bias_mg: float = 30.0
+    gyro_bias_dps: float = 1.5
+    holdout_accel_rms_mg: float = 1.0
+    holdout_gyro_rms_dps: float = 0.1
+    rls_batch_sigma: float = 0.01  # the recursion and the batch solution agree to this many batch sigmas
+
+
+@dataclass(frozen=True)
+class ImuCalibrationConfig:
+    sequence: SequenceConfig = field(default_factory=SequenceConfig)
+    reference_temperature_c: float = 25.0
+    g_sensitivity: bool = True
+    # The bias wander between windows, modelled as a random walk of this rate (0 = a constant bias). The
+    # 3DM-GX1's wander (datasheet bias instability, rig/data/imu_specs/3dm-gx1.yaml: a Gauss-Markov bank plus
+    # a rate random walk) grows like a walk of 0.1 mg/sqrt(s) and 0.01 deg/s/sqrt(s) over 1 s, 0.023 mg/sqrt(s)
+    # over 600 s and 0.0012 deg/s/sqrt(s) over the test's ~3000 s. A walk fitted to the short lags lets the
+    # bias follow the spins' even terms and doubles the bias error; the defaults were chosen on seeds 1-4
+    # against the emulator's truth (docs/procedures-imu.md) and checked on other seeds.
+    accel_bias_walk_mg_per_sqrt_s: float = 0.025
+    gyro_bias_walk_dps_per_sqrt_s: float = 0.0012
+    limits: CalibrationLimits = field(default_factory=CalibrationLimits)
+    raw_sink: RawSink = _no_sink
+
+
+@dataclass
+class Validation:
+    """Hold-out residuals (observed mean - calibrated model), per window."""
+
+    labels: list[str]
+    gyro_residual: np.ndarray  # N x 3 rad/s
+    accel_residual: np.ndarray  # N x 3 m/s^2
+
+    @property
+    def gyro_rms_dps(self) -> float:
+        return float(np.sqrt(np.mean(self.gyro_residual**2)) / DPS) if len(self.labels) else float("nan")
+
+    @property
+    def accel_rms_mg(self) -> float:
+        static = [i for i, label in enumerate(self.labels) if "spin" not in label]
+        if not static:
+            return float("nan")
+        return float(np.sqrt(np.mean(self.accel_residual[static] ** 2)) / MG)
+
+
+def validate(calibration: ImuCalibration, windows: list[Window]) -> Validation:
+    gyro, accel = [], []
+    for w in windows:
+        g, a = predict(calibration, w)
+        gyro.append(w.gyro - g)
+        accel.append(w.accel - a)
+    return Validation(labels=[w.label for w in windows], gyro_residual=np.array(gyro).reshape(-1, 3),
+                      accel_residual=np.array(accel).reshape(-1, 3))
+
+
+@dataclass
+class ImuCalibrationResult:
+    calibration: ImuCalibration
+    fit: CalibrationFit
+    windows: list[Window]
+    holdout: list[Window]
+    validation: Validation
+    simulated_s: float
+    wall_s: float
+    limits: CalibrationLimits = field(default_factory=CalibrationLimits)
+
+    def to_record(self, prefix: str = "imu_cal") -> list[dict[str, Any]]:
+        c = self.calibration
+        lim = self.limits
+        out: list[dict[str, Any]] = []
+        for triad, cal, bias_unit, bias_scale, bias_limit in (
+            ("accel", c.accel, "mg", MG, lim.accel_bias_mg),
+            ("gyro", c.gyro, "deg/s", DPS, lim.gyro_bias_dps),
+        ):
+            fit = self.fit.accel if triad == "accel" else self.fit.gyro
+            sigma = dict(zip(fit.names, fit.sigma()))
+            for i, axis in enumerate("xyz"):
+                out.append(measurement(f"{prefix}.{triad}.scale_factor.{axis}", cal.scale_factor[i] * 1e6, "ppm",
+                                       -lim.scale_factor_ppm, lim.scale_factor_ppm))
+                out.append(measurement(f"{prefix}.{triad}.scale_factor_sigma.{axis}",
+                                       sigma[f"M{axis}{axis}"] * 1e6, "ppm"))
+                out.append(measurement(f"{prefix}.{triad}.bias.{axis}", cal.bias[i] / bias_scale, bias_unit,
+                                       -bias_limit, bias_limit))
+                out.append(measurement(f"{prefix}.{triad}.asymmetry.{axis}", cal.asymmetry[i] * 1e6, "ppm"))
+                out.append(measurement(f"{prefix}.{triad}.nonlinearity.{axis}",
+                                       cal.nonlinearity[i] * bias_scale * 1e6, f"ppm/{bias_unit}"))
+                for j, other in enumerate("xyz"):
+                    if i != j:
+                        out.append(measurement(f"{prefix}.{triad}.misalignment.{axis}{other}",
+                                               math.degrees(cal.misalignment[i, j]), "deg",
+                                               -lim.misalignment_deg, lim.misalignment_deg))
+            out.append(measurement(f"{prefix}.{triad}.condition_number", fit.condition_number, ""))
+            out.append(measurement(f"{prefix}.{triad}.reduced_chi2", fit.reduced_chi2, ""))
+            out.append(measurement(f"{prefix}.{triad}.rls_vs_batch", fit.rls_vs_batch_sigma, "sigma",
+                                   None, lim.rls_batch_sigma))
+        for i, axis in enumerate("xyz"):
+            for j, other in enumerate("xyz"):
+                out.append(measurement(f"{prefix}.gyro.g_sensitivity.{axis}{other}",
+                                       c.g_sensitivity[i, j] / DPS * 9.80665, "deg/s/g"))
+        out.append(measurement(f"{prefix}.holdout.accel_rms", self.validation.accel_rms_mg, "mg", None,
+                               lim.holdout_accel_rms_mg, 0.2 * lim.holdout_accel_rms_mg))
+        out.append(measurement(f"{prefix}.holdout.gyro_rms", self.validation.gyro_rms_dps, "deg/s", None,
+                               lim.holdout_gyro_rms_dps, 0.2 * lim.holdout_gyro_rms_dps))
+        out.append(measurement(f"{prefix}.windows_fitted", len(self.windows), ""))
+        out.append(measurement(f"{prefix}.windows_holdout", len(self.holdout), ""))
+        out.append(measurement(f"{prefix}.temperature", c.temperature_c, "degC"))
+        out.append(measurement(f"{prefix}.simulated_time", self.simulated_s, "s"))
+        out.append(measurement(f"{prefix}.wall_time", self.wall_s, "s"))
+        return out
+
+    def plot_data(self) -> dict[str, np.ndarray]:
+        """Arrays for the report: fit residuals (accel mg, gyro deg/s) per window and the hold-out ones."""
+        static = np.array([w.kind == "static" for w in self.windows])
+        return {
+            "fit_accel_residual_mg": self.fit.accel.residuals / MG,
+            "fit_gyro_residual_dps": self.fit.gyro.residuals / DPS,
+            "fit_window_is_static": static,
+            "holdout_accel_residual_mg": self.validation.accel_residual / MG,
+            "holdout_gyro_residual_dps": self.validation.gyro_residual / DPS,
+        }
+
+
+def calibrate_windows(windows: list[Window], holdout: list[Window], config: ImuCalibrationConfig
+                      ) -> tuple[CalibrationFit, Validation]:
+    fit = fit_imu(windows, reference_c=config.reference_temperature_c, g_sensitivity=config.g_sensitivity,
+                  gyro_bias_walk=(config.gyro_bias_walk_dps_per_sqrt_s * DPS) ** 2,
+                  accel_bias_walk=(config.accel_bias_walk_mg_per_sqrt_s * MG) ** 2)
+    return fit, validate(fit.calibration, holdout)
+
+
+def run_imu_calibration(station: Any, config: ImuCalibrationConfig | None = None,
+                        progress: Progress = _no_progress) -> ImuCalibrationResult:
+    """The phase: run the sequence on the station, fit, validate."""
+    config = config or ImuCalibrationConfig()
+    rig = CalibrationRig.from_station(station)
+    fixture, probe = emulated_extras(station)
+    if fixture is not None:
+        rig.fixture = fixture
+    if probe is not None:
+        rig.temperature = probe
+    clock = rig.clock
+    t0_sim, t0_wall = clock.now_ns(), time.monotonic()
+    try:
+        recorded = run_sequence(rig, config.sequence, progress, config.raw_sink)
+    finally:
+        if probe is not None:
+            probe.close()
+    windows = [r.window for r in recorded if not r.holdout]
+    holdout = [r.window for r in recorded if r.holdout]
+    fit, validation = calibrate_windows(windows, holdout, config)
+    progress(1.0, "IMU calibration fitted")
+    return ImuCalibrationResult(
+        calibration=fit.calibration, fit=fit, windows=windows, holdout=holdout, validation=validation,
+        simulated_s=(clock.now_ns() - t0_sim) * 1e-9, wall_s=time.monotonic() - t0_wall, limits=config.limits)

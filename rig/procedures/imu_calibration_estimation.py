@@ -1,0 +1,355 @@
+"""Estimation of the calibrated IMU model from averaged windows: the thesis' MIMO recursive least squares
+(Parnian 2008, eq. 2.5-2.9) and a batch least-squares cross-check with covariance and condition number.
+
+**Windows.** A window is a stretch of samples in which the reference input is constant and known: the table at
+rest in one orientation (rate 0 plus the Earth rate when configured; specific force = gravity in IMU axes), or
+the table spinning at a constant rate. Its observation is the mean output of each triad over the window.
+
+**Model** (per triad, forward, imu_calibration_model.py): y = M x + a |u| + n u^2 (+ G f for the gyro) + b,
+u_i = (M x)_i / M_ii. The parameters enter linearly once u is known; u depends on M only through the small
+terms a |u| and n u^2, so u is taken from the previous pass (first pass: u = x) and the fit repeated
+(``passes``; the change after the second pass is below 1e-9 relative).
+
+**Eq. 2.8-2.9.** The thesis writes Y = beta U with one regressor U = [v; 1] shared by every output row. Here
+the rows have their own diagonal terms (a_i |u_i|, n_i u_i^2), so the observation is written Y_k = H_k theta
+with theta = the stacked rows of [M | a | n | G | b] and H_k (3 x p) the per-row regressors; with a common U
+this is exactly eq. 2.9 (H_k = I_3 kron U_k^T). The recursion is eq. 2.9 verbatim:
+
+    K_k = P_{k-1} H_k^T (R_k + H_k P_{k-1} H_k^T)^-1
+    theta_k = theta_{k-1} + K_k (Y_k - H_k theta_{k-1})
+    P_k = P_{k-1} - K_k H_k P_{k-1}
+
+with R_k the window mean's noise covariance (sample variance / count, per axis). The batch solution
+theta = (H^T W H)^-1 H^T W Y of the same stacked system is the cross-check; its covariance (H^T W H)^-1 is
+scaled by the reduced chi-square when that exceeds 1 (bias wander makes the windows' scatter larger than white
+noise alone), and its condition number is that of the column-equilibrated normal matrix.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tiptrack.procedures.imu_calibration_model import ImuCalibration, TriadCalibration
+
+
+@dataclass
+class Window:
+    """One averaged window. ``rate``/``force``: reference input in IMU axes (rad/s, m/s^2); ``gyro``/``accel``:
+    mean outputs; ``gyro_var``/``accel_var``: variance of the mean (per axis); ``temperature_c``: mean sensor
+    temperature (NaN if unknown); ``kind``: 'static' or 'rate'; ``label``: position name for diagnostics."""
+
+    label: str
+    kind: str
+    rate: np.ndarray
+    force: np.ndarray
+    gyro: np.ndarray
+    accel: np.ndarray
+    gyro_var: np.ndarray
+    accel_var: np.ndarray
+    duration_s: float
+    t_start_ns: int = 0
+    temperature_c: float = float("nan")
+    temperature_rate_c_s: float = 0.0
+    mount: str = ""
+
+
+@dataclass
+class LinearFit:
+    """One triad's fit: parameter vector, names, covariance, condition number, residuals per window."""
+
+    names: list[str]
+    theta_rls: np.ndarray
+    theta_batch: np.ndarray
+    covariance: np.ndarray
+    condition_number: float
+    reduced_chi2: float
+    residuals: np.ndarray  # windows x 3, observation - model (batch)
+    rls_vs_batch_sigma: float  # max |theta_rls - theta_batch| / sigma_batch
+
+    def sigma(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.covariance))
+
+
+@dataclass
+class TriadOptions:
+    """Which terms are estimated. ``g_sensitivity``: gyro only. ``fixed_matrix``: estimate only the diagonal
+    (scale) of M with the off-diagonal fixed to this matrix's (the thermal steps, where the misalignment is
+    taken from the full calibration)."""
+
+    asymmetry: bool = True
+    nonlinearity: bool = True
+    g_sensitivity: bool = False
+    fixed_matrix: np.ndarray | None = None
+
+
+def _rows(x: np.ndarray, u: np.ndarray, f: np.ndarray, options: TriadOptions) -> tuple[np.ndarray, list[str]]:
+    """H for one window (3 x p) and the parameter names. Parameter order: M (9 or 3 diagonal), a (3), n (3),
+    G (9), b (3)."""
+    blocks: list[np.ndarray] = []
+    names: list[str] = []
+    axes = "xyz"
+    if options.fixed_matrix is None:
+        blocks.append(np.kron(np.eye(3), x[None, :]))  # row i: x in columns 3i..3i+2
+        names += [f"M{axes[i]}{axes[j]}" for i in range(3) for j in range(3)]
+    else:
+        # y_i = M_ii (x_i + sum_j N_ij x_j) with N fixed: regressor u_fixed_i
+        n_fixed = options.fixed_matrix / np.diag(options.fixed_matrix)[:, None]
+        np.fill_diagonal(n_fixed, 0.0)
+        blocks.append(np.diag(x + n_fixed @ x))
+        names += [f"M{a}{a}" for a in axes]
+    if options.asymmetry:
+        blocks.append(np.diag(np.abs(u)))
+        names += [f"a{a}" for a in axes]
+    if options.nonlinearity:
+        blocks.append(np.diag(u * u))
+        names += [f"n{a}" for a in axes]
+    if options.g_sensitivity:
+        blocks.append(np.kron(np.eye(3), f[None, :]))
+        names += [f"G{axes[i]}{axes[j]}" for i in range(3) for j in range(3)]
+    blocks.append(np.eye(3))
+    names += [f"b{a}" for a in axes]
+    return np.concatenate(blocks, axis=1), names
+
+
+def mimo_rls(h_rows: list[np.ndarray], y_rows: list[np.ndarray], r_rows: list[np.ndarray],
+             prior_variance: float = 1e8) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 2.9 over the observations in order: H_k (m x p), Y_k (m), R_k (m x m). Returns theta, P."""
+    p = h_rows[0].shape[1]
+    theta = np.zeros(p)
+    cov = np.eye(p) * prior_variance
+    for h, y, r in zip(h_rows, y_rows, r_rows):
+        s = r + h @ cov @ h.T
+        gain = np.linalg.solve(s.T, (cov @ h.T).T).T  # P H^T S^-1
+        theta = theta + gain @ (y - h @ theta)
+        # eq. 2.9's P_k = P_{k-1} - K U P_{k-1}, evaluated in the Joseph form (the same value, but it stays
+        # symmetric and positive in floating point when R is many decades below the prior)
+        a = np.eye(p) - gain @ h
+        cov = a @ cov @ a.T + gain @ r @ gain.T
+    return theta, cov
+
+
+def _column_scale(h: np.ndarray) -> np.ndarray:
+    norms = np.linalg.norm(h, axis=0)
+    return np.where(norms > 0, norms, 1.0)
+
+
+@dataclass
+class _Solution:
+    theta: np.ndarray  # static parameters then the bias (the test average when the bias walks)
+    theta_rls: np.ndarray
+    covariance: np.ndarray
+    condition: float
+    chi2: float
+    bias_track: np.ndarray  # K x 3, the bias at each window (constant when it does not walk)
+
+
+def _solve(h_static: np.ndarray, y: np.ndarray, var: np.ndarray, times_s: np.ndarray, durations_s: np.ndarray,
+           walk: float, names: list[str], triad: str) -> tuple[_Solution, float]:
+    """Stacked fit of y_k = H_k theta + b_k + e_k (k windows, 3 rows each). ``walk`` = 0: b_k = b, one constant
+    (eq. 2.5-2.9 as written). ``walk`` > 0: b_k is a random walk of that variance rate per second (eq. 2.4,
+    db/dt = eta), which the batch solves with the prior (b_k - b_(k-1)) ~ N(0, walk dt) and the recursion as
+    a time update P_bb += walk dt between windows. The reported bias is the windows' duration-weighted mean."""
+    k_count, _, p0 = h_static.shape
+    # unit-norm regressor columns: the scaled terms are O(1) and the recursion's prior (1e8) is diffuse for them
+    scale = _column_scale(h_static.reshape(-1, p0))
+    hs = h_static / scale
+    w = 1.0 / var
+    if walk <= 0.0:
+        h_full = np.concatenate([hs, np.broadcast_to(np.eye(3), (k_count, 3, 3))], axis=2)
+        p = p0 + 3
+        normal = np.einsum("kip,ki,kiq->pq", h_full, w, h_full)
+        rhs = np.einsum("kip,ki,ki->p", h_full, w, y)
+    else:
+        p = p0 + 3 * k_count
+        h_full = np.zeros((k_count, 3, p))
+        h_full[:, :, :p0] = hs
+        for k in range(k_count):
+            h_full[k, :, p0 + 3 * k: p0 + 3 * k + 3] = np.eye(3)
+        normal = np.einsum("kip,ki,kiq->pq", h_full, w, h_full)
+        rhs = np.einsum("kip,ki,ki->p", h_full, w, y)
+        for k in range(1, k_count):
+            dt = max(1e-3, times_s[k] - times_s[k - 1])
+            weight = 1.0 / (walk * dt)
+            i, j = p0 + 3 * (k - 1), p0 + 3 * k
+            for axis in range(3):
+                normal[i + axis, i + axis] += weight
+                normal[j + axis, j + axis] += weight
+                normal[i + axis, j + axis] -= weight
+                normal[j + axis, i + axis] -= weight
+    diag = np.sqrt(np.diag(normal))
+    unexcited = [names[i] for i in range(min(p0, len(names))) if not diag[i] > 0]
+    if unexcited:
+        raise UnobservableError(
+            f"{triad}: the windows do not determine {', '.join(unexcited)} (never excited); add orientations "
+            f"or rates that excite them (another mounting of the IMU on its fixture)")
+    equilibrated = normal / np.outer(diag, diag)
+    rank = np.linalg.matrix_rank(equilibrated, tol=1e-11 * p)
+    if rank < p:
+        null = np.linalg.svd(equilibrated)[2][rank:]
+        worst = [names[int(np.argmax(np.abs(v[: len(names)])))] for v in null if np.abs(v[: len(names)]).max() > 0.1]
+        raise UnobservableError(
+            f"{triad}: the windows do not determine {', '.join(sorted(set(worst))) or 'the bias track'} "
+            f"(rank {rank} of {p}); add orientations or rates that excite them")
+    # solve in the equilibrated form (the walk's priors and the data weights differ by many decades)
+    cov_eq = np.linalg.inv(equilibrated)
+    theta_full = np.linalg.solve(equilibrated, rhs / diag) / diag
+    cov_full = cov_eq / np.outer(diag, diag)
+    # recursion (eq. 2.9), windows in time order; the bias block gets the walk's time update
+    if walk <= 0.0:
+        theta_r, _ = mimo_rls(list(h_full), list(y), [np.diag(v) for v in var])
+        bias_r = theta_r[p0:]
+        static_r = theta_r[:p0]
+    else:
+        state = np.zeros(p0 + 3)
+        cov = np.eye(p0 + 3) * 1e8
+        for k in range(k_count):
+            if k:
+                cov[p0:, p0:] += np.eye(3) * walk * max(1e-3, times_s[k] - times_s[k - 1])
+            h = np.concatenate([hs[k], np.eye(3)], axis=1)
+            innovation_cov = np.diag(var[k]) + h @ cov @ h.T
+            gain = np.linalg.solve(innovation_cov.T, (cov @ h.T).T).T
+            state = state + gain @ (y[k] - h @ state)
+            a = np.eye(p0 + 3) - gain @ h
+            cov = a @ cov @ a.T + gain @ np.diag(var[k]) @ gain.T
+        static_r, bias_r = state[:p0], state[p0:]
+    static = theta_full[:p0]
+    if walk <= 0.0:
+        track = np.broadcast_to(theta_full[p0:], (k_count, 3)).copy()
+        bias = theta_full[p0:]
+        bias_cov = cov_full[p0:, p0:]
+        cross = cov_full[:p0, p0:]
+        last = bias
+    else:
+        track = theta_full[p0:].reshape(k_count, 3)
+        # the mean over the test's time span: each window stands for the time to half-way to its neighbours
+        # (the walk's best estimate across an unobserved gap is the line between the windows either side)
+        ends = times_s + durations_s
+        edges = np.concatenate([[times_s[0]], 0.5 * (ends[:-1] + times_s[1:]), [ends[-1]]])
+        weights = np.diff(edges)
+        weights = weights / weights.sum()
+        averaging = np.zeros((3, p - p0))
+        for k in range(k_count):
+            averaging[:, 3 * k: 3 * k + 3] = np.eye(3) * weights[k]
+        bias = averaging @ theta_full[p0:]
+        bias_cov = averaging @ cov_full[p0:, p0:] @ averaging.T
+        cross = cov_full[:p0, p0:] @ averaging.T
+        last = track[-1]
+    residual = y - np.einsum("kip,p->ki", hs, static) - track
+    dof = max(1, y.size - p0 - (3 if walk <= 0 else 0))
+    chi2 = float(np.sum(residual**2 * w) / dof)
+    cov_theta = np.block([[cov_full[:p0, :p0], cross], [cross.T, bias_cov]])
+    unscale = np.concatenate([scale, np.ones(3)])
+    cov_theta = cov_theta / np.outer(unscale, unscale)
+    block = normal[:p0, :p0]
+    d = np.sqrt(np.diag(block))
+    condition = float(np.linalg.cond(block / np.outer(d, d)))
+    theta = np.concatenate([static / scale, bias])
+    theta_rls = np.concatenate([static_r / scale, bias_r])
+    # compare the recursion with the batch where both estimate the same thing (the bias at the last window)
+    theta_batch_last = np.concatenate([static / scale, last])
+    sigma = np.sqrt(np.diag(cov_theta))
+    agreement = np.abs(theta_rls - theta_batch_last) / np.where(sigma > 0, sigma, 1.0)
+    return _Solution(theta=theta, theta_rls=theta_rls, covariance=cov_theta, condition=condition, chi2=chi2,
+                     bias_track=track), float(agreement.max())
+
+
+def fit_triad(windows: list[Window], triad: str, options: TriadOptions, passes: int = 3,
+              bias_walk: float = 0.0) -> tuple[TriadCalibration, np.ndarray, LinearFit]:
+    """Fit one triad ('gyro' or 'accel'). Returns the calibration (bias = the test's mean, at the windows'
+    temperature; no thermal terms), the g-sensitivity (zeros for the accel or when not estimated) and the fit.
+    ``bias_walk``: the bias' random-walk variance rate ([u]^2/s); 0 = a constant bias."""
+    if not windows:
+        raise ValueError(f"{triad}: no windows to fit")
+    order = np.argsort([w.t_start_ns for w in windows], kind="stable")
+    windows = [windows[i] for i in order]
+    inputs = np.array([w.rate if triad == "gyro" else w.force for w in windows])
+    forces = np.array([w.force for w in windows])
+    outputs = np.array([w.gyro if triad == "gyro" else w.accel for w in windows])
+    variances = np.maximum(np.array([w.gyro_var if triad == "gyro" else w.accel_var for w in windows]), 1e-30)
+    times = np.array([w.t_start_ns * 1e-9 for w in windows])
+    durations = np.array([w.duration_s for w in windows])
+    u = inputs.copy()
+    calibration = TriadCalibration()
+    g_sens = np.zeros((3, 3))
+    fit: LinearFit | None = None
+    for _ in range(max(1, passes)):
+        h_list = []
+        names: list[str] = []
+        for k in range(len(windows)):
+            h, names = _rows(inputs[k], u[k], forces[k], options)
+            h_list.append(h[:, :-3])
+        solution, agreement = _solve(np.array(h_list), outputs, variances, times, durations, bias_walk, names[:-3],
+                                     triad)
+        theta = solution.theta
+        calibration, g_sens = _unpack(theta, names, options)
+        h_all = np.array(h_list)
+        residual = outputs - np.einsum("kip,p->ki", h_all, theta[:-3]) - theta[-3:]
+        fit = LinearFit(names=names, theta_rls=solution.theta_rls, theta_batch=theta,
+                        covariance=solution.covariance, condition_number=solution.condition,
+                        reduced_chi2=solution.chi2, residuals=residual, rls_vs_batch_sigma=agreement)
+        m = calibration.matrix
+        u = (inputs @ m.T) / np.diag(m)
+    assert fit is not None
+    return calibration, g_sens, fit
+
+
+class UnobservableError(ValueError):
+    """The windows leave parameters undetermined (the message names them)."""
+
+
+def _unpack(theta: np.ndarray, names: list[str], options: TriadOptions) -> tuple[TriadCalibration, np.ndarray]:
+    value = dict(zip(names, theta))
+    axes = "xyz"
+    if options.fixed_matrix is None:
+        matrix = np.array([[value[f"M{axes[i]}{axes[j]}"] for j in range(3)] for i in range(3)])
+    else:
+        ratio = options.fixed_matrix / np.diag(options.fixed_matrix)[:, None]
+        diag = np.array([value[f"M{a}{a}"] for a in axes])
+        matrix = ratio * diag[:, None]
+    cal = TriadCalibration(
+        matrix=matrix,
+        bias=np.array([value[f"b{a}"] for a in axes]),
+        asymmetry=np.array([value.get(f"a{a}", 0.0) for a in axes]),
+        nonlinearity=np.array([value.get(f"n{a}", 0.0) for a in axes]),
+    )
+    g = np.zeros((3, 3))
+    if options.g_sensitivity:
+        g = np.array([[value[f"G{axes[i]}{axes[j]}"] for j in range(3)] for i in range(3)])
+    return cal, g
+
+
+@dataclass
+class CalibrationFit:
+    calibration: ImuCalibration
+    gyro: LinearFit
+    accel: LinearFit
+    g_sensitivity_identified: np.ndarray = field(default_factory=lambda: np.zeros((3, 3), dtype=bool))
+
+
+def fit_imu(windows: list[Window], reference_c: float = 25.0, g_sensitivity: bool = True,
+            gyro_bias_walk: float = 0.0, accel_bias_walk: float = 0.0, accel_from_spins: bool = True
+            ) -> CalibrationFit:
+    """Both triads from the same windows. Bias walks in [u]^2/s. The accelerometer uses the static windows,
+    and the spin windows too when ``accel_from_spins`` (valid with the IMU on the spin axis: a lever arm r
+    adds w^2 r of centripetal force, which this model does not carry)."""
+    static = [w for w in windows if w.kind == "static" or accel_from_spins]
+    accel_cal, _, accel_fit = fit_triad(static, "accel", TriadOptions(), bias_walk=accel_bias_walk)
+    gyro_cal, g_sens, gyro_fit = fit_triad(windows, "gyro", TriadOptions(g_sensitivity=g_sensitivity),
+                                           bias_walk=gyro_bias_walk)
+    temps = np.array([w.temperature_c for w in windows], dtype=float)
+    temperature = float(np.nanmean(temps)) if np.isfinite(temps).any() else reference_c
+    calibration = ImuCalibration(gyro=gyro_cal, accel=accel_cal, g_sensitivity=g_sens,
+                                 temperature_c=temperature, reference_c=reference_c)
+    identified = np.full((3, 3), g_sensitivity)
+    return CalibrationFit(calibration=calibration, gyro=gyro_fit, accel=accel_fit,
+                          g_sensitivity_identified=identified)
+
+
+def predict(calibration: ImuCalibration, window: Window) -> tuple[np.ndarray, np.ndarray]:
+    """Model outputs (gyro, accel means) for a window's reference input, at the calibration's own bias."""
+    accel = calibration.accel.forward(window.force[None, :])[0] + calibration.accel.bias
+    gyro = (calibration.gyro.forward(window.rate[None, :])[0] + calibration.g_sensitivity @ window.force
+            + calibration.gyro.bias)
+    return gyro, accel

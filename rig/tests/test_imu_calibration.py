@@ -1,0 +1,163 @@
+"""IMU calibration on the two-axis table (issue 6, acceptance 2): the calibrated model against the core's, the
+estimator on exact synthetic windows, static detection, and one full run against the emulated IMU's truth.
+
+The full run: the emulated serial bench (rate table, chamber, IMU; rig/procedures/emulated_bench.py) at a speed
+factor of 100 (a finite factor bounds how far the emulated world can run ahead of a starved host between two
+windows: at speed None a host stall of 1 s lets the bias wander for ~750 s unobserved). Tolerances are the
+acceptance limits. The five-seed run is hil_tests/test_imu_calibration_procedure.py (slow).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tiptrack import _core
+from tiptrack.imu_specs import load_spec
+from tiptrack.procedures.emulated_bench import EmulatedBench
+from tiptrack.procedures.imu_calibration import ImuCalibrationConfig, run_imu_calibration
+from tiptrack.procedures.imu_calibration_estimation import UnobservableError, Window, fit_imu
+from tiptrack.procedures.imu_calibration_model import ImuCalibration
+from tiptrack.procedures.imu_calibration_sequence import MOUNT_X, MOUNT_Y, MOUNT_Z, platform_gravity, platform_spin
+from tiptrack.procedures.imu_calibration_truth import TruthRecorder, compare
+from tiptrack.procedures.static_detection import StaticDetectionError, require_steady
+
+G = 9.80665
+LIMITS = {"accel_scale_ppm": 100.0, "gyro_scale_ppm": 100.0, "accel_misalignment_deg": 0.01,
+          "gyro_misalignment_deg": 0.01, "accel_bias_mg": 0.1, "gyro_bias_dps": 0.01}
+
+
+def _unit(seed: int) -> tuple[object, object]:
+    spec = load_spec("3dm-gx1")
+    return spec, _core.draw_imu_parameters(spec, seed)
+
+
+def test_calibration_model_inverts_exactly_like_the_core() -> None:
+    """from_core_dict maps a drawn unit (mounting rotation, asymmetry, quadratic, thermal, hysteresis,
+    g-sensitivity) exactly: apply() equals the core's correct() on the same raw increments."""
+    spec, params = _unit(3)
+    switches = _core.ErrorSwitches(white_noise=False, bias_drift=False, quantization=False, saturation=False,
+                                   bandwidth=False)
+    model = _core.ImuErrorModel(spec, params, switches, 0)
+    rng = np.random.default_rng(1)
+    n, dt = 500, 0.01
+    rate = rng.uniform(-4.0, 4.0, (n, 3))
+    force = rng.uniform(-30.0, 30.0, (n, 3))
+    temperature = rng.uniform(-20.0, 60.0, n)
+    temperature_rate = rng.uniform(-0.05, 0.05, n)
+    raw_theta, raw_vel = rate * dt, force * dt
+    core = model.correct(raw_theta, raw_vel, np.full(n, dt), temperature, temperature_rate)
+    calibration = ImuCalibration.from_core(params, spec.reference_temperature_c)
+    dtheta, dvel = calibration.apply(raw_theta, raw_vel, dt, temperature, temperature_rate)
+    np.testing.assert_allclose(dtheta, core["dtheta"], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(dvel, core["dvel"], rtol=0, atol=1e-12)
+    # and the representation written for the core (mounting folded into the matrix) round-trips
+    again = ImuCalibration.from_core_dict(calibration.to_core_dict(), spec.reference_temperature_c)
+    d2 = again.apply(raw_theta, raw_vel, dt, temperature, temperature_rate)
+    np.testing.assert_allclose(d2[0], dtheta, atol=1e-14)
+    np.testing.assert_allclose(d2[1], dvel, atol=1e-13)
+    assert ImuCalibration.from_dict(calibration.to_dict()).to_dict() == calibration.to_dict()
+
+
+def _synthetic_windows(truth: ImuCalibration, mounts: tuple, walk_mg_per_s: float = 0.0) -> list[Window]:
+    """Exact window means from a known model (no noise), for the static tilts and spins of the sequence."""
+    out = []
+    t = 0.0
+    for mount in mounts:
+        to_imu = mount.matrix.T
+        plan = [(tilt, 0.0) for tilt in (-90, 15, -60, 45, -30, 75, 0, -75, 30, -45, 60, -15)]
+        plan += [(tilt, s * w) for tilt in (0.0, 90.0) for w in (90.0, 270.0) for s in (1, -1)]
+        for tilt, w in plan:
+            rate = to_imu @ platform_spin(tilt, w)
+            force = to_imu @ platform_gravity(tilt, G)
+            drift = walk_mg_per_s * 1e-3 * G * math.sin(t / 300.0) * np.ones(3)
+            gyro = truth.gyro.forward(rate[None])[0] + truth.g_sensitivity @ force + truth.gyro.bias
+            accel = truth.accel.forward(force[None])[0] + truth.accel.bias + drift
+            out.append(Window(label=f"{mount.name} {tilt} {w}", kind="rate" if w else "static", rate=rate,
+                              force=force, gyro=gyro, accel=accel, gyro_var=np.full(3, 1e-10),
+                              accel_var=np.full(3, 1e-8), duration_s=6.0, t_start_ns=int(t * 1e9)))
+            t += 9.0
+    return out
+
+
+def test_rls_and_batch_recover_a_known_model_from_exact_windows() -> None:
+    spec, params = _unit(5)
+    truth = ImuCalibration.from_core(params, spec.reference_temperature_c)
+    for triad in (truth.gyro, truth.accel):
+        triad.thermal.bias[:] = 0.0
+        triad.thermal.scale[:] = 0.0
+        triad.thermal.hysteresis[:] = 0.0
+    windows = _synthetic_windows(truth, (MOUNT_X, MOUNT_Y, MOUNT_Z))
+    for walk in (0.0, 1e-6):
+        fit = fit_imu(windows, g_sensitivity=True, gyro_bias_walk=walk * 1e-2, accel_bias_walk=walk)
+        c = fit.calibration
+        np.testing.assert_allclose(c.accel.matrix, truth.accel.matrix, atol=1e-9)
+        np.testing.assert_allclose(c.gyro.matrix, truth.gyro.matrix, atol=1e-9)
+        np.testing.assert_allclose(c.accel.bias, truth.accel.bias, atol=1e-9)
+        np.testing.assert_allclose(c.gyro.bias, truth.gyro.bias, atol=1e-11)
+        np.testing.assert_allclose(c.g_sensitivity, truth.g_sensitivity, atol=1e-10)
+        np.testing.assert_allclose(c.accel.nonlinearity, truth.accel.nonlinearity, rtol=1e-5, atol=1e-9)
+        np.testing.assert_allclose(c.gyro.asymmetry, truth.gyro.asymmetry, atol=1e-8)
+        for triad_fit in (fit.accel, fit.gyro):
+            assert np.isfinite(triad_fit.condition_number) and triad_fit.condition_number > 1.0
+            # the recursion starts from a finite prior (P0 = 1e8 on unit-scaled terms): equal to the batch within it
+            np.testing.assert_allclose(triad_fit.theta_rls[:-3], triad_fit.theta_batch[:-3], rtol=1e-5, atol=1e-7)
+
+
+def test_one_mounting_leaves_the_matrix_unobservable_and_says_which_terms() -> None:
+    spec, params = _unit(5)
+    truth = ImuCalibration.from_core(params, spec.reference_temperature_c)
+    windows = _synthetic_windows(truth, (MOUNT_X,))
+    with pytest.raises(UnobservableError, match=r"accel: the windows do not determine .*M"):
+        fit_imu(windows)
+
+
+def test_static_detection_names_the_position_and_the_statistic() -> None:
+    rng = np.random.default_rng(2)
+    gyro = rng.normal(0.0, 0.01, (600, 3))
+    accel = rng.normal(0.0, 0.04, (600, 3)) + [0.0, 0.0, -G]
+    require_steady("A tilt +0", gyro, accel, 100.0)  # still: passes
+    moving = gyro.copy()
+    moving[:40, 1] += 0.5  # the table still turning at 29 deg/s for the first 0.4 s
+    with pytest.raises(StaticDetectionError) as error:
+        require_steady("X #3 tilt +45", moving, accel, 100.0)
+    message = str(error.value)
+    assert "'X #3 tilt +45'" in message and "gyro y" in message and "sigma" in message
+    assert error.value.statistic > 50.0
+
+
+@pytest.fixture(scope="module")
+def emulated_run() -> tuple[dict[str, float], object]:
+    seed = 12  # not one of the seeds the bias-walk defaults were chosen on (1-4, 11)
+    with EmulatedBench(seed, speed=100.0) as station:
+        imu_physics = station.emulator.bench.imu
+        truth = TruthRecorder(imu_physics)
+        result = run_imu_calibration(station, ImuCalibrationConfig())
+        average = truth.stop()
+    return compare(result.calibration, imu_physics, average).worst(), result
+
+
+@pytest.mark.timeout(300)
+def test_calibration_recovers_scale_factors_and_misalignments_of_the_emulated_unit(emulated_run) -> None:
+    errors, result = emulated_run
+    keys = ("accel_scale_ppm", "gyro_scale_ppm", "accel_misalignment_deg", "gyro_misalignment_deg")
+    failures = {k: errors[k] for k in keys if errors[k] > LIMITS[k]}
+    assert not failures, (failures, errors)
+    # the result is usable: hold-out orientations and rates fit within their limits, the record is complete
+    assert result.validation.accel_rms_mg < 1.0 and result.validation.gyro_rms_dps < 0.1
+    record = result.to_record()
+    assert {"name", "value", "unit", "low", "high", "marginal"} <= set(record[0])
+    assert any(m["name"] == "imu_cal.simulated_time" for m in record)
+    assert result.fit.accel.rls_vs_batch_sigma < 0.01 and result.fit.gyro.rls_vs_batch_sigma < 0.01
+
+
+@pytest.mark.timeout(300)
+def test_calibration_recovers_the_test_averaged_biases_of_the_emulated_unit(emulated_run) -> None:
+    """Acceptance: accel bias within 0.1 mg, gyro bias within 0.01 deg/s of the emulator's bias averaged over
+    the test. Known to fail on some units (docs/procedures-imu.md: the emulated unit's bias wanders by
+    +-0.1 deg/s over the ~3000 s test, and the windows observe ~55 % of it)."""
+    errors, _ = emulated_run
+    failures = {k: errors[k] for k in ("accel_bias_mg", "gyro_bias_dps") if errors[k] > LIMITS[k]}
+    assert not failures, (failures, errors)
