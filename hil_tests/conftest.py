@@ -33,3 +33,22 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 @pytest.fixture(scope="session")
 def station_name(request: pytest.FixtureRequest) -> str:
     return str(request.config.getoption("--station"))
+
+
+@pytest.fixture
+def station(station_name: str):
+    """The station, open and self-checked (emulated: a fresh world with seed 1, as fast as possible), closed
+    safe afterwards (``st.safe()`` in reverse order of set-up, then the drivers and the world)."""
+    from tiptrack.station import load_station, open_station
+
+    with open_station(load_station(station_name), seed=1) as st:
+        yield st
+
+
+@pytest.fixture(scope="session")
+def tiptrack_command() -> list[str]:
+    """How to start the CLI in a subprocess: this interpreter with ``-m tiptrack.cli``, so that the subprocess
+    runs the same ``tiptrack`` package as the tests (installed, or the one PYTHONPATH points at)."""
+    import sys
+
+    return [sys.executable, "-m", "tiptrack.cli"]

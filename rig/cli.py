@@ -7,7 +7,8 @@ import sys
 import typer
 
 from tiptrack import __version__
-from tiptrack.commands import allan, calibrate_cameras, imu_sim, nav_sim
+from tiptrack.commands import allan, calibrate_cameras, emulate, imu_sim, nav_sim, sim_trial
+from tiptrack.commands import run as run_command
 from tiptrack.errors import TipTrackError
 
 app = typer.Typer(
@@ -18,7 +19,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-for command_module in (imu_sim, allan, nav_sim, calibrate_cameras):
+for command_module in (imu_sim, allan, nav_sim, calibrate_cameras, sim_trial, run_command, emulate):
     command_module.register(app)
 
 

@@ -1,0 +1,169 @@
+"""The production run itself, on the emulated station: ``tiptrack run`` with the default sequence (self-check,
+IMU calibration, thermal soak and ramp, tip calibration, accuracy trial) ends with PASS and every output
+(issue 6, acceptance 1); the calibration file loads back into the core; the report opens in headless Chromium
+without errors and its screenshot shows the plots (acceptance 6); a deliberately corrupted IMU calibration (1 %
+scale error, validly re-signed) does not pass the trial silently (acceptance 4, the framework side).
+
+The run takes minutes: it is done once per module and shared.
+"""
+
+from __future__ import annotations
+
+import copy
+import importlib
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tiptrack.records.calibration_file import build_document, load_calibration, write_calibration
+from tiptrack.records.raw import list_streams, read_stream
+from tiptrack.records.results_db import runs_of
+from tiptrack.run.registry import default_registry
+
+# The whole production sequence (soak and ramp included) takes far longer than the CI budget allows on 2 cores
+# today (docs/production-run.md): slow until the sequence fits; CI covers the mechanics in test_run.py.
+pytestmark = [pytest.mark.timeout(1500), pytest.mark.slow]
+
+SERIAL = "TT-000100"
+ROOT = Path(__file__).resolve().parent.parent
+SCREENSHOT = ROOT / "tools" / "report_screenshot"
+
+
+PROCEDURES = ("imu_calibration", "thermal", "tip_calibration", "accuracy_trial")
+
+
+def _missing_procedures(names: tuple[str, ...] = PROCEDURES) -> list[str]:
+    missing = []
+    for name in names:
+        try:
+            importlib.import_module(f"tiptrack.procedures.{name}")
+        except Exception as error:  # noqa: BLE001 - any reason the procedure cannot load
+            missing.append(f"{name} ({type(error).__name__}: {error})")
+    return missing
+
+
+@pytest.fixture(scope="module")
+def production(station_name: str, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    if station_name != "emulated":
+        pytest.skip("the production-run acceptance runs on the emulated station (hardware: run it by hand)")
+    missing = _missing_procedures()
+    if missing:
+        pytest.skip("procedures not installed yet: " + "; ".join(missing))
+    out = tmp_path_factory.mktemp("production")
+    start = time.monotonic()
+    result = subprocess.run([sys.executable, "-m", "tiptrack.cli", "run", "--tool-serial", SERIAL, "--out", str(out),
+                             "--seed", "1"], capture_output=True, text=True, timeout=1400)
+    wall_s = time.monotonic() - start
+    print(f"tiptrack run (production sequence, emulated, seed 1): exit {result.returncode}, {wall_s:.0f} s wall")
+    return {"out": out, "folder": out / SERIAL, "result": result, "wall_s": wall_s}
+
+
+def test_the_production_run_passes_with_every_output(production: dict[str, Any]) -> None:
+    result, folder = production["result"], production["folder"]
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    record = json.loads((folder / "record.json").read_text())
+    assert record["outcome"] == "PASS"
+    selected = [p.name for p in default_registry() if p.default]
+    assert {p["name"]: p["outcome"] for p in record["phases"] if p["name"] in selected} == dict.fromkeys(selected, "PASS")
+    assert all(m["outcome"] in ("PASS", "MARGINAL", "INFO") for m in record["measurements"])
+    streams = list_streams(folder / "raw")
+    for name in selected[1:]:
+        assert any(s.startswith(name + "/") for s in streams), f"no raw data from {name}"
+    assert all(read_stream(path).torn_bytes == 0 for path in streams.values())
+    rows = runs_of(f"sqlite:///{production['out'] / 'results.sqlite'}", SERIAL)
+    assert [r["outcome"] for r in rows] == ["PASS"]
+
+
+def test_the_calibration_file_is_signed_and_loads_back_into_the_core(production: dict[str, Any]) -> None:
+    calibration = load_calibration(production["folder"] / "calibration.yaml")
+    assert {"imu", "tip"} <= set(calibration.sections())
+    parameters = calibration.imu_parameters()  # the core's ImuParameters
+    assert parameters.to_dict()["gyro"]["scale_factor"].shape == (3,)
+    assert calibration.imu_error_model() is not None
+    assert calibration.tip_offset_m.shape == (3,)
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="needs Debian's chromium (tools/bootstrap installs it)")
+def test_the_report_opens_in_headless_chromium_without_errors(production: dict[str, Any]) -> None:
+    report = production["folder"] / "report.html"
+    shot = production["folder"] / "report.png"
+    check = subprocess.run([sys.executable, str(SCREENSHOT), str(report), "--out", str(shot), "--min-images", "5",
+                            "--json"], capture_output=True, text=True, timeout=180)
+    assert check.returncode == 0, check.stdout + check.stderr
+    findings = json.loads(check.stdout)
+    assert findings["problems"] == [] and findings["broken_images"] == 0
+    assert shot.stat().st_size > 50_000
+
+
+def test_a_corrupted_imu_calibration_does_not_pass_the_trial_silently(production: dict[str, Any],
+                                                                       tmp_path: Path) -> None:
+    good = load_calibration(production["folder"] / "calibration.yaml")
+    sections = copy.deepcopy(good.sections())
+    for triad in ("gyro", "accel"):
+        sections["imu"][triad]["scale_factor"] = [k + 0.01 for k in sections["imu"][triad]["scale_factor"]]
+    corrupted = tmp_path / "corrupted.yaml"
+    write_calibration(corrupted, build_document(tool_serial=SERIAL, created="2026-12-13T00:00:00Z",
+                                                software=good.document["software"], station="emulated",
+                                                operator="test", sections=sections, provenance={}))
+    result = subprocess.run([sys.executable, "-m", "tiptrack.cli", "run", "--tool-serial", SERIAL, "--out",
+                             str(tmp_path / "out"), "--seed", "1", "--phases", "self_check,accuracy_trial",
+                             "--calibration", str(corrupted)], capture_output=True, text=True, timeout=1200)
+    record = json.loads((tmp_path / "out" / SERIAL / "record.json").read_text())
+    trial = [m for m in record["measurements"] if m["phase"] == "accuracy_trial"]
+    alarms = [m for m in trial if "alarm" in m["name"].lower() and m["value"] is True]
+    assert record["outcome"] == "FAIL" or alarms, (result.returncode, [(m["name"], m["value"], m["outcome"]) for m in trial])
+    assert result.returncode in (0, 1)
+
+
+@pytest.mark.slow  # the soak's own length (CI covers the same mechanics with chamber_steps in test_run.py)
+@pytest.mark.skipif(bool(_missing_procedures(("thermal",))), reason="the thermal procedure is not installed yet")
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
+def test_the_soak_interrupted_resumes_from_its_last_completed_step(station_name: str, tmp_path: Path,
+                                                                   how: str) -> None:
+    """Acceptance 5 on the real soak: killed after its first completed step (SIGTERM, then kill -9), the record
+    says ABORTED with the soak; the raw data reads back; --resume continues after the last completed step."""
+    import os
+    import signal
+
+    if station_name != "emulated":
+        pytest.skip("emulated station only")
+    folder = tmp_path / SERIAL
+    checkpoint = folder / "state" / "thermal_soak.checkpoint.json"
+    command = [sys.executable, "-m", "tiptrack.cli", "run", "--tool-serial", SERIAL, "--out", str(tmp_path),
+               "--seed", "2", "--phases", "self_check,thermal_soak"]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 900
+    while not checkpoint.exists():
+        assert process.poll() is None, "the run ended before the soak checkpointed a step: " + process.stderr.read()[-2000:]
+        assert time.monotonic() < deadline, "no soak checkpoint within 900 s"
+        time.sleep(0.2)
+    first = json.loads(checkpoint.read_text())
+    os.kill(process.pid, getattr(signal, how))
+    process.communicate(timeout=300)
+    deadline = time.monotonic() + 20
+    while json.loads((folder / "record.json").read_text())["outcome"] == "RUNNING":
+        assert time.monotonic() < deadline, "the record stayed RUNNING"
+        time.sleep(0.1)
+    record = json.loads((folder / "record.json").read_text())
+    soak = next(p for p in record["phases"] if p["name"] == "thermal_soak")
+    assert record["outcome"] == "ABORTED" and soak["outcome"] == "ABORTED" and how in record["reason"]
+    if how == "SIGTERM":
+        truth = record["station"]["truth_after_teardown"]
+        assert all(not a["motor_on"] for a in truth["turntable"])
+        assert truth["chamber"]["setpoint_c"] == pytest.approx(23.0)
+    streams = list_streams(folder / "raw")
+    soak_streams = [read_stream(p) for name, p in streams.items() if name.startswith("thermal_soak/")]
+    assert soak_streams and all(s.torn_bytes == 0 for s in soak_streams) and sum(len(s) for s in soak_streams) > 0
+
+    resumed = subprocess.run([*command[:-2], "--resume"], capture_output=True, text=True, timeout=1400)
+    assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
+    record = json.loads((folder / "record.json").read_text())
+    soak = next(p for p in record["phases"] if p["name"] == "thermal_soak")
+    assert record["outcome"] == "PASS" and soak["resumed_from_checkpoint"] and soak["attempts"] == 2
+    assert json.loads(checkpoint.read_text()) != first  # it went on from the first checkpoint

@@ -1,0 +1,152 @@
+"""``tiptrack run`` (the production run) and ``tiptrack rehome`` (clear a station's broken latch)."""
+
+from __future__ import annotations
+
+import getpass
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Optional
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TaskID, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from tiptrack.run.registry import default_registry
+
+if TYPE_CHECKING:
+    from tiptrack.run.runner import RunOutcome
+
+_STYLE = {"PASS": "green", "FAIL": "red", "ERROR": "red", "ABORTED": "red", "SKIPPED": "dim", "NOT_RUN": "dim",
+          "RUNNING": "blue", "MARGINAL": "yellow"}
+
+
+class RichUi:
+    """A progress bar per phase (on stderr), and notes."""
+
+    def __init__(self, console: Console) -> None:
+        self.console = console
+        self.progress = Progress(TextColumn("{task.fields[name]:<16}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
+                                 TimeElapsedColumn(), TextColumn("{task.description}"), console=console,
+                                 transient=False)
+        self.tasks: dict[str, TaskID] = {}
+
+    def start(self, phases: list[tuple[str, str]]) -> None:
+        self.progress.start()
+        for name, title in phases:
+            self.tasks[name] = self.progress.add_task(title, total=1.0, name=name, start=False)
+
+    def phase_started(self, name: str) -> None:
+        if name in self.tasks:
+            self.progress.start_task(self.tasks[name])
+
+    def phase_progress(self, name: str, fraction: float, message: str) -> None:
+        if name in self.tasks:
+            self.progress.update(self.tasks[name], completed=max(0.0, min(1.0, fraction)), description=message)
+
+    def phase_ended(self, name: str, outcome: str) -> None:
+        if name in self.tasks:
+            style = _STYLE.get(outcome, "")
+            self.progress.update(self.tasks[name], completed=1.0 if outcome in ("PASS", "FAIL") else None,
+                                 description=f"[{style}]{outcome}[/{style}]")
+            self.progress.stop_task(self.tasks[name])
+
+    def note(self, message: str) -> None:
+        self.progress.console.print(f"[dim]{message}[/dim]")
+
+    def stop(self) -> None:
+        self.progress.stop()
+
+
+def print_summary(outcome: RunOutcome, console: Console) -> None:
+    record = outcome.record
+    table = Table(title=f"tiptrack run {record.tool_serial}: {outcome.outcome}")
+    for column in ("phase", "outcome", "measurements", "failed", "run time [s]", "note"):
+        table.add_column(column)
+    for phase in record.phases:
+        ms = [m for m in record.measurements if m.get("phase") == phase.name]
+        failed = [m["name"] for m in ms if m["outcome"] == "FAIL"]
+        style = _STYLE.get(phase.outcome, "")
+        table.add_row(phase.name, f"[{style}]{phase.outcome}[/{style}]", str(len(ms)) if ms else "",
+                      "; ".join(failed)[:60], f"{phase.run_time_s:.1f}" if phase.run_time_s is not None else "",
+                      (phase.reason or "")[:70])
+    console.print(table)
+    style = _STYLE.get(outcome.outcome, "")
+    console.print(f"[bold {style}]{outcome.outcome}[/bold {style}]" + (f": {outcome.reason}" if outcome.reason else ""))
+    for name, path in outcome.outputs.items():
+        console.print(f"  {name}: {path}")
+
+
+def _operator_default() -> str:
+    return os.environ.get("USER") or getpass.getuser()
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``run`` and ``rehome`` to the CLI."""
+    phase_names = ", ".join(p.name + ("" if p.default else "*") for p in default_registry())
+
+    @app.command("run")
+    def run(
+        tool_serial: str = typer.Option(..., "--tool-serial", help="the tool's serial number: TT- and six digits"),
+        out: Path = typer.Option(..., "--out", help="output folder; the run writes DIR/SERIAL/"),
+        station: str = typer.Option("emulated", "--station", help="station: 'emulated' (built in) or a station YAML file"),
+        seed: Optional[int] = typer.Option(None, "--seed", help="emulated station: seed of the unit's true errors (default 1)"),
+        speed: Optional[float] = typer.Option(None, "--speed",
+                                              help="emulated station: simulated seconds per wall second (default: as fast as possible)"),
+        phases: Optional[str] = typer.Option(None, "--phases", help=f"comma-separated phases to run (default: the production "
+                                                                     f"sequence). Phases: {phase_names} (* = not in the default sequence)"),
+        skip: Optional[str] = typer.Option(None, "--skip", help="comma-separated phases to leave out"),
+        resume: bool = typer.Option(False, "--resume", help="continue the ABORTED/ERROR run in DIR/SERIAL from its last completed "
+                                                           "phase (a thermal phase from its last completed step)"),
+        operator: str = typer.Option(_operator_default(), "--operator", help="who runs it (default: $USER)"),
+        db: Optional[str] = typer.Option(None, "--db", help="results database URL (default sqlite:///DIR/results.sqlite; "
+                                                            "e.g. postgresql+psycopg://user@host/tiptrack)"),
+        calibration: Optional[Path] = typer.Option(None, "--calibration",
+                                                   help="an existing calibration.yaml for the phases not run "
+                                                        "(checked: schema and checksum)"),
+        state_dir: Optional[Path] = typer.Option(None, "--state-dir", help="where the station's broken latch lives "
+                                                                          "(default DIR/.tiptrack-state emulated, "
+                                                                          "~/.local/state/tiptrack hardware)"),
+        backdoor: Optional[Path] = typer.Option(None, "--backdoor", help="emulated station: serve the emulator's backdoor "
+                                                                         "(truth, fault injection) on this Unix socket"),
+    ) -> None:
+        """The production run of one tool: self-check, IMU noise, IMU calibration, thermal soak and ramp, tip
+        calibration and the accuracy trial, on the station. Writes DIR/SERIAL/{record.json, calibration.yaml, raw/, report.html} and a
+        row in the results database.
+
+        Exit code 0 PASS, 1 a failed limit, 2 error or abort. Every abort (failed limit that stops the run, device
+        fault, Ctrl-C, SIGTERM) ends in a bounded teardown to a safe state; a teardown that fails latches the station
+        broken until `tiptrack rehome`. An existing DIR/SERIAL is refused unless --resume."""
+        from tiptrack.run.runner import RunSettings, run_production
+
+        settings = RunSettings(
+            tool_serial=tool_serial, out=out.expanduser(), station=station, seed=seed, speed=speed,
+            phases=tuple(p.strip() for p in phases.split(",") if p.strip()) if phases else None,
+            skip=tuple(p.strip() for p in skip.split(",") if p.strip()) if skip else (),
+            resume=resume, operator=operator, db_url=db, calibration_in=calibration, state_dir=state_dir,
+            backdoor=backdoor,
+        )
+        console = Console(stderr=True)
+        outcome = run_production(settings, default_registry(), RichUi(console))
+        print_summary(outcome, Console())
+        raise typer.Exit(outcome.exit_code)
+
+    @app.command("rehome")
+    def rehome(
+        station: str = typer.Option("emulated", "--station", help="station: 'emulated' or a station YAML file"),
+        out: Optional[Path] = typer.Option(None, "--out", help="the run output folder (emulated station: its latch is there)"),
+        state_dir: Optional[Path] = typer.Option(None, "--state-dir", help="the latch folder, if not the default"),
+        seed: Optional[int] = typer.Option(None, "--seed", help="emulated station: seed"),
+    ) -> None:
+        """Re-home a station latched broken by a failed teardown: home every table axis, reset and park the stage,
+        chamber to ambient, self-check, put everything safe; only if all of that succeeds is the latch removed.
+        Exit 0 when the station is usable again, 2 otherwise."""
+        from tiptrack.run.rehome import rehome_station
+
+        console = Console()
+        report = rehome_station(station, out=out.expanduser() if out else None, state_dir=state_dir, seed=seed)
+        for line in report.lines:
+            console.print(line)
+        console.print("[green]station re-homed; latch cleared[/green]" if report.ok
+                      else "[red]re-homing failed; the station stays latched broken[/red]")
+        raise typer.Exit(0 if report.ok else 2)

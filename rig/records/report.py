@@ -1,0 +1,308 @@
+"""The run's report (``report.html``): one self-contained HTML file (no scripts, no external files; plots are
+matplotlib PNGs embedded as base64) that an auditor can open anywhere.
+
+Contents: the verdict, the phases (including those that never ran), every measurement with limits and
+outcome, and the plots: Allan deviation, bias and scale factor against temperature (soak and ramp), calibration
+residuals, trajectory against truth, error against time with alarm episodes, and the error histogram. The plot
+data comes from the phases' ``to_report()`` (see docs/production-run.md); a plot whose data is absent says so.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tiptrack.records.atomic import write_atomic
+
+AXES = ("x", "y", "z")
+_OUTCOME_COLOURS = {"PASS": "#1a7f37", "MARGINAL": "#9a6700", "FAIL": "#cf222e", "ERROR": "#cf222e",
+                    "ABORTED": "#cf222e", "RUNNING": "#0969da", "NOT_RUN": "#6e7781", "SKIPPED": "#6e7781",
+                    "INFO": "#6e7781"}
+
+
+def _figure_png(draw: Callable[[Any], None], size: tuple[float, float] = (7.0, 3.6)) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure = plt.figure(figsize=size, dpi=96)
+    try:
+        draw(figure)
+        figure.tight_layout()
+        buffer = io.BytesIO()
+        figure.savefig(buffer, format="png")
+    finally:
+        plt.close(figure)
+    return base64.b64encode(buffer.getvalue()).decode()
+
+
+def _array(value: Any) -> np.ndarray:
+    return np.asarray(value if value is not None else [], dtype=float)
+
+
+def _try_array(value: Any) -> np.ndarray:
+    """For deciding what to draw: data that is not numbers counts as none (the plot itself says why)."""
+    try:
+        return _array(value)
+    except (TypeError, ValueError):
+        return np.empty(0)
+
+
+# ------------------------------------------------------------------------------------------------- plots
+def _plot_allan(data: dict[str, Any]) -> Callable[[Any], None]:
+    def draw(figure: Any) -> None:
+        tau = _array(data["tau_s"])
+        for column, (key, label, scale, unit) in enumerate((("gyro_adev", "gyro", np.degrees(1.0) * 3600.0, "deg/h"),
+                                                             ("accel_adev", "accel", 1e3 / 9.80665, "mg"))):
+            ax = figure.add_subplot(1, 2, column + 1)
+            values = _array(data.get(key)).reshape(len(tau), -1) if key in data else np.empty((0, 0))
+            for i in range(values.shape[1]):
+                ax.loglog(tau, values[:, i] * scale, label=AXES[i] if i < 3 else str(i))
+            ax.set_xlabel("tau [s]")
+            ax.set_ylabel(f"{label} Allan deviation [{unit}]")
+            ax.grid(True, which="both", alpha=0.3)
+            if values.size:
+                ax.legend(fontsize=8)
+    return draw
+
+
+def _plot_thermal(data: dict[str, Any], title: str) -> Callable[[Any], None]:
+    panels = (("gyro_bias", "gyro bias [deg/s]", np.degrees(1.0)), ("accel_bias", "accel bias [mg]", 1e3 / 9.80665),
+              ("gyro_scale", "gyro scale factor [ppm]", 1e6), ("accel_scale", "accel scale factor [ppm]", 1e6))
+
+    def draw(figure: Any) -> None:
+        temperature = _array(data.get("temperature_c"))
+        model_t = _array(data.get("model_temperature_c"))
+        for index, (key, label, scale) in enumerate(panels):
+            ax = figure.add_subplot(2, 2, index + 1)
+            values = _array(data.get(key))
+            if values.size and temperature.size:
+                values = values.reshape(len(temperature), -1)
+                for i in range(values.shape[1]):
+                    ax.plot(temperature, values[:, i] * scale, ".", ms=3, label=AXES[i] if i < 3 else str(i))
+                model = _array(data.get("model_" + key))
+                if model.size and model_t.size:
+                    model = model.reshape(len(model_t), -1)
+                    ax.set_prop_cycle(None)
+                    for i in range(model.shape[1]):
+                        ax.plot(model_t, model[:, i] * scale, "-", lw=1)
+                ax.legend(fontsize=7)
+            else:
+                ax.text(0.5, 0.5, "no data", ha="center", va="center", transform=ax.transAxes, color="#6e7781")
+            ax.set_xlabel("temperature [degC]", fontsize=8)
+            ax.set_ylabel(label, fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.grid(True, alpha=0.3)
+        figure.suptitle(title, fontsize=10)
+    return draw
+
+
+def _plot_residuals(data: dict[str, Any]) -> Callable[[Any], None]:
+    def draw(figure: Any) -> None:
+        ax = figure.add_subplot(1, 1, 1)
+        names = [n for n in data if _try_array(data[n]).size]
+        values = [_array(data[n]).ravel() for n in names]
+        ax.boxplot(values, showfliers=True)
+        ax.set_xticks(range(1, len(names) + 1), names, rotation=20, fontsize=7)
+        ax.set_ylabel("residual (units as named)")
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.grid(True, alpha=0.3)
+    return draw
+
+
+def _plot_trajectory(data: dict[str, Any], label: str) -> Callable[[Any], None]:
+    def draw(figure: Any) -> None:
+        tip = _array(data.get("tip_m")).reshape(-1, 3) * 1e3
+        truth = _array(data.get("truth_m")).reshape(-1, 3) * 1e3
+        ax = figure.add_subplot(1, 2, 1)
+        ax.plot(truth[:, 0], truth[:, 1], "k-", lw=1, label="truth")
+        ax.plot(tip[:, 0], tip[:, 1], "-", lw=0.8, color="#0969da", label="fused tip")
+        ax.set_xlabel("x [mm]")
+        ax.set_ylabel("y [mm]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.legend(fontsize=7)
+        ax.grid(True, alpha=0.3)
+        ax = figure.add_subplot(1, 2, 2)
+        t = _array(data.get("t_s"))
+        if t.size == truth.shape[0]:
+            ax.plot(t, truth[:, 2], "k-", lw=1, label="truth z")
+        if t.size == tip.shape[0]:
+            ax.plot(t, tip[:, 2], "-", lw=0.8, color="#0969da", label="fused z")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("z [mm]")
+        ax.legend(fontsize=7)
+        ax.grid(True, alpha=0.3)
+        figure.suptitle(f"trajectory against truth: {label}", fontsize=10)
+    return draw
+
+
+def _alarm_spans(ax: Any, alarm: Any) -> None:
+    for span in alarm or []:
+        if len(span) == 2:
+            ax.axvspan(float(span[0]), float(span[1]), color="#cf222e", alpha=0.15, lw=0)
+
+
+def _plot_error(data: dict[str, Any], label: str) -> Callable[[Any], None]:
+    def draw(figure: Any) -> None:
+        t = _array(data.get("t_s"))
+        tip = _array(data.get("tip_error_m")) * 1e3
+        attitude = _array(data.get("attitude_error_deg"))
+        ax = figure.add_subplot(1, 1, 1)
+        if t.size == tip.size:
+            ax.plot(t, tip, lw=0.8, color="#0969da", label="tip error [mm]")
+        if t.size == attitude.size:
+            ax.plot(t, attitude, lw=0.8, color="#9a6700", label="attitude error [deg]")
+        ax.axhline(1.0, color="k", ls="--", lw=0.7, label="limit 1 mm / 1 deg")
+        _alarm_spans(ax, data.get("alarm"))
+        if data.get("alarm"):
+            ax.plot([], [], color="#cf222e", alpha=0.3, lw=6, label="integrity alarm")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("error")
+        ax.legend(fontsize=7)
+        ax.grid(True, alpha=0.3)
+        ax.set_title(f"error against time: {label}", fontsize=10)
+    return draw
+
+
+def _plot_histogram(series: dict[str, np.ndarray]) -> Callable[[Any], None]:
+    def draw(figure: Any) -> None:
+        ax = figure.add_subplot(1, 1, 1)
+        for label, values in series.items():
+            ax.hist(values * 1e3, bins=50, histtype="step", label=label)
+        ax.axvline(1.0, color="k", ls="--", lw=0.7)
+        ax.set_xlabel("tip error [mm]")
+        ax.set_ylabel("samples")
+        ax.legend(fontsize=7)
+        ax.grid(True, alpha=0.3)
+    return draw
+
+
+# ------------------------------------------------------------------------------------------------- html
+def _section_plot(title: str, draw: Callable[[Any], None] | None, missing: str,
+                  size: tuple[float, float] = (7.0, 3.6)) -> str:
+    heading = f"<h3>{html.escape(title)}</h3>"
+    if draw is None:
+        return f'{heading}<p class="nodata">No data: {html.escape(missing)}</p>'
+    try:
+        png = _figure_png(draw, size)
+    except Exception as error:  # noqa: BLE001 - a bad plot must not lose the report; say why instead
+        return f'{heading}<p class="nodata">Plot failed: {html.escape(type(error).__name__)}: {html.escape(str(error))}</p>'
+    return f'{heading}<img alt="{html.escape(title)}" src="data:image/png;base64,{png}">'
+
+
+def _badge(outcome: str) -> str:
+    colour = _OUTCOME_COLOURS.get(outcome, "#6e7781")
+    return f'<span class="badge" style="background:{colour}">{html.escape(outcome)}</span>'
+
+
+def _fmt(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return html.escape(str(value))
+
+
+def collect_plot_data(phase_data: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Merge the phases' ``to_report()`` dicts (later phases win on a clash)."""
+    merged: dict[str, Any] = {}
+    for data in phase_data.values():
+        merged.update(data.get("report") or {})
+    return merged
+
+
+def render_report(record: dict[str, Any], phase_data: dict[str, dict[str, Any]]) -> str:
+    plots = collect_plot_data(phase_data)
+    parts: list[str] = []
+    parts.append(f"<h1>TipTrack production run: {html.escape(record['tool_serial'])} {_badge(record['outcome'])}</h1>")
+    if record.get("reason"):
+        parts.append(f'<p class="reason">{html.escape(record["reason"])}</p>')
+    software = record.get("software", {})
+    station = record.get("station", {})
+    facts = [("tool serial", record["tool_serial"]), ("operator", record["operator"]),
+             ("station", station.get("name")), ("software", f"{software.get('version')} ({software.get('git_commit')})"),
+             ("started", record["timestamps"].get("started")), ("ended", record["timestamps"].get("ended")),
+             ("attempts", len(record.get("attempts", [])))]
+    parts.append("<table class='facts'>" + "".join(f"<tr><th>{k}</th><td>{_fmt(v)}</td></tr>" for k, v in facts)
+                 + "</table>")
+
+    parts.append("<h2>Phases</h2><table><tr><th>phase</th><th>outcome</th><th>start</th><th>end</th>"
+                 "<th>run time [s]</th><th>note</th></tr>")
+    for p in record["phases"]:
+        parts.append(f"<tr><td>{_fmt(p['name'])}</td><td>{_badge(p['outcome'])}</td><td>{_fmt(p.get('start'))}</td>"
+                     f"<td>{_fmt(p.get('end'))}</td><td>{_fmt(p.get('run_time_s'))}</td>"
+                     f"<td>{_fmt(p.get('reason'))}</td></tr>")
+    parts.append("</table>")
+
+    parts.append("<h2>Measurements</h2><table><tr><th>phase</th><th>measurement</th><th>value</th><th>unit</th>"
+                 "<th>low</th><th>high</th><th>marginal</th><th>outcome</th></tr>")
+    for m in record["measurements"]:
+        parts.append(f"<tr><td>{_fmt(m.get('phase'))}</td><td>{_fmt(m['name'])}</td><td>{_fmt(m.get('value'))}</td>"
+                     f"<td>{_fmt(m.get('unit'))}</td><td>{_fmt(m.get('low'))}</td><td>{_fmt(m.get('high'))}</td>"
+                     f"<td>{_fmt(m.get('marginal'))}</td><td>{_badge(m['outcome'])}</td></tr>")
+    if not record["measurements"]:
+        parts.append("<tr><td colspan='8'>no measurements</td></tr>")
+    parts.append("</table>")
+
+    parts.append("<h2>IMU calibration</h2>")
+    allan = plots.get("allan")
+    parts.append(_section_plot("Allan deviation", _plot_allan(allan) if allan and "tau_s" in allan else None,
+                               "no static IMU recording in this run"))
+    for key, title in (("thermal_soak", "Bias and scale factor against temperature: soak"),
+                       ("thermal_ramp", "Bias and scale factor against temperature: ramp")):
+        data = plots.get(key)
+        parts.append(_section_plot(title, _plot_thermal(data, title) if data else None,
+                                   f"the {key.split('_')[1]} test did not run or produced no estimates",
+                                   size=(7.0, 5.0)))
+    residuals = plots.get("calibration_residuals")
+    parts.append(_section_plot("Calibration residuals",
+                               _plot_residuals(residuals) if isinstance(residuals, dict) and any(_try_array(v).size for v in residuals.values())
+                               else None, "no calibration residuals in this run"))
+
+    parts.append("<h2>Accuracy trial</h2>")
+    trajectories = {k.split("/", 1)[1] if "/" in k else "trial": v for k, v in plots.items()
+                    if k == "trajectory" or k.startswith("trajectory/")}
+    errors = {k.split("/", 1)[1] if "/" in k else "trial": v for k, v in plots.items()
+              if k == "error" or k.startswith("error/")}
+    if not trajectories:
+        parts.append(_section_plot("Trajectory against truth", None, "the accuracy trial did not run"))
+    for label, data in trajectories.items():
+        parts.append(_section_plot(f"Trajectory against truth: {label}", _plot_trajectory(data, label), ""))
+    if not errors:
+        parts.append(_section_plot("Error against time, with alarm episodes", None, "the accuracy trial did not run"))
+    for label, data in errors.items():
+        parts.append(_section_plot(f"Error against time: {label}", _plot_error(data, label), ""))
+    histogram = {label: _try_array(d.get("tip_error_m")) for label, d in errors.items()
+                 if isinstance(d, dict) and _try_array(d.get("tip_error_m")).size}
+    parts.append(_section_plot("Tip error histogram", _plot_histogram(histogram) if histogram else None,
+                               "no tip-error series in this run"))
+
+    parts.append("<h2>Station</h2><pre>" + html.escape(_pretty(station)) + "</pre>")
+    body = "\n".join(parts)
+    return (
+        "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
+        f"<title>TipTrack {html.escape(record['tool_serial'])}: {html.escape(record['outcome'])}</title>"
+        "<style>body{font-family:system-ui,sans-serif;margin:2em;max-width:1100px;color:#1f2328}"
+        "table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #d0d7de;padding:3px 8px;"
+        "font-size:13px;text-align:left}.badge{color:#fff;border-radius:4px;padding:1px 6px;font-size:0.8em}"
+        ".nodata{color:#6e7781;font-style:italic;border:1px dashed #d0d7de;padding:1em}img{max-width:100%}"
+        ".reason{color:#cf222e}pre{background:#f6f8fa;padding:1em;font-size:12px;overflow:auto}</style>"
+        f"</head><body>\n{body}\n</body></html>\n"
+    )
+
+
+def _pretty(value: Any) -> str:
+    import json
+
+    return json.dumps(value, indent=2, default=str)
+
+
+def write_report(path: Path, record: dict[str, Any], phase_data: dict[str, dict[str, Any]]) -> None:
+    write_atomic(path, render_report(record, phase_data))

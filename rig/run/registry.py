@@ -1,0 +1,62 @@
+"""The phases of ``tiptrack run``, in order. The production sequence (``default=True``): the self-check, the IMU
+noise at rest (Allan deviation), the IMU calibration on the rate table, the thermal soak and ramp, the tip
+calibration and the accuracy trial. The run's own short table and chamber checks are selectable with
+``--phases``.
+
+A procedure module is imported only when its phase runs (``load``, or inside the adapter of
+:mod:`tiptrack.run.adapters`), so a missing or broken procedure makes that phase ERROR with the reason instead
+of breaking the command.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from typing import Any
+
+from tiptrack.run import adapters
+from tiptrack.run import builtin_phases as builtin
+from tiptrack.run.phases import Phase, PhaseContext
+
+
+def _entry(module: str, name: str) -> Callable[[], Callable[..., Any]]:
+    def load() -> Callable[..., Any]:
+        return getattr(importlib.import_module(module), name)
+    return load
+
+
+def _from_context(module: str, cls: str) -> Callable[[PhaseContext], Any]:
+    """``cls.from_context(context)`` of the procedure module (its own reading of the run's context)."""
+
+    def make(context: PhaseContext) -> Any:
+        return getattr(importlib.import_module(module), cls).from_context(context)
+    return make
+
+
+def default_registry() -> list[Phase]:
+    p = "tiptrack.procedures"
+    return [
+        Phase("self_check", "station self-check", entry=builtin.run_self_check, stop_on_fail=True),
+        Phase("table_check", "rate-table and IMU check", entry=builtin.run_table_check,
+              make_config=lambda c: builtin.TableCheckConfig(), default=False, needs=("turntable", "imu")),
+        Phase("chamber_steps", "short chamber step test (resumable)", entry=builtin.run_chamber_steps,
+              make_config=lambda c: builtin.ChamberStepsConfig(), resumable=True, default=False,
+              needs=("chamber", "imu")),
+        Phase("imu_noise", "IMU noise at rest (Allan deviation)", entry=builtin.run_imu_noise,
+              make_config=lambda c: builtin.ImuNoiseConfig(), needs=("imu",)),
+        Phase("imu_calibration", "IMU calibration on the rate table", entry=adapters.run_imu_calibration,
+              make_config=adapters.imu_calibration_config, stop_on_fail=True,
+              needs=("turntable", "imu")),
+        Phase("thermal_soak", "thermal soak (steps, calibration at each)", entry=adapters.run_soak,
+              make_config=adapters.soak_config, resumable=True,
+              needs=("turntable", "chamber", "imu")),
+        Phase("thermal_ramp", "thermal ramp (continuous cycle; restarts on resume)", entry=adapters.run_ramp,
+              make_config=adapters.ramp_config,
+              needs=("turntable", "chamber", "imu")),
+        Phase("tip_calibration", "tip (lever-arm) calibration",
+              load=_entry(f"{p}.tip_calibration", "run_tip_calibration"),
+              make_config=_from_context(f"{p}.tip_calibration", "TipCalibrationConfig"), stop_on_fail=True,
+              needs=("stage", "imu")),
+        Phase("accuracy_trial", "end-to-end accuracy trial", load=_entry(f"{p}.accuracy_trial", "run_accuracy_trial"),
+              make_config=_from_context(f"{p}.accuracy_trial", "AccuracyTrialConfig"), needs=("stage", "imu")),
+    ]

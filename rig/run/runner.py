@@ -1,0 +1,493 @@
+"""The production run: checks every input before anything moves, then opens the station and runs the selected
+phases in order, rewriting ``record.json`` at every phase boundary, and ends every path (pass, failed limit,
+device fault, Ctrl-C, SIGTERM) in the bounded teardown. Then the outputs: ``calibration.yaml``, ``report.html``
+and the results-database row. A failed output is an ERROR, never a silent PASS.
+
+Resume (``--resume``): an ABORTED or ERROR run in ``DIR/SN`` (or one left RUNNING by a process that died)
+continues with the same phase selection; phases that completed (PASS or FAIL) keep their results, the others
+run again, a resumable phase from its last checkpoint. Without ``--resume`` an existing run folder is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import socket
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+from tiptrack.errors import InputError, TipTrackError
+from tiptrack.records.atomic import write_atomic
+from tiptrack.records.calibration_file import Calibration, build_document, load_calibration, write_calibration
+from tiptrack.records.jsonable import to_jsonable
+from tiptrack.records.measurements import Measurement, measurement_from_dict
+from tiptrack.records.raw import PhaseSink, RawStore, load_checkpoint
+from tiptrack.records.record import (
+    COMPLETED_PHASE_OUTCOMES,
+    Attempt,
+    PhaseEntry,
+    RunRecord,
+    close_stale,
+    load_record,
+    process_alive,
+    utc_now,
+)
+from tiptrack.records.report import write_report
+from tiptrack.records.results_db import check_url, store_run
+from tiptrack.run.phases import Aborted, Phase, PhaseContext
+from tiptrack.run.safety import (
+    AbortSignals,
+    StationBroken,
+    default_state_dir,
+    latch_path,
+    refuse_if_broken,
+    set_latch,
+    teardown,
+)
+from tiptrack.run.sentinel import start_sentinel, stop_sentinel
+from tiptrack.run.software import software_info
+
+TOOL_SERIAL_PATTERN = re.compile(r"^TT-[0-9]{6}$")
+EXIT_CODES = {"PASS": 0, "FAIL": 1, "ERROR": 2, "ABORTED": 2}
+
+
+class RunUi(Protocol):
+    """What the runner tells the operator (the CLI's rich display; tests pass a silent one)."""
+
+    def start(self, phases: list[tuple[str, str]]) -> None: ...
+    def phase_started(self, name: str) -> None: ...
+    def phase_progress(self, name: str, fraction: float, message: str) -> None: ...
+    def phase_ended(self, name: str, outcome: str) -> None: ...
+    def note(self, message: str) -> None: ...
+    def stop(self) -> None: ...
+
+
+class SilentUi:
+    def start(self, phases: list[tuple[str, str]]) -> None: ...
+    def phase_started(self, name: str) -> None: ...
+    def phase_progress(self, name: str, fraction: float, message: str) -> None: ...
+    def phase_ended(self, name: str, outcome: str) -> None: ...
+    def note(self, message: str) -> None: ...
+    def stop(self) -> None: ...
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    tool_serial: str
+    out: Path
+    station: str = "emulated"
+    seed: int | None = None
+    speed: float | None = None
+    phases: tuple[str, ...] | None = None  # None: the production sequence
+    skip: tuple[str, ...] = ()
+    resume: bool = False
+    operator: str = ""
+    db_url: str | None = None  # None: sqlite at DIR/results.sqlite
+    calibration_in: Path | None = None
+    state_dir: Path | None = None
+    teardown_timeout_s: float = 60.0
+    backdoor: Path | None = None  # emulated station: serve the backdoor (truth, faults) on this Unix socket
+
+
+@dataclass
+class RunOutcome:
+    outcome: str
+    reason: str | None
+    folder: Path
+    record: RunRecord
+    exit_code: int = 2
+    outputs: dict[str, str] = field(default_factory=dict)
+
+
+MERGED_SECTIONS = ("thermal",)  # sections several phases contribute to (soak and ramp); the others are replaced
+
+
+def merge_sections(target: dict[str, Any], new: dict[str, Any]) -> dict[str, Any]:
+    for key, section in (new or {}).items():
+        if key in MERGED_SECTIONS and isinstance(target.get(key), dict) and isinstance(section, dict):
+            target[key] = {**target[key], **section}
+        else:
+            target[key] = section
+    return target
+
+
+def check_tool_serial(serial: str) -> str:
+    if not TOOL_SERIAL_PATTERN.match(serial):
+        raise InputError("a tool serial is 'TT-' and six digits, e.g. TT-000123", where="--tool-serial", value=serial)
+    return serial
+
+
+def select_phases(registry: list[Phase], phases: tuple[str, ...] | None, skip: tuple[str, ...]) -> list[str]:
+    names = [p.name for p in registry]
+    for option, chosen in (("--phases", phases or ()), ("--skip", skip)):
+        unknown = [n for n in chosen if n not in names]
+        if unknown:
+            raise InputError(f"unknown phase; the phases are: {', '.join(names)}", where=option, value=unknown[0])
+    wanted = set(phases) if phases else {p.name for p in registry if p.default}
+    return [n for n in names if n in wanted and n not in skip]
+
+
+def _station_record(config: Any) -> dict[str, Any]:
+    try:
+        data = config.model_dump(mode="json")
+    except AttributeError:
+        data = {"name": getattr(config, "name", str(config))}
+    return to_jsonable(data)
+
+
+class Runner:
+    def __init__(self, settings: RunSettings, registry: list[Phase], ui: RunUi | None = None) -> None:
+        self.settings = settings
+        self.registry = registry
+        self.ui = ui or SilentUi()
+        self.folder = settings.out / settings.tool_serial
+        self.record_path = self.folder / "record.json"
+        self.phase_dir = self.folder / "phases"
+        self.state_dir = self.folder / "state"
+        self.signals = AbortSignals()
+
+    # ---------------------------------------------------------------------------------------- preparation
+    def _prepare(self) -> tuple[Any, RunRecord, Calibration | None, Path]:
+        """Every check that can fail on bad input, before anything moves."""
+        s = self.settings
+        check_tool_serial(s.tool_serial)
+        from tiptrack.station import load_station
+
+        config = load_station(s.station)
+        if not config.emulated and (s.seed is not None or s.speed is not None or s.backdoor is not None):
+            raise InputError("--seed, --speed and --backdoor apply to the emulated station only", where="--station",
+                             value=s.station)
+        calibration = load_calibration(s.calibration_in) if s.calibration_in is not None else None
+        if calibration is not None and calibration.tool_serial != s.tool_serial:
+            raise InputError(f"is for tool {calibration.tool_serial}, not {s.tool_serial}",
+                             where=str(s.calibration_in), value=calibration.tool_serial)
+        check_url(self.db_url)
+        selection = select_phases(self.registry, s.phases, s.skip)
+        latch = latch_path(s.state_dir or default_state_dir(config.emulated, s.out), config.name)
+        refuse_if_broken(latch, config.name)
+        if s.resume:
+            record = self._resume_record(selection)
+        else:
+            if self.folder.exists():
+                raise InputError("a run of this tool is already here; use --resume to continue it, or another --out",
+                                 where="--out", value=str(self.folder))
+            record = RunRecord(
+                tool_serial=s.tool_serial, operator=s.operator, station=_station_record(config),
+                software=software_info(), selection=selection, seed=s.seed,
+                phases=[PhaseEntry(p.name, "NOT_RUN" if p.name in selection else "SKIPPED", resumable=p.resumable)
+                        for p in self.registry],
+                timestamps={"created": utc_now(), "started": None, "ended": None},
+                calibration_input=str(s.calibration_in) if s.calibration_in else None,
+            )
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self.phase_dir.mkdir(exist_ok=True)
+            self.state_dir.mkdir(exist_ok=True)
+        except OSError as error:
+            raise InputError(f"cannot create the run folder ({error.strerror})", where="--out",
+                             value=str(self.folder)) from None
+        return config, record, calibration, latch
+
+    @property
+    def db_url(self) -> str:
+        return self.settings.db_url or f"sqlite:///{(self.settings.out / 'results.sqlite').resolve()}"
+
+    def _resume_record(self, selection: list[str]) -> RunRecord:
+        s = self.settings
+        if not self.record_path.is_file():
+            raise InputError("there is no run to resume here (no record.json)", where="--resume",
+                             value=str(self.folder))
+        record = load_record(self.record_path)
+        if record.outcome == "RUNNING":
+            alive = [a for a in record.attempts if a.outcome == "RUNNING" and process_alive(a.pid, a.host)]
+            if alive:
+                raise InputError(f"the run is still in progress (pid {alive[0].pid} on {alive[0].host})",
+                                 where="--resume", value=str(self.folder))
+            close_stale(record, "the run process ended without closing its record (found on --resume)")
+        if record.outcome not in ("ABORTED", "ERROR"):
+            raise InputError(f"the run here finished with {record.outcome}; only an ABORTED or ERROR run can be "
+                             "resumed (use another --out for a new run)", where="--resume", value=str(self.folder))
+        if record.tool_serial != s.tool_serial:
+            raise InputError("the record is for another tool", where="--resume", value=record.tool_serial)
+        if (s.phases is not None or s.skip) and selection != record.selection:
+            raise InputError(f"a resumed run keeps its phase selection ({', '.join(record.selection)}); "
+                             "leave out --phases/--skip", where="--resume", value=selection)
+        if s.seed is not None and record.seed is not None and s.seed != record.seed:
+            raise InputError(f"the run was started with --seed {record.seed}", where="--seed", value=s.seed)
+        return record
+
+    # ------------------------------------------------------------------------------------------- helpers
+    def _save(self, record: RunRecord) -> None:
+        record.save(self.record_path)
+
+    def _phase_file(self, name: str) -> Path:
+        return self.phase_dir / f"{name}.json"
+
+    def _load_phase_data(self, record: RunRecord) -> dict[str, dict[str, Any]]:
+        data: dict[str, dict[str, Any]] = {}
+        for entry in record.phases:
+            path = self._phase_file(entry.name)
+            if entry.outcome in COMPLETED_PHASE_OUTCOMES and path.is_file():
+                data[entry.name] = json.loads(path.read_text())
+        return data
+
+    # ----------------------------------------------------------------------------------------------- run
+    def run(self) -> RunOutcome:
+        config, record, calibration_in, latch = self._prepare()
+        s = self.settings
+        resumed = s.resume
+        record.attempts.append(Attempt(pid=os.getpid(), host=socket.gethostname(), start=utc_now(), resumed=resumed))
+        record.outcome, record.reason = "RUNNING", None
+        record.timestamps["started"] = record.timestamps.get("started") or utc_now()
+        record.timestamps["ended"] = None
+        for entry in record.phases:  # what a resumed run will do again
+            if entry.name in record.selection and entry.outcome not in COMPLETED_PHASE_OUTCOMES:
+                entry.outcome, entry.end = "NOT_RUN", None
+        self._save(record)
+        sentinel = start_sentinel(self.record_path, os.getpid())
+        phase_data = self._load_phase_data(record)
+        context = PhaseContext(station=None, seed=s.seed if s.seed is not None else record.seed,
+                               tool_serial=s.tool_serial)
+        provenance: dict[str, str] = {}
+        if calibration_in is not None:
+            for name, section in calibration_in.sections().items():
+                context.calibration[name] = section
+                provenance[name] = f"input {calibration_in.path}"
+        for name, data in phase_data.items():
+            merge_sections(context.calibration, data.get("calibration") or {})
+            for key in data.get("calibration") or {}:
+                provenance[key] = name
+        raw = RawStore(self.folder / "raw")
+        station: Any = None
+        teardown_note: str | None = None
+        outputs: dict[str, str] = {}
+        try:
+            with self.signals:
+                kept = [e.name for e in record.phases if e.name in record.selection and e.outcome in COMPLETED_PHASE_OUTCOMES]
+                self.ui.start([(p.name, p.title) for p in self.registry if p.name in record.selection and p.name not in kept])
+                if kept:
+                    self.ui.note(f"resuming: kept from the interrupted run: {', '.join(kept)}")
+                try:
+                    station = self._open_station(config)
+                    context.station = station
+                    self._run_phases(record, station, context, raw, phase_data, provenance)
+                except Aborted as abort:
+                    self._finish_aborted(record, str(abort))
+                except (TipTrackError, OSError) as error:
+                    self._finish_error(record, f"{type(error).__name__}: {error}")
+                except Exception as error:  # noqa: BLE001 - an unexpected failure is an ERROR with its reason
+                    self._finish_error(record, f"unexpected {type(error).__name__}: {error}")
+                finally:
+                    with self.signals.shield():
+                        if station is not None:
+                            self.ui.note("teardown: every device to its safe state (reverse order of set-up)")
+                            outcome = teardown(station, s.teardown_timeout_s)
+                            record.station["teardown"] = outcome.results
+                            if outcome.truth is not None:
+                                record.station["truth_after_teardown"] = to_jsonable(outcome.truth)
+                            if not outcome.ok:
+                                teardown_note = outcome.summary()
+                                set_latch(latch, station=config.name, tool_serial=s.tool_serial,
+                                          reason=teardown_note, results=outcome.results)
+                                self._escalate(record, f"{teardown_note}; station latched broken ({latch})")
+                        raw.close()
+                with self.signals.shield():
+                    if self.signals.received and record.outcome in ("PASS", "FAIL", "RUNNING"):
+                        self._finish_aborted(record, self.signals.reason or "aborted")
+                    if record.outcome == "RUNNING":
+                        self._conclude(record)
+                    record.timestamps["ended"] = utc_now()
+                    outputs = self._write_outputs(record, phase_data, provenance, config)
+        finally:
+            record.timestamps["ended"] = record.timestamps.get("ended") or utc_now()
+            for attempt in record.attempts:
+                if attempt.pid == os.getpid() and attempt.outcome == "RUNNING":
+                    attempt.outcome, attempt.end = record.outcome, utc_now()
+            self._save(record)
+            stop_sentinel(sentinel)
+            self.ui.stop()
+        return RunOutcome(record.outcome, record.reason, self.folder, record, EXIT_CODES[record.outcome], outputs)
+
+    def _open_station(self, config: Any) -> Any:
+        from tiptrack.station import open_station
+
+        s = self.settings
+        self.ui.note(f"opening station {config.name!r}")
+        kwargs: dict[str, Any] = {"require_ok": False}
+        if config.emulated:
+            kwargs.update(seed=s.seed if s.seed is not None else 1, speed=s.speed)
+        station = open_station(config, **kwargs)
+        if s.backdoor is not None and station.emulator is not None:
+            station.emulator.serve_backdoor(str(s.backdoor))
+        return station
+
+    def _run_phases(self, record: RunRecord, station: Any, context: PhaseContext, raw: RawStore,
+                    phase_data: dict[str, dict[str, Any]], provenance: dict[str, str]) -> None:
+        for phase in self.registry:
+            entry = record.phase(phase.name)
+            if phase.name not in record.selection or entry.outcome in COMPLETED_PHASE_OUTCOMES:
+                continue
+            missing = [d for d in phase.needs if station.device(d) is None]
+            if missing:
+                raise TipTrackError(f"phase {phase.name!r} needs the station's {', '.join(missing)}")
+            measurements = self._run_one(record, entry, phase, station, context, raw, phase_data, provenance)
+            failed = [m for m in measurements if m.failed]
+            if failed and (phase.stop_on_fail or any(m.abort for m in failed)):
+                record.outcome = "FAIL"
+                record.reason = (f"phase {phase.name} failed {failed[0].name!r} "
+                                 f"({failed[0].value!r} {failed[0].unit}); the later phases were not run")
+                return
+
+    def _run_one(self, record: RunRecord, entry: PhaseEntry, phase: Phase, station: Any, context: PhaseContext,
+                 raw: RawStore, phase_data: dict[str, dict[str, Any]], provenance: dict[str, str]) -> list[Measurement]:
+        checkpoint_path = self.state_dir / f"{phase.name}.checkpoint.json"
+        resume_from = load_checkpoint(checkpoint_path) if phase.resumable else None
+        entry.outcome, entry.start, entry.end, entry.reason = "RUNNING", utc_now(), None, None
+        entry.attempts += 1
+        entry.resumed_from_checkpoint = resume_from is not None
+        self._save(record)
+        self.ui.phase_started(phase.name)
+        raw.event("_run/phases", phase=phase.name, event="start", resumed=resume_from is not None, t=entry.start)
+        sink = PhaseSink(raw, phase.name, checkpoint_path)
+        clock_start = station.clock.now_ns()
+
+        def progress(fraction: float, message: str) -> None:
+            self.signals.check()
+            self.ui.phase_progress(phase.name, fraction, message)
+
+        context.phase, context.raw_sink = phase.name, sink
+        try:
+            config = phase.make_config(context)
+            result = phase.call(station, config, progress, raw_sink=sink, resume_from=resume_from)
+            measurements = [measurement_from_dict(m, phase.name) for m in (result.to_record() or [])]
+            calibration = to_jsonable(result.to_calibration()) if hasattr(result, "to_calibration") else {}
+            report = to_jsonable(result.to_report()) if hasattr(result, "to_report") else {}
+        except BaseException as error:
+            entry.outcome = "ABORTED" if isinstance(error, (Aborted, KeyboardInterrupt)) else "ERROR"
+            entry.reason = str(error) if isinstance(error, Aborted) else f"{type(error).__name__}: {error}"
+            entry.end = utc_now()
+            entry.run_time_s = (station.clock.now_ns() - clock_start) * 1e-9
+            self.ui.phase_ended(phase.name, entry.outcome)
+            raise
+        raw.sync()
+        context.results[phase.name] = result
+        merge_sections(context.calibration, calibration or {})
+        for key in calibration or {}:
+            provenance[key] = phase.name
+        phase_data[phase.name] = {"measurements": [m.to_json() for m in measurements],
+                                  "calibration": calibration, "report": report}
+        write_atomic(self._phase_file(phase.name), json.dumps(phase_data[phase.name], allow_nan=False) + "\n")
+        record.set_measurements(phase.name, measurements)
+        entry.outcome = "FAIL" if any(m.failed for m in measurements) else "PASS"
+        entry.end = utc_now()
+        entry.run_time_s = (station.clock.now_ns() - clock_start) * 1e-9
+        raw.event("_run/phases", phase=phase.name, event="end", outcome=entry.outcome, t=entry.end)
+        self._save(record)
+        self.ui.phase_ended(phase.name, entry.outcome)
+        return measurements
+
+    # -------------------------------------------------------------------------------------------- outcome
+    def _close_running(self, record: RunRecord, outcome: str, reason: str) -> None:
+        for entry in record.phases:
+            if entry.outcome == "RUNNING":
+                entry.outcome, entry.end, entry.reason = outcome, utc_now(), reason
+
+    def _finish_aborted(self, record: RunRecord, reason: str) -> None:
+        self._close_running(record, "ABORTED", reason)
+        running = next((p.name for p in record.phases if p.outcome == "ABORTED" and p.reason == reason), None)
+        record.outcome = "ABORTED"
+        record.reason = reason + (f" during phase {running}" if running else "")
+
+    def _finish_error(self, record: RunRecord, reason: str) -> None:
+        self._close_running(record, "ERROR", reason)
+        failed = next((p.name for p in record.phases if p.outcome == "ERROR" and p.reason == reason), None)
+        record.outcome = "ERROR"
+        record.reason = (f"phase {failed}: " if failed else "") + reason
+
+    def _escalate(self, record: RunRecord, reason: str) -> None:
+        """A teardown or output failure: the run is at least an ERROR, keeping an earlier reason."""
+        if record.outcome in ("RUNNING", "PASS", "FAIL"):
+            record.outcome = "ERROR"
+        record.reason = f"{record.reason}; {reason}" if record.reason else reason
+
+    def _conclude(self, record: RunRecord) -> None:
+        outcomes = [p.outcome for p in record.phases if p.name in record.selection]
+        if "ERROR" in outcomes:
+            record.outcome = "ERROR"
+        elif "ABORTED" in outcomes:
+            record.outcome = "ABORTED"
+        elif "FAIL" in outcomes:
+            record.outcome = "FAIL"
+            failed = [m for m in record.measurements if m["outcome"] == "FAIL"]
+            record.reason = f"{len(failed)} measurement(s) outside their limits" + (
+                f", first: {failed[0]['phase']}: {failed[0]['name']}" if failed else "")
+        elif "NOT_RUN" in outcomes:
+            record.outcome = "ERROR"
+            record.reason = "phases were left unrun: " + ", ".join(
+                p.name for p in record.phases if p.outcome == "NOT_RUN")
+        else:
+            record.outcome = "PASS"
+
+    def _write_outputs(self, record: RunRecord, phase_data: dict[str, dict[str, Any]],
+                       provenance: dict[str, str], config: Any) -> dict[str, str]:
+        outputs: dict[str, str] = {}
+        s = self.settings
+        for attempt in record.attempts:
+            if attempt.pid == os.getpid() and attempt.outcome == "RUNNING":
+                attempt.outcome, attempt.end = record.outcome, utc_now()
+        sections: dict[str, Any] = {}
+        for phase in self.registry:  # in phase order, so that a later phase's section wins
+            if phase.name in phase_data:
+                merge_sections(sections, phase_data[phase.name].get("calibration") or {})
+        if s.calibration_in is not None:
+            for key, value in load_calibration(s.calibration_in).sections().items():
+                sections.setdefault(key, value)
+        steps = []
+        if sections:
+            def calibration() -> None:
+                document = build_document(tool_serial=s.tool_serial, created=utc_now(), software=record.software,
+                                          station=config.name, operator=s.operator, sections=sections,
+                                          provenance=provenance)
+                write_calibration(self.folder / "calibration.yaml", document)
+                outputs["calibration"] = str(self.folder / "calibration.yaml")
+            steps.append(("calibration.yaml", calibration))
+        outputs["record"] = str(self.record_path)
+        outputs["raw"] = str(self.folder / "raw")
+
+        def report() -> None:
+            record.outputs = {**outputs, "report": str(self.folder / "report.html")}
+            write_report(self.folder / "report.html", record.to_json(), phase_data)
+            outputs["report"] = str(self.folder / "report.html")
+
+        def database() -> None:
+            record.outputs = {**outputs, "database": self.db_url}
+            store_run(self.db_url, record.to_json(), str(self.record_path))
+            outputs["database"] = self.db_url
+
+        steps += [("report.html", report), ("results database", database)]
+        rendered: tuple[str, str | None] | None = None
+        for name, step in steps:
+            try:
+                step()
+                if name == "report.html":
+                    rendered = (record.outcome, record.reason)
+            except Exception as error:  # noqa: BLE001 - a failed output is an ERROR, never a silent PASS
+                self._escalate(record, f"could not write the {name}: {type(error).__name__}: {error}")
+        if rendered is not None and rendered != (record.outcome, record.reason):
+            try:  # the database failed after the report was written: the report must not say PASS
+                report()
+            except Exception:  # noqa: BLE001 - already an ERROR with its reason
+                pass
+        record.outputs = outputs
+        return outputs
+
+
+def run_production(settings: RunSettings, registry: list[Phase], ui: RunUi | None = None) -> RunOutcome:
+    """Check the inputs, run, write the outputs. InputError/StationBroken before anything moves."""
+    return Runner(settings, registry, ui).run()
+
+
+__all__ = ["RunOutcome", "RunSettings", "Runner", "StationBroken", "check_tool_serial", "run_production",
+           "select_phases"]
