@@ -39,6 +39,9 @@ def station_tool(station: Any, seed: int = 1) -> ToolMotion | None:
     )
     with station.world.lock:
         bench.imu.attach_tool(tool)
+        cameras = getattr(emulator, "cameras", None)  # the emulated GigE cameras render this tool from now on
+        if cameras is not None and cameras.pose_source is None:
+            cameras.pose_source = tool.tool_frame_pose_source
     _BUILT[station] = tool
     return tool
 

@@ -44,6 +44,13 @@ def test_tip_calibration_on_the_emulated_station_meets_acceptance_3() -> None:
         result = run_tip_calibration(st, TipCalibrationConfig(duration_s=20.0, imu_calibration=calibration),
                                      lambda fraction, message: None,
                                      raw_sink=lambda name, arrays: records.append((name, arrays)))
+    from tiptrack.emulators.emulated_station import camera_support
+
+    if camera_support():  # the frames came through Aravis from the emulated GigE cameras, not from a shortcut
+        assert result.frame_source == "station cameras" and result.frames > 100, (result.frame_source, result.frames)
+    print(f"tip calibration: frames from {result.frame_source} ({result.frames}); IMU error "
+          f"{result.imu_error_m * 1e3:.3f} mm, vision pivot {result.vision_pivot_error_m * 1e3:.3f} mm, "
+          f"tip-shaft {result.vision_rho_error_m * 1e3:.3f} mm, agreement {result.agreement_m * 1e3:.3f} mm")
     assert result.imu_error_m is not None and result.imu_error_m <= 1e-3
     assert result.vision_pivot_error_m is not None and result.vision_pivot_error_m <= 0.2e-3
     assert result.vision_rho_error_m is not None and result.vision_rho_error_m <= 0.2e-3
