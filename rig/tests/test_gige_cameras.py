@@ -63,6 +63,26 @@ def station() -> Iterator[tuple[World, EmulatedCameraSet, dict]]:
         cameras.stop()
 
 
+def still_tool(t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The pen of slow_tool held still at its t = 0 pose."""
+    return slow_tool(np.zeros_like(np.asarray(t_s, dtype=float)))
+
+
+@pytest.fixture
+def still_station() -> Iterator[tuple[World, EmulatedCameraSet, dict]]:
+    if not CAN_NETNS:
+        pytest.skip("needs root and iproute2 for the cameras' network namespace")
+    world = World(SimulatedClock(speed=1.0), step_ns=25_000_000)
+    cameras = EmulatedCameraSet(world, _core.thesis_rig(), fps=FPS, pose_source=still_tool, interface="gige")
+    endpoints = cameras.start()
+    world.start()
+    try:
+        yield world, cameras, endpoints
+    finally:
+        world.stop()
+        cameras.stop()
+
+
 def driver_for(world: World, endpoints: dict) -> AravisCameraSet:
     return AravisCameraSet(
         endpoints["addresses"], netns=endpoints["netns"], settings=CameraSettings(fps=FPS), clock=world.clock
@@ -140,6 +160,34 @@ def test_frames_through_aravis_show_the_markers_where_the_simulation_puts_them(
     # The transport itself is exact: the acquired images are the rendered ones, byte for byte.
     assert identical >= sets - 2
     assert stats.frame_sets >= sets and sum(stats.incomplete) == 0
+
+
+def test_both_markers_sit_where_the_simulation_puts_them_once_the_sensor_noise_is_averaged(
+    still_station: tuple[World, EmulatedCameraSet, dict],
+) -> None:
+    """Each frame carries the sensor's shot and read noise, which the detector turns into ~0.05 px (tip) and
+    ~0.15 px (the dim shaft marker) per frame. Where the frames put the markers is their mean over frames of a
+    still tool: with 50 frame sets its standard error is <= 0.15 / sqrt(50) = 0.02 px, so 0.1 px is 5 sigma and
+    anything the transport or the geometry got wrong (a flipped axis, a shifted or mirrored image) shows; the
+    timing (the right frame for the instant) is the moving test's byte-for-byte check above."""
+    world, cameras, endpoints = still_station
+    with driver_for(world, endpoints) as driver:
+        driver.start(fps=FPS)
+        tracker = _core.FrameSetTracker(4, _core.ranked_marker_options("subpixel", 2))
+        pixels, truth = [], None
+        for _ in range(54):
+            frames = driver.read_frame_set(timeout_s=1.0)
+            result = tracker.track(frames.images)
+            p = np.array(result["pixel"], dtype=float)
+            p[~result["found"]] = np.nan
+            pixels.append(p)
+            truth = cameras.marker_pixels(int(frames.t_ns[0]) * 1e-9)
+    pixels_px = np.array(pixels[4:])  # (sets, cameras, markers, 2), after the trackers have acquired
+    assert np.isfinite(pixels_px).all(axis=-1).mean() > 0.9
+    mean_error = np.linalg.norm(np.nanmean(pixels_px, axis=0) - truth, axis=-1)  # (cameras, markers)
+    print(f"mean marker position over {pixels_px.shape[0]} sets, error per camera: tip "
+          f"{np.round(mean_error[:, 0], 3).tolist()} px, shaft {np.round(mean_error[:, 1], 3).tolist()} px")
+    assert np.all(mean_error < 0.1), mean_error
 
 
 def test_dropped_frames_are_counted_and_the_set_realigns(station: tuple[World, EmulatedCameraSet, dict]) -> None:
