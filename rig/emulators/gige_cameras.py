@@ -99,11 +99,32 @@ def _rotation_vector(R: np.ndarray) -> np.ndarray:
     return angle / (2.0 * np.sin(angle)) * w
 
 
+def remove_orphaned_netns(directory: str = "/run/netns") -> list[str]:
+    """Deletes the namespaces ``tiptrack-<pid>[-n]`` whose process is gone (a killed emulator cannot remove its
+    own); a live process's namespace, or one whose pid was reused, is kept. Returns the deleted names."""
+    removed: list[str] = []
+    try:
+        names = os.listdir(directory)
+    except OSError:
+        return removed
+    for name in names:
+        if not name.startswith("tiptrack-"):
+            continue
+        pid = name[len("tiptrack-"):].split("-")[0]
+        if pid.isdigit() and not os.path.exists(f"/proc/{pid}"):
+            _delete_netns(f"{directory}/{name}")
+            if not os.path.exists(f"{directory}/{name}"):
+                removed.append(name)
+    return removed
+
+
 def _make_netns(name_prefix: str, count: int) -> str:
-    """Creates /run/netns/<name> with lo up and 127.0.0.1..count; returns the path (raises OSError)."""
+    """Creates /run/netns/<name> with lo up and 127.0.0.1..count; returns the path (raises OSError). Namespaces
+    left behind by killed emulators are removed first."""
     ip = shutil.which("ip")
     if ip is None:
         raise OSError("the 'ip' tool (iproute2) is not installed")
+    remove_orphaned_netns()
     for suffix in [""] + [f"-{k}" for k in range(1, 50)]:
         name = name_prefix + suffix
         if not os.path.exists(f"/run/netns/{name}"):

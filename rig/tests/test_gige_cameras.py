@@ -9,6 +9,7 @@ import shutil
 import subprocess
 import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -188,6 +189,25 @@ def test_both_markers_sit_where_the_simulation_puts_them_once_the_sensor_noise_i
     print(f"mean marker position over {pixels_px.shape[0]} sets, error per camera: tip "
           f"{np.round(mean_error[:, 0], 3).tolist()} px, shaft {np.round(mean_error[:, 1], 3).tolist()} px")
     assert np.all(mean_error < 0.1), mean_error
+
+
+def test_a_killed_emulators_namespace_is_removed_by_the_next_one() -> None:
+    if not CAN_NETNS:
+        pytest.skip("needs root and iproute2 for the cameras' network namespace")
+    from tiptrack.emulators.gige_cameras import remove_orphaned_netns
+
+    pid_max = int(Path("/proc/sys/kernel/pid_max").read_text())
+    dead = next(p for p in range(pid_max, 1, -1) if not Path(f"/proc/{p}").exists())
+    live = f"tiptrack-{os.getpid()}-49"
+    for name in (f"tiptrack-{dead}", live):
+        subprocess.run(["ip", "netns", "add", name], check=True, capture_output=True)
+    try:
+        assert f"tiptrack-{dead}" in remove_orphaned_netns()
+        assert not Path(f"/run/netns/tiptrack-{dead}").exists()
+        assert Path(f"/run/netns/{live}").exists()  # this process is alive: its namespace stays
+    finally:
+        for name in (f"tiptrack-{dead}", live):
+            subprocess.run(["ip", "netns", "del", name], capture_output=True)
 
 
 def test_dropped_frames_are_counted_and_the_set_realigns(station: tuple[World, EmulatedCameraSet, dict]) -> None:
