@@ -9,6 +9,7 @@ import shutil
 import subprocess
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -48,13 +49,13 @@ def slow_tool(t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.repeat(R_nav[None], t.shape[0], axis=0), p_nav
 
 
-@pytest.fixture
-def station() -> Iterator[tuple[World, EmulatedCameraSet, dict]]:
+@contextmanager
+def served_cameras(pose_source: PoseSource) -> Iterator[tuple[World, EmulatedCameraSet, dict]]:
+    """The thesis rig's four cameras on GigE in a namespace, rendering pose_source, on a world at speed 1."""
     if not CAN_NETNS:
         pytest.skip("needs root and iproute2 for the cameras' network namespace")
     world = World(SimulatedClock(speed=1.0), step_ns=25_000_000)
-    source: PoseSource = slow_tool
-    cameras = EmulatedCameraSet(world, _core.thesis_rig(), fps=FPS, pose_source=source, interface="gige")
+    cameras = EmulatedCameraSet(world, _core.thesis_rig(), fps=FPS, pose_source=pose_source, interface="gige")
     endpoints = cameras.start()
     world.start()
     try:
@@ -62,6 +63,12 @@ def station() -> Iterator[tuple[World, EmulatedCameraSet, dict]]:
     finally:
         world.stop()
         cameras.stop()
+
+
+@pytest.fixture
+def station() -> Iterator[tuple[World, EmulatedCameraSet, dict]]:
+    with served_cameras(slow_tool) as served:
+        yield served
 
 
 def still_tool(t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -71,17 +78,8 @@ def still_tool(t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @pytest.fixture
 def still_station() -> Iterator[tuple[World, EmulatedCameraSet, dict]]:
-    if not CAN_NETNS:
-        pytest.skip("needs root and iproute2 for the cameras' network namespace")
-    world = World(SimulatedClock(speed=1.0), step_ns=25_000_000)
-    cameras = EmulatedCameraSet(world, _core.thesis_rig(), fps=FPS, pose_source=still_tool, interface="gige")
-    endpoints = cameras.start()
-    world.start()
-    try:
-        yield world, cameras, endpoints
-    finally:
-        world.stop()
-        cameras.stop()
+    with served_cameras(still_tool) as served:
+        yield served
 
 
 def driver_for(world: World, endpoints: dict) -> AravisCameraSet:
