@@ -12,7 +12,6 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
-#include "tiptrack/fusion/eskf.hpp"
 #include "tiptrack/fusion/filter_factory.hpp"
 
 #include <limits>
@@ -31,13 +30,9 @@ namespace {
 using DoubleArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
 using IntArray = py::array_t<std::int64_t, py::array::c_style | py::array::forcecast>;
 
-/// The factory the bindings use: the core's own, which makes the five thesis/reference filters and TipTrack's
-/// ESKF ("eskf", options from the IMU model and spec: core/fusion/filter_factory.cpp).
-TipFilterFactory binding_factory() { return TipFilterFactory(); }
-
 std::unique_ptr<TipFilter> make_filter(const std::string& name, const TipFilterSettings& settings) {
   try {
-    return binding_factory().make(name, settings);
+    return TipFilterFactory().make(name, settings);  // the core's: thesis, reference and ESKF filters
   } catch (const std::invalid_argument& error) {
     throw py::value_error(error.what());
   }
@@ -385,7 +380,7 @@ void bind_fusion_thesis(py::module_& m) {
           "vision_only_max_baseline_s", [](const TipFilterSettings& s) { return s.vision_only.max_baseline_s; },
           [](TipFilterSettings& s, double v) { s.vision_only.max_baseline_s = v; });
 
-  m.def("tip_filter_names", [] { return binding_factory().names(); }, "Names accepted by run_tip_filter.");
+  m.def("tip_filter_names", [] { return TipFilterFactory().names(); }, "Names accepted by run_tip_filter.");
 
   m.def("run_tip_filter", &run_tip_filter, py::arg("name"), py::arg("settings"), py::arg("initial"),
         py::arg("dtheta"), py::arg("dvel"), py::arg("dt"), py::arg("t_ns"), py::arg("meas_t_ns"),
