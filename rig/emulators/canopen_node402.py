@@ -756,6 +756,14 @@ class Node402:
         self._boot()
 
     # --- world component ---
+    def max_step_ns(self) -> int | None:
+        """The fine step while the drive moves, stops or reacts to a fault; enabled and holding still (its axis
+        at rest, nothing commanded) it watches a following error that stays zero, so no limit. A heartbeat alone
+        does not need the fine step (it is then sent once per step)."""
+        if self.state is DriveState.OPERATION_ENABLED:
+            return None if not self._moving and self.axis.quiet else 0
+        return None if self.state not in _STEPPED else 0
+
     def step(self, t_ns: int, dt_ns: int) -> None:
         self._now_ns = t_ns + dt_ns
         if self._next_heartbeat_ns is None and self.state not in _STEPPED:

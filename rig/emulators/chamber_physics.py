@@ -91,6 +91,10 @@ class ChamberPhysics:
         self.peak_air_c = max(self.peak_air_c, self.air_c)
         self._case_span = (t_ns, t_ns + dt_ns, case_start, self.case_c)
 
+    def max_step_ns(self) -> int | None:
+        """No limit: the air and case are integrated in sub-steps of at most _MAX_SUBSTEP_S inside any step."""
+        return None
+
     def case_temperature_c(self, t_ns: np.ndarray) -> np.ndarray:
         """The IMU case temperature at instants inside (or at the ends of) the last step, interpolated."""
         t0, t1, c0, c1 = self._case_span

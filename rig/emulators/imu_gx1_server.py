@@ -59,6 +59,11 @@ class Gx1ImuServer:
                 return True
         return False
 
+    @property
+    def streaming(self) -> bool:
+        """Continuous mode is on (a reply per sample; the world then keeps its fine step)."""
+        return self.continuous is not None
+
     # ---------------------------------------------------------------------------------------------- handler
     def on_bytes(self, data: bytes, endpoint: PtyEndpoint) -> None:
         self._buffer += data

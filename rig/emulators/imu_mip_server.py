@@ -77,6 +77,11 @@ class MipImuServer:
                 return fault.code
         return None
 
+    @property
+    def streaming(self) -> bool:
+        """Data packets go out as samples arrive (the world then keeps its fine step)."""
+        return self.stream_enabled and not self.idle and bool(self.format)
+
     # ---------------------------------------------------------------------------------------------- handler
     def on_bytes(self, data: bytes, endpoint: PtyEndpoint) -> None:
         for packet in self._parser.feed(data):

@@ -244,6 +244,11 @@ class ImuPhysics:
         mag = np.einsum("nji,j->ni", c_nb, np.asarray(self.config.mag_field_n_gauss, dtype=float))
         return omega, force, mag
 
+    def max_step_ns(self) -> int | None:
+        """On the table no limit (the table states its own; a stream is its server's activity, serial_bench); a
+        tool in motion (its track is filled step by step) needs the fine step."""
+        return None if self.on_table else 0
+
     # ------------------------------------------------------------------------------------------------- step
     def step(self, t_ns: int, dt_ns: int) -> None:
         period = self.period_ns

@@ -89,8 +89,10 @@ def line_busy(endpoint: PtyEndpoint, count_output: bool = True) -> Callable[[], 
             return False
         if readable:
             seen["until_tick"], seen["at"] = tracker.ticks + 2, time.monotonic()
+            endpoint.wake()  # the endpoint iterates now rather than at its idle timeout
             return True
         if tracker.ticks < seen["until_tick"] and time.monotonic() - seen["at"] < OUTPUT_HOLD_S:
+            endpoint.wake()
             return True
         return count_output and output_waiting()
 

@@ -31,7 +31,7 @@ from tiptrack.emulators.pty_endpoint import PtyEndpoint
 from tiptrack.emulators.sim_clock import SimulatedClock
 from tiptrack.emulators.turntable_physics import TableAxisSpec, TurntablePhysics
 from tiptrack.emulators.watlow_f4_server import F4Controller, WatlowF4Server
-from tiptrack.emulators.world import DEFAULT_STEP_NS, World
+from tiptrack.emulators.world import DEFAULT_STEP_NS, QUIET_STEP_NS, STREAM_STEP_NS, World
 
 
 def _default_axes() -> tuple[TableAxisSpec, ...]:
@@ -45,6 +45,8 @@ def _default_axes() -> tuple[TableAxisSpec, ...]:
 class SerialBenchConfig:
     speed: float | None = 20.0  # simulated seconds per wall second; None = as fast as the machine goes
     step_ns: int = DEFAULT_STEP_NS
+    # the world's long step while nothing moves or streams (World: "Long steps"); None = always step_ns
+    quiet_step_ns: int | None = QUIET_STEP_NS
     imu: ImuPhysicsConfig = field(default_factory=ImuPhysicsConfig)
     mip: MipDeviceConfig = field(default_factory=MipDeviceConfig)
     gx1: Gx1DeviceConfig = field(default_factory=Gx1DeviceConfig)
@@ -59,7 +61,7 @@ class SerialBench:
     def __init__(self, config: SerialBenchConfig = SerialBenchConfig()) -> None:
         self.config = config
         self.clock = SimulatedClock(speed=config.speed)
-        self.world = World(self.clock, step_ns=config.step_ns)
+        self.world = World(self.clock, step_ns=config.step_ns, quiet_step_ns=config.quiet_step_ns)
         self.table = TurntablePhysics(axes=config.table_axes)
         self.chamber = ChamberPhysics(config.chamber)
         self.controller = F4Controller(self.chamber)
@@ -82,6 +84,9 @@ class SerialBench:
                 self.world.add_listener(lambda _now, port=self.ports[name]: port.wake())
         for port in self.ports.values():
             self.hold_while_busy(port)
+        for server in self.servers.values():
+            if hasattr(server, "streaming"):  # a stream limits the step (World, "Longer steps")
+                self.world.add_activity(lambda server=server: STREAM_STEP_NS if server.streaming else None)
         self.backdoor = Backdoor(self.world, self.ports, self.servers, self.imu, self.table, self.chamber)
         self._started = False
 

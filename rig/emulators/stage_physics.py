@@ -337,6 +337,10 @@ class StagePhysics:
         except KeyError:
             raise KeyError(f"no stage axis {name!r}; the axes are {sorted(self.axes)}") from None
 
+    def max_step_ns(self) -> int | None:
+        """No limit with every axis quiet (at rest, nothing commanded); else the fine step."""
+        return None if all(axis.quiet for axis in self._axis_list) else 0
+
     def step(self, t_ns: int, dt_ns: int) -> None:
         dt_s = dt_ns * 1e-9
         results = [axis.step(dt_s) for axis in self._axis_list]

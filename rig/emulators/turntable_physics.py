@@ -32,6 +32,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tiptrack.emulators.world import STREAM_STEP_NS
+
 
 @dataclass(frozen=True)
 class TableAxisSpec:
@@ -97,6 +99,11 @@ class TableAxis:
         self._wd = wn * math.sqrt(1.0 - spec.servo_damping**2)
         self._horizon_s = max(2.0, 25.0 / self._sigma)
         self._segments: list[_Segment] = [_Segment(-1e9, spec.start_deg, 0.0, 0.0)]
+
+    @property
+    def at_rest(self) -> bool:
+        only = self._segments[0]
+        return len(self._segments) == 1 and only.v0 == 0.0 and only.a == 0.0
 
     # ------------------------------------------------------------------------------------------- evaluation
     def _demand(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -251,6 +258,12 @@ class TurntablePhysics:
     def step(self, t_ns: int, dt_ns: int) -> None:
         for axis in self.axis:
             axis.prune(t_ns * 1e-9)
+
+    def max_step_ns(self) -> int | None:
+        """No limit with every axis at rest and its servo settled (one segment left after pruning, no rate, no
+        acceleration); in motion, STREAM_STEP_NS (the motion is analytic; the step only quantises when the
+        controller's motion-done flag is seen)."""
+        return None if all(axis.at_rest for axis in self.axis) else STREAM_STEP_NS
 
     def sample(self, t_s: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """Per axis: actual angle, rate and acceleration (deg, deg/s, deg/s^2) at the instants ``t_s``."""

@@ -140,6 +140,11 @@ class F4Controller:
             self.current_setpoint_c = self.static_setpoint_c
         self.chamber.setpoint_c = self.current_setpoint_c if self.control_on else self.chamber.spec.ambient_c
 
+    def max_step_ns(self) -> int | None:
+        """No limit: a running profile's ramp moves the set point by under 0.1 degC in the longest step, and the
+        chamber follows it with a time constant of minutes."""
+        return None
+
     def _advance(self, now: float) -> None:
         for _ in range(64):  # a few zero-length steps may complete in one world step
             steps = self.profiles.get(self.running_profile, [])

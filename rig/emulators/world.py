@@ -12,6 +12,19 @@ samples that fall inside a step as one batch. A long soak therefore costs a few 
 sample. Commands that endpoints apply between steps take effect at the current clock time, i.e. on the step
 boundary.
 
+**Longer steps when nothing needs the fine one.** With ``quiet_step_ns`` set (the emulated station: 1 s),
+each step is as long as every component and activity allows: ``max_step_ns()`` on a component, or a callable
+given to ``add_activity``, returns None (no limit), 0 (the fine step) or a length; a component without
+``max_step_ns`` always gets the fine step. The step is then rounded down to a multiple of the fine step and
+ends on a multiple of itself. Who asks for what: the stage, a tool in motion and cameras rendering need the
+fine step; the rate table in motion and an IMU stream take ``STREAM_STEP_NS`` (the table is analytic, the
+IMU generates each sample at its own instant inside any step, and the stream goes out in bursts of up to 25
+samples, each with its own timestamp); the chamber (it sub-steps itself) and everything at rest take the long
+step. A thermal soak's dwell thus costs a few calls per simulated second instead of twenty steps, each waking
+every endpoint, and a table calibration a fifth of the host/world hand-overs. What a longer step changes: a
+command takes effect on a step boundary (the harness' ``clock.sleep`` wakes there), and a CANopen drive at rest
+sends its heartbeat once per long step rather than at its producer period.
+
 Time does not pass while a request is in flight. Before each step the world thread waits (in wall time, at
 most ``MAX_HOLD_S`` per step) while any hold (``add_hold``: a predicate, e.g. "the turntable's line has bytes the
 endpoint has not answered yet") says busy. A device answers its host in the simulated time at which the request
@@ -30,6 +43,8 @@ from typing import Protocol
 from tiptrack.emulators.sim_clock import SimulatedClock
 
 DEFAULT_STEP_NS = 50_000_000
+QUIET_STEP_NS = 1_000_000_000  # the emulated station's long step (see "Longer steps")
+STREAM_STEP_NS = 250_000_000  # the longest step while the table moves or the IMU streams
 MAX_HOLD_S = 2.0  # wall time one step waits at most for the holds
 _HOLD_POLL_S = 0.0005
 
@@ -41,11 +56,18 @@ class Component(Protocol):
 
 
 class World:
-    def __init__(self, clock: SimulatedClock, step_ns: int = DEFAULT_STEP_NS) -> None:
+    def __init__(self, clock: SimulatedClock, step_ns: int = DEFAULT_STEP_NS, quiet_step_ns: int | None = None
+                 ) -> None:
         if step_ns <= 0:
             raise ValueError("physics step must be positive")
+        if quiet_step_ns is not None and (quiet_step_ns < step_ns or quiet_step_ns % step_ns):
+            raise ValueError(f"the long (quiet) step must be a multiple of the physics step {step_ns} ns, "
+                             f"got {quiet_step_ns}")
         self.clock = clock
         self.step_ns = step_ns
+        self.quiet_step_ns = quiet_step_ns
+        self.long_steps = 0  # diagnostics: how many long steps were taken
+        self._activities: list[Callable[[], bool]] = []
         self.lock = threading.RLock()
         self._components: list[Component] = []
         self._listeners: list[Callable[[int], None]] = []
@@ -89,6 +111,35 @@ class World:
             if busy in self._holds:
                 self._holds.remove(busy)
 
+    def add_activity(self, max_step_ns: Callable[[], int | None]) -> None:
+        """``max_step_ns()`` limits the step like a component's (None: no limit, 0: the fine step), e.g. for a
+        stream that a protocol server sends. Called from the world thread under the lock; returns at once."""
+        with self.lock:
+            self._activities.append(max_step_ns)
+
+    def remove_activity(self, max_step_ns: Callable[[], int | None]) -> None:
+        with self.lock:
+            if max_step_ns in self._activities:
+                self._activities.remove(max_step_ns)
+
+    def _step_size_ns(self, t_ns: int) -> int:
+        """The longest step every component and activity allows now (see "Longer steps"; lock held)."""
+        fine, longest = self.step_ns, self.quiet_step_ns
+        if longest is None or longest == fine:
+            return fine
+        allowed = longest
+        limits = [getattr(c, "max_step_ns", None) for c in self._components]
+        for limit in (*limits, *self._activities):
+            if limit is None:
+                return fine
+            value = limit()
+            if value is not None:
+                allowed = min(allowed, value)
+                if allowed <= fine:
+                    return fine
+        allowed -= allowed % fine
+        return allowed - t_ns % allowed
+
     def _wait_for_holds(self) -> None:
         with self.lock:
             holds = tuple(self._holds)
@@ -105,10 +156,13 @@ class World:
     def step_once(self) -> int:
         with self.lock:
             t = self.clock.now_ns()
+            dt = self._step_size_ns(t)
             for c in self._components:
-                c.step(t, self.step_ns)
+                c.step(t, dt)
             listeners = tuple(self._listeners)
-        now = self.clock.advance(self.step_ns)
+        if dt != self.step_ns:
+            self.long_steps += 1  # any step longer than the fine one
+        now = self.clock.advance(dt)
         for listener in listeners:
             listener(now)
         return now

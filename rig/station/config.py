@@ -205,6 +205,9 @@ class EmulatorSection(_Section):
     """Settings of the emulated world (ignored on a hardware station)."""
 
     step_ms: float = Field(50.0, gt=0)
+    # the long step while nothing moves, streams or renders (a soak's dwell); 0 = always step_ms. A multiple of
+    # step_ms (tiptrack.emulators.world, "Long steps")
+    quiet_step_ms: float = Field(1000.0, ge=0)
     serve_gx1: bool = True  # also serve the IMU as a 3DM-GX1 on a second pty (endpoint imu_gx1)
     serve_cameras: bool = True  # serve the rig's cameras (when the core has the camera layer)
     camera_interface: Literal["auto", "gige", "fake"] = "auto"  # tiptrack.emulators.gige_cameras

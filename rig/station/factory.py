@@ -71,6 +71,18 @@ class EmulatorOverrides:
 
 
 # ---------------------------------------------------------------------------------- emulated world from config
+def _quiet_step_ns(config: StationConfig, overrides: EmulatorOverrides) -> int | None:
+    """The world's long step (ns), or None; an override of the fine step turns it off unless it is a divisor."""
+    step_ns = overrides.step_ns or int(round(config.emulator.step_ms * 1e6))
+    quiet_ns = int(round(config.emulator.quiet_step_ms * 1e6))
+    if quiet_ns <= step_ns:
+        return None
+    if quiet_ns % step_ns:
+        raise InputError(f"must be a multiple of the physics step ({step_ns / 1e6:g} ms)",
+                         where="emulator.quiet_step_ms", value=config.emulator.quiet_step_ms)
+    return quiet_ns
+
+
 def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = None,
                   overrides: EmulatorOverrides | None = None) -> EmulatedStationSpec:
     """The emulated world a station file describes (its devices' addresses, node ids, the rig)."""
@@ -79,6 +91,7 @@ def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = No
     bench = SerialBenchConfig(
         speed=speed,
         step_ns=o.step_ns or int(round(config.emulator.step_ms * 1e6)),
+        quiet_step_ns=_quiet_step_ns(config, o),
         imu=imu,
         mip=o.mip or MipDeviceConfig(),
         serve_gx1=config.emulator.serve_gx1 or isinstance(config.imu, Gx1ImuSection),

@@ -33,6 +33,45 @@ def test_world_steps_components_in_time_order() -> None:
         world.component("absent")
 
 
+class Limited(Counter):
+    """A component that states the longest step it tolerates (None: no limit, 0: the fine step)."""
+
+    def __init__(self, limit: int | None) -> None:
+        super().__init__()
+        self.limit = limit
+
+    def max_step_ns(self) -> int | None:
+        return self.limit
+
+
+def test_world_takes_the_longest_step_every_component_and_activity_allows() -> None:
+    fine, long = 50_000_000, 1_000_000_000
+    world = World(SimulatedClock(speed=None), step_ns=fine, quiet_step_ns=long)
+    quiet = world.add(Limited(None))
+    world.run_for(2.0)
+    assert [dt for _, dt in quiet.steps] == [long, long]  # at rest: long steps on multiples of 1 s
+    quiet.limit = 250_000_000  # e.g. the table in motion
+    world.run_for(0.5)
+    assert [dt for _, dt in quiet.steps[2:]] == [250_000_000, 250_000_000]
+    quiet.limit = None
+    stream = {"step": 0}
+    world.add_activity(lambda: stream["step"])  # an activity asking for the fine step (a stream)
+    world.run_for(0.1)
+    assert [dt for _, dt in quiet.steps[4:]] == [fine, fine]
+    stream["step"] = None
+    world.step_once()  # from 2.6 s the long step first ends on the next whole second
+    assert quiet.steps[-1] == (2_600_000_000, 400_000_000)
+    world.add(Counter())  # a component that says nothing gets the fine step
+    world.step_once()
+    assert quiet.steps[-1][1] == fine
+    assert world.long_steps == 5
+
+
+def test_a_long_step_that_is_not_a_multiple_of_the_step_is_refused() -> None:
+    with pytest.raises(ValueError, match="multiple"):
+        World(SimulatedClock(speed=None), step_ns=50_000_000, quiet_step_ns=120_000_000)
+
+
 def test_sleep_waits_for_the_world_thread() -> None:
     clock = SimulatedClock(speed=None)
     world = World(clock, step_ns=1_000_000)

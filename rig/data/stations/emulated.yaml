@@ -40,4 +40,5 @@ geometry:
 
 emulator:
   step_ms: 50
+  quiet_step_ms: 1000  # one long step while nothing moves or streams (a soak's dwell); 0 = off
   serve_gx1: true
