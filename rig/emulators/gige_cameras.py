@@ -303,9 +303,18 @@ class EmulatedCameraSet:
             entry = self._history.get(int(t_ns))
         return None if entry is None else entry[0]
 
+    def max_step_ns(self) -> int | None:
+        """The fine step while acquiring with a tool to render (frame sets as the frames fall due)."""
+        return 0 if self._running and self.pose_source is not None else None
+
     def step(self, t_ns: int, dt_ns: int) -> None:
         """Renders and publishes every frame instant up to the current time t_ns."""
-        if not self._running or self.pose_source is None:
+        if not self._running:
+            return
+        if self.pose_source is None:
+            # nothing to render: the next frame is the first instant still to come, so that a tool appearing
+            # after hours of soak is rendered from then on, not from the hours of frame instants before it
+            self._next_frame = max(self._next_frame, t_ns // self.period_ns + 1)
             return
         while self._next_frame * self.period_ns <= t_ns:
             instant_ns = self._next_frame * self.period_ns
