@@ -4,14 +4,14 @@
 * five seeds (five units with different true errors): accel and gyro scale factors within 100 ppm,
   misalignments within 0.01 deg, accel bias within 0.1 mg, gyro bias within 0.01 deg/s, the bias truth being
   the emulator's bias averaged over the test (minus the g-sensitivity's share, which the calibration carries as
-  G); slow. One seed unmarked.
+  G). One seed unmarked, the other four slow (half a minute each).
 * soak and ramp, each after the unit's own calibration: the bias residual over -20..60 degC after
   compensation is at most 10 % of the uncompensated spread, for both triads; the simulated time of each is
-  recorded in the comparison. Slow.
+  recorded in the comparison. Slow (two minutes).
 
-Speed: the calibration and the ramp run at a speed factor of 100 (bounds how far the world runs ahead of a
-starved host between two windows), the soak at None (it is chamber dwell with the stream off).
-The figures of a run are printed (pytest -s) for docs/procedures-imu.md.
+The station is the production one, as ``tiptrack run`` opens it (speed None, its own steps); the bias truth is
+averaged over the test's span (first window start to last window end). The figures of a run are printed
+(pytest -s) for docs/procedures-imu.md.
 """
 
 from __future__ import annotations
@@ -26,29 +26,25 @@ LIMITS = {"accel_scale_ppm": 100.0, "gyro_scale_ppm": 100.0, "accel_misalignment
           "gyro_misalignment_deg": 0.01, "accel_bias_mg": 0.1, "gyro_bias_dps": 0.01}
 
 
-def _open(station_name: str, seed: int, speed: float | None):  # noqa: ANN202
-    from tiptrack.station import EmulatorOverrides, load_station, open_station
+def _open(station_name: str, seed: int):  # noqa: ANN202
+    from tiptrack.station import load_station, open_station
 
-    return open_station(load_station(station_name), seed=seed, speed=speed,
-                        overrides=EmulatorOverrides(step_ns=250_000_000))
+    return open_station(load_station(station_name), seed=seed)
 
 
 def _calibrate(station_name: str, seed: int) -> dict[str, float]:
     if station_name != "emulated":
         pytest.skip("the truth comparison needs the emulated station")
-    with _open(station_name, seed, 100.0) as st:
+    with _open(station_name, seed) as st:
         physics = st.emulator.bench.imu
         truth = TruthRecorder(physics)
         result = run_imu_calibration(st, ImuCalibrationConfig())
-        average = truth.stop()
+        average = truth.stop(result.span_ns)
     worst = compare(result.calibration, physics, average).worst()
     print(f"seed {seed}: {worst}, simulated {result.simulated_s:.0f} s, wall {result.wall_s:.1f} s")
     return worst
 
 
-# slow: an acceptance check of issue 6 item 2 that does not hold on every run yet (bias limits on fresh units,
-# RLS-vs-batch agreement, soak residual in temperature order; docs/procedures-imu.md); run with --run-slow.
-@pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_calibration_recovers_one_unit(station_name: str) -> None:
     worst = _calibrate(station_name, 31)
@@ -71,13 +67,13 @@ def test_soak_and_ramp_compensate_the_bias_after_the_units_calibration(station_n
         pytest.skip("the truth comparison needs the emulated station")
     seed = 3
     results = {}
-    for kind, speed in (("soak", None), ("ramp", 100.0)):
-        with _open(station_name, seed, speed) as st:
+    for kind in ("soak", "ramp"):
+        with _open(station_name, seed) as st:
             calibration = run_imu_calibration(st, ImuCalibrationConfig()).calibration
             if kind == "soak":
                 result = run_soak(st, SoakConfig(calibration=calibration))
             else:
-                result = run_ramp(st, RampConfig(calibration=calibration, rate_c_per_min=2.0))
+                result = run_ramp(st, RampConfig(calibration=calibration))
             physics = st.emulator.bench.imu
             checks = {triad: thermal_bias_check(result.model, physics, triad) for triad in ("gyro", "accel")}
         print(f"{kind}: simulated {result.simulated_s:.0f} s, wall {result.wall_s:.1f} s, "

@@ -114,6 +114,12 @@ class ImuCalibrationResult:
     wall_s: float
     limits: CalibrationLimits = field(default_factory=CalibrationLimits)
 
+    @property
+    def span_ns(self) -> tuple[int, int]:
+        """Run time from the first fitted window's start to the last one's end (the span the bias averages)."""
+        return (min(w.t_start_ns for w in self.windows),
+                max(w.t_start_ns + int(round(w.duration_s * 1e9)) for w in self.windows))
+
     def to_record(self, prefix: str = "imu_cal") -> list[dict[str, Any]]:
         c = self.calibration
         lim = self.limits
@@ -192,6 +198,9 @@ def run_imu_calibration(station: Any, config: ImuCalibrationConfig | None = None
     t0_sim, t0_wall = clock.now_ns(), time.monotonic()
     try:
         recorded = run_sequence(rig, config.sequence, progress, config.raw_sink)
+        # the test's time ends with its last window (the fit's wall time is no test time: on an emulated
+        # station at full speed the world runs on meanwhile)
+        simulated_s = (clock.now_ns() - t0_sim) * 1e-9
     finally:
         if probe is not None:
             probe.close()
@@ -201,4 +210,4 @@ def run_imu_calibration(station: Any, config: ImuCalibrationConfig | None = None
     progress(1.0, "IMU calibration fitted")
     return ImuCalibrationResult(
         calibration=fit.calibration, fit=fit, windows=windows, holdout=holdout, validation=validation,
-        simulated_s=(clock.now_ns() - t0_sim) * 1e-9, wall_s=time.monotonic() - t0_wall, limits=config.limits)
+        simulated_s=simulated_s, wall_s=time.monotonic() - t0_wall, limits=config.limits)

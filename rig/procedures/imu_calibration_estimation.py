@@ -114,11 +114,12 @@ def _rows(x: np.ndarray, u: np.ndarray, f: np.ndarray, options: TriadOptions) ->
 
 
 def mimo_rls(h_rows: list[np.ndarray], y_rows: list[np.ndarray], r_rows: list[np.ndarray],
-             prior_variance: float = 1e8) -> tuple[np.ndarray, np.ndarray]:
-    """Eq. 2.9 over the observations in order: H_k (m x p), Y_k (m), R_k (m x m). Returns theta, P."""
+             prior_variance: float | np.ndarray = 1e8) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 2.9 over the observations in order: H_k (m x p), Y_k (m), R_k (m x m). Returns theta, P.
+    ``prior_variance``: P_0 (diagonal; one value or one per parameter)."""
     p = h_rows[0].shape[1]
     theta = np.zeros(p)
-    cov = np.eye(p) * prior_variance
+    cov = np.diag(np.broadcast_to(np.asarray(prior_variance, dtype=float), (p,)).copy())
     for h, y, r in zip(h_rows, y_rows, r_rows):
         s = r + h @ cov @ h.T
         gain = np.linalg.solve(s.T, (cov @ h.T).T).T  # P H^T S^-1
@@ -196,14 +197,19 @@ def _solve(h_static: np.ndarray, y: np.ndarray, var: np.ndarray, times_s: np.nda
     cov_eq = np.linalg.inv(equilibrated)
     theta_full = np.linalg.solve(equilibrated, rhs / diag) / diag
     cov_full = cov_eq / np.outer(diag, diag)
-    # recursion (eq. 2.9), windows in time order; the bias block gets the walk's time update
+    # recursion (eq. 2.9), windows in time order; the bias block gets the walk's time update. P_0: diffuse,
+    # but scaled to the problem: (1e3 x the parameter's size)^2 + 1e6 x its final variance, so the zero-mean
+    # prior moves an estimate by under 1e-6 of its size and of its sigma. A single huge P_0 (1e8) against
+    # window variances of 1e-10 loses ~18 of double's 16 digits in the covariance update, and the recursion
+    # then disagreed with the batch by a few hundredths of a sigma from run to run.
+    prior = (1e3 * theta_full) ** 2 + 1e6 * np.diag(cov_full)
     if walk <= 0.0:
-        theta_r, _ = mimo_rls(list(h_full), list(y), [np.diag(v) for v in var])
+        theta_r, _ = mimo_rls(list(h_full), list(y), [np.diag(v) for v in var], prior)
         bias_r = theta_r[p0:]
         static_r = theta_r[:p0]
     else:
         state = np.zeros(p0 + 3)
-        cov = np.eye(p0 + 3) * 1e8
+        cov = np.diag(prior[: p0 + 3])  # the statics and the first window's bias
         for k in range(k_count):
             if k:
                 cov[p0:, p0:] += np.eye(3) * walk * max(1e-3, times_s[k] - times_s[k - 1])

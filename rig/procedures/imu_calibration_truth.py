@@ -34,6 +34,8 @@ class TruthRecorder:
         self.gyro: list[np.ndarray] = []
         self.accel: list[np.ndarray] = []
         self.temperature: list[float] = []
+        self.samples: list[int] = []  # per batch: the world's steps differ in length (World, "Longer steps")
+        self.end_ns: list[int] = []
 
     def drain(self) -> None:
         for batch in self.queue.take_until(2**62):
@@ -41,12 +43,24 @@ class TruthRecorder:
             self.gyro.append(batch.true_gyro_bias - self._g @ force)
             self.accel.append(batch.true_accel_bias.copy())
             self.temperature.append(float(batch.temperature_c.mean()))
+            self.samples.append(int(batch.t_ns.shape[0]))
+            self.end_ns.append(int(batch.t_ns[-1]))
 
-    def stop(self) -> TruthAverage:
+    def stop(self, span_ns: tuple[int, int] | None = None) -> TruthAverage:
+        """The batches' biases (each at the end of its batch) weighted by the time the batch spans; with
+        ``span_ns`` (the test's first window start to last window end, ``ImuCalibrationResult.span_ns``) only
+        the batches that end inside it."""
         self.drain()
         self.imu_physics.unsubscribe(self.queue)
-        return TruthAverage(gyro_bias=np.mean(self.gyro, axis=0), accel_bias=np.mean(self.accel, axis=0),
-                            temperature_c=float(np.mean(self.temperature)),
+        w = np.asarray(self.samples, dtype=float)
+        if span_ns is not None:
+            end = np.asarray(self.end_ns)
+            w = np.where((end > span_ns[0]) & (end <= span_ns[1]), w, 0.0)
+            if not w.any():
+                raise ValueError("no IMU batch of the emulator falls inside the test's span")
+        return TruthAverage(gyro_bias=np.average(self.gyro, axis=0, weights=w),
+                            accel_bias=np.average(self.accel, axis=0, weights=w),
+                            temperature_c=float(np.average(self.temperature, weights=w)),
                             gyro_bias_spread=np.ptp(self.gyro, axis=0), accel_bias_spread=np.ptp(self.accel, axis=0))
 
 

@@ -131,17 +131,14 @@ def test_static_detection_names_the_position_and_the_statistic() -> None:
 @pytest.fixture(scope="module")
 def emulated_run() -> tuple[dict[str, float], object]:
     seed = 12  # not one of the seeds the bias-walk defaults were chosen on (1-4, 11)
-    with EmulatedBench(seed, speed=100.0) as station:
+    with EmulatedBench(seed, speed=None) as station:
         imu_physics = station.emulator.bench.imu
         truth = TruthRecorder(imu_physics)
         result = run_imu_calibration(station, ImuCalibrationConfig())
-        average = truth.stop()
+        average = truth.stop(result.span_ns)
     return compare(result.calibration, imu_physics, average).worst(), result
 
 
-# slow: an acceptance check of issue 6 item 2 that does not hold on every run yet (bias limits on fresh units,
-# RLS-vs-batch agreement, soak residual in temperature order; docs/procedures-imu.md); run with --run-slow.
-@pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_calibration_recovers_scale_factors_and_misalignments_of_the_emulated_unit(emulated_run) -> None:
     errors, result = emulated_run
@@ -156,14 +153,10 @@ def test_calibration_recovers_scale_factors_and_misalignments_of_the_emulated_un
     assert result.fit.accel.rls_vs_batch_sigma < 0.01 and result.fit.gyro.rls_vs_batch_sigma < 0.01
 
 
-# slow: an acceptance check of issue 6 item 2 that does not hold on every run yet (bias limits on fresh units,
-# RLS-vs-batch agreement, soak residual in temperature order; docs/procedures-imu.md); run with --run-slow.
-@pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_calibration_recovers_the_test_averaged_biases_of_the_emulated_unit(emulated_run) -> None:
     """Acceptance: accel bias within 0.1 mg, gyro bias within 0.01 deg/s of the emulator's bias averaged over
-    the test. Known to fail on some units (docs/procedures-imu.md: the emulated unit's bias wanders by
-    +-0.1 deg/s over the ~3000 s test, and the windows observe ~55 % of it)."""
+    the test (its span: first window start to last window end)."""
     errors, _ = emulated_run
     failures = {k: errors[k] for k in ("accel_bias_mg", "gyro_bias_dps") if errors[k] > LIMITS[k]}
     assert not failures, (failures, errors)
