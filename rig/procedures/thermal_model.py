@@ -33,6 +33,11 @@ class ThermalModelConfig:
     min_span_c: float = 30.0
     folds: int = 6
     min_rate_spread_c_per_min: float = 0.2
+    # Nuisance terms of the bias in time (polynomial of this order in hours, fitted jointly and left out of the
+    # model): the unit's in-run drift over a soak of hours (the 3DM-GX1's rate random walk alone reaches
+    # ~0.06 deg/s over 6 h). Identifiable when time and temperature are not correlated (the soak's interleaved
+    # steps); 0 for the ramp, whose temperature and rate are functions of time.
+    drift_order: int = 0
 
 
 @dataclass
@@ -52,21 +57,34 @@ class AxisModel:
         return out
 
 
-def _design(d: np.ndarray, rate: np.ndarray, order: int, hysteresis: bool) -> np.ndarray:
+def _design(d: np.ndarray, rate: np.ndarray, order: int, hysteresis: bool, drift: np.ndarray | None = None
+            ) -> np.ndarray:
+    """Columns: d^0..d^order, then the rate (hysteresis), then the drift columns (nuisance, time)."""
     columns = [d**k for k in range(order + 1)]
     if hysteresis:
         columns.append(rate)
+    if drift is not None:
+        columns.extend(drift.T)
     return np.stack(columns, axis=1)
 
 
-def _fit(d: np.ndarray, rate: np.ndarray, y: np.ndarray, w: np.ndarray, order: int, hysteresis: bool
-         ) -> np.ndarray:
-    a = _design(d, rate, order, hysteresis) * np.sqrt(w)[:, None]
+def _fit(d: np.ndarray, rate: np.ndarray, y: np.ndarray, w: np.ndarray, order: int, hysteresis: bool,
+         drift: np.ndarray | None = None) -> np.ndarray:
+    a = _design(d, rate, order, hysteresis, drift) * np.sqrt(w)[:, None]
     return np.linalg.lstsq(a, y * np.sqrt(w), rcond=None)[0]
 
 
+def _drift_columns(time_s: np.ndarray | None, order: int) -> np.ndarray | None:
+    if time_s is None or order <= 0:
+        return None
+    hours = (np.asarray(time_s, dtype=float) - float(np.mean(time_s))) / 3600.0
+    return np.stack([hours**k for k in range(1, order + 1)], axis=1)
+
+
 def fit_axis(temperature_c: np.ndarray, rate_c_s: np.ndarray, value: np.ndarray, weight: np.ndarray | None,
-             config: ThermalModelConfig, what: str) -> AxisModel:
+             config: ThermalModelConfig, what: str, time_s: np.ndarray | None = None) -> AxisModel:
+    """The order by cross-validation (folds = stretches of the test in time); with ``time_s`` and
+    ``config.drift_order`` the drift terms are fitted alongside and left out of the model."""
     t = np.asarray(temperature_c, dtype=float)
     rate = np.asarray(rate_c_s, dtype=float)
     y = np.asarray(value, dtype=float)
@@ -79,7 +97,8 @@ def fit_axis(temperature_c: np.ndarray, rate_c_s: np.ndarray, value: np.ndarray,
             f"model needs; extend the steps or the ramp")
     d = t - config.reference_c
     hysteresis = bool(np.ptp(rate) * 60.0 >= config.min_rate_spread_c_per_min)
-    extra = 1 if hysteresis else 0
+    drift = _drift_columns(time_s, config.drift_order)
+    extra = (1 if hysteresis else 0) + (0 if drift is None else drift.shape[1])
     order_max = min(config.max_order, THERMAL_ORDER)
     order_max = max(1, min(order_max, t.size - 2 - extra))
     by_t = np.argsort(t, kind="stable")
@@ -97,15 +116,16 @@ def fit_axis(temperature_c: np.ndarray, rate_c_s: np.ndarray, value: np.ndarray,
             train = ~test
             if train.sum() < order + 1 + extra + 1:
                 continue
-            beta = _fit(d[train], rate[train], y[train], w[train], order, hysteresis)
-            pred = _design(d[test], rate[test], order, hysteresis) @ beta
+            part = None if drift is None else drift[train]
+            beta = _fit(d[train], rate[train], y[train], w[train], order, hysteresis, part)
+            pred = _design(d[test], rate[test], order, hysteresis, None if drift is None else drift[test]) @ beta
             errors.append((y[test] - pred) ** 2)
         cv[order] = float(np.sqrt(np.mean(np.concatenate(errors)))) if errors else float("inf")
     best = min(cv.values())
     order = min(o for o, e in cv.items() if e <= 1.02 * best)
-    beta = _fit(d, rate, y, w, order, hysteresis)
+    beta = _fit(d, rate, y, w, order, hysteresis, drift)
     coefficients = beta[: order + 1]
-    return AxisModel(coefficients=coefficients, hysteresis=float(beta[-1]) if hysteresis else 0.0, order=order,
+    return AxisModel(coefficients=coefficients, hysteresis=float(beta[order + 1]) if hysteresis else 0.0, order=order,
                      cv_rms=cv, hysteresis_fitted=hysteresis, reference_c=config.reference_c)
 
 
@@ -156,12 +176,14 @@ class ThermalModel:
 
 def fit_thermal(temperature_c: np.ndarray, rate_c_s: np.ndarray, gyro_bias: np.ndarray, accel_bias: np.ndarray,
                 gyro_scale: np.ndarray, accel_scale: np.ndarray, config: ThermalModelConfig,
-                weights: dict[str, np.ndarray] | None = None) -> ThermalModel:
-    """Per-step arrays (N, and N x 3 for the estimates; scale = diag(M) - 1) -> the model."""
+                weights: dict[str, np.ndarray] | None = None, time_s: np.ndarray | None = None) -> ThermalModel:
+    """Per-step arrays (N, and N x 3 for the estimates; scale = diag(M) - 1) -> the model. ``time_s``: the
+    steps' times, for the bias' drift terms (``config.drift_order``)."""
     weights = weights or {}
     models = {}
     for triad, bias, scale in (("gyro", gyro_bias, gyro_scale), ("accel", accel_bias, accel_scale)):
-        b = [fit_axis(temperature_c, rate_c_s, bias[:, i], None, config, f"{triad} bias {'xyz'[i]}") for i in range(3)]
+        b = [fit_axis(temperature_c, rate_c_s, bias[:, i], None, config, f"{triad} bias {'xyz'[i]}", time_s)
+             for i in range(3)]
         zero = np.zeros_like(temperature_c)
         s = [fit_axis(temperature_c, zero, scale[:, i], None, config, f"{triad} scale factor {'xyz'[i]}")
              for i in range(3)]
