@@ -4,8 +4,8 @@ the stage's truth.
 Per run (path x camera rate): the stage parks at the path's start with the tool still (2 s: levelling and the
 initial fix), then follows the path by profile moves retargeted every ``waypoint_s`` through the CANopen drives,
 with the wrist actuator's hand wobble and tremor (tool_motion.py). The IMU streams at 100 Hz through the MIP
-driver; frame sets come from the station's cameras or, when it serves none, from the same renderer in process
-(vision_fixes.render_frames). Detection -> triangulation -> ``_core.eskf_run`` (tip fixes and shaft directions,
+driver; frame sets come from the station's cameras (GigE Vision through Aravis on the emulated station),
+detected as they arrive, or, when it serves none, from the same renderer in process (vision_fixes.render_frames). Detection -> triangulation -> ``_core.eskf_run`` (tip fixes and shaft directions,
 lever arm = the tool's tip calibration, increments corrected with the tool's IMU calibration). Initial
 attitude: roll/pitch from the static accelerometer mean, yaw from the first shaft direction seen by the cameras;
 initial tip: the first fix. The fused tip and attitude are compared with the truth at the IMU epochs.
@@ -53,6 +53,10 @@ def path_point(name: str, t_s: float, centre: np.ndarray) -> np.ndarray:
 class AccuracyTrialConfig:
     paths: tuple[str, ...] = ("planar", "3d")
     camera_rates_fps: tuple[float, ...] = (20.0, 5.0)
+    # The station's cameras acquire at this rate and a run at a lower rate takes the frame sets on its own grid
+    # (k / fps): the emulated cameras render at the station's rate whatever AcquisitionFrameRate the host sets
+    # (docs/cameras.md), so a 5 fps acquisition lost every other set there. Each rate must divide it.
+    acquisition_fps: float = 20.0
     duration_s: float = 60.0
     coast_s: float = 3.0
     static_s: float = 2.0
@@ -101,6 +105,7 @@ class TrialRun:
     gyro_scale_error_pct: float = float("nan")
     gyro_scale_sigma_pct: float = float("nan")
     arrays: dict[str, np.ndarray] = field(default_factory=dict)
+    frame_source: str = ""
 
     def calibration_consistent(self, c: AccuracyTrialConfig) -> bool:
         """The tool's IMU calibration agrees with the run: gravity at rest and the angles the cameras saw."""
@@ -136,6 +141,10 @@ class AccuracyTrialResult:
             out.append(dict(name=f"trial.{r.label}.stage_setpoints_skipped", value=r.setpoints_skipped, unit="",
                             low=None, high=None, marginal=None))
             out.append(dict(name=f"trial.{r.label}.tip_fix_mean_nis", value=r.mean_nis, unit="", low=None,
+                            high=None, marginal=None))
+            out.append(dict(name=f"trial.{r.label}.frame_sets_fixed", value=r.fixes, unit="", low=None,
+                            high=None, marginal=None))
+            out.append(dict(name=f"trial.{r.label}.frame_source", value=r.frame_source, unit="", low=None,
                             high=None, marginal=None))
             out.append(dict(name=f"trial.{r.label}.static_gravity_error", value=r.gravity_error_mg, unit="mg",
                             low=-c.gravity_limit_mg, high=c.gravity_limit_mg, marginal=0.3 * c.gravity_limit_mg))
@@ -283,6 +292,15 @@ def _concatenate_poses(parts: list[Any], keep: np.ndarray) -> Any:
     return ToolPose(*(np.concatenate([getattr(p, f) for p in parts])[keep] for f in fields))
 
 
+def _before(fixes: Any, t_ns: int) -> Any:
+    """The fixes of the frame sets taken at or before ``t_ns``."""
+    from tiptrack.procedures.vision_fixes import MarkerFixes
+
+    keep = fixes.t_ns <= t_ns
+    return MarkerFixes(*(getattr(fixes, f)[keep] for f in ("t_ns", "tip_n", "tip_covariance", "shaft_n",
+                                                              "shaft_covariance", "tip_cameras", "shaft_cameras")))
+
+
 def _initial_attitude(dv: np.ndarray, dt: float, static: int, shaft_u: np.ndarray) -> np.ndarray:
     c = level_attitude(dv[:static].mean(axis=0) / dt)
     predicted = c @ np.array([0.0, 0.0, -1.0])
@@ -295,7 +313,7 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
     from tiptrack import _core
     from tiptrack.emulators.tool_motion import matrix_to_quaternion
     from tiptrack.imu_specs import load_spec
-    from tiptrack.procedures.vision_fixes import measure_markers, render_frames
+    from tiptrack.procedures.vision_fixes import MarkerTracker, render_frames
 
     label = f"{path}@{fps:g}fps"
     centre = np.asarray(config.stage_centre_m)
@@ -308,6 +326,17 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
     # static part in full however long the stream took to start
     mount_tool(station, "stage", program=program, seed=config.seed)
     t_start = station.clock.now_s()
+    rig = station.camera_rig()
+    cameras = getattr(station, "cameras", None)
+    tracker = MarkerTracker(rig)
+    last_set_ns = -1
+    frame_period_ns = int(round(1e9 / fps))
+    decimation = config.acquisition_fps / fps
+    if cameras is not None and (decimation < 1.0 or abs(decimation - round(decimation)) > 1e-9):
+        raise ValueError(f"camera rate {fps:g} fps does not divide the acquisition rate {config.acquisition_fps:g} fps")
+    half_acquisition_ns = int(round(0.5e9 / config.acquisition_fps))
+    if cameras is not None:
+        cameras.start(fps=config.acquisition_fps)
     first_ns = int(round((t_start + 1.0 / config.imu_rate_hz) * 1e9))
     total_s = config.static_s + config.duration_s
     per_chunk = max(1, int(round(config.waypoint_s / 3 * config.imu_rate_hz)))
@@ -336,10 +365,18 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
                 epochs = np.concatenate([[epochs[0] - 1.0 / config.imu_rate_hz], epochs])
                 previous_end = epochs[0]
             truth_parts.append(tool.truth(epochs))
-            window = np.arange(math.floor(previous_end * fps) + 1, math.floor(epochs[-1] * fps) + 1) / fps
-            if window.size:
-                frame_pose_parts.append(tool.pose(window))
-                frame_times.append(window)
+            if cameras is not None:  # the frame sets up to this chunk's end, detected as they arrive
+                while last_set_ns < int(batch.t_ns[-1]) - frame_period_ns:
+                    frame_set = cameras.read_frame_set()
+                    last_set_ns = int(np.median(np.asarray(frame_set.t_ns)))
+                    on_grid = abs(last_set_ns - round(last_set_ns / frame_period_ns) * frame_period_ns)
+                    if last_set_ns >= int(round(t_start * 1e9)) and on_grid < half_acquisition_ns:
+                        tracker.add(last_set_ns, np.asarray(frame_set.images))
+            else:
+                window = np.arange(math.floor(previous_end * fps) + 1, math.floor(epochs[-1] * fps) + 1) / fps
+                if window.size:
+                    frame_pose_parts.append(tool.pose(window))
+                    frame_times.append(window)
             previous_end = epochs[-1]
             t_path = batch.t_ns[-1] * 1e-9 - t_start - config.static_s
             if t_path > -config.waypoint_s:
@@ -356,18 +393,21 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
             k += 1
     finally:
         imu.stop_stream()
+        if cameras is not None:
+            cameras.stop()
     t_ns = np.concatenate([b.t_ns for b in parts])
     dt = 1.0 / config.imu_rate_hz
     dth, dv = _calibrated(config.imu_calibration, np.concatenate([b.dtheta for b in parts]),
                           np.concatenate([b.dvel for b in parts]), dt)
     t_end = t_ns[-1] * 1e-9
     block_s = t_end - config.coast_s
-    rig = station.camera_rig()
-    times = np.concatenate(frame_times)
-    keep = times <= block_s + 1e-9  # the coast: the cameras are blocked
-    frame_pose = _concatenate_poses(frame_pose_parts, keep)
-    times = times[keep]
-    fixes = measure_markers(rig, render_frames(rig, frame_pose, times))
+    if cameras is None:  # the station serves no cameras: the same renderer in process, on the truth
+        times = np.concatenate(frame_times)
+        keep = times <= block_s + 1e-9
+        for t_frame_ns, images in render_frames(rig, _concatenate_poses(frame_pose_parts, keep), times[keep]):
+            tracker.add(t_frame_ns, images)
+    fixes = tracker.fixes()
+    fixes = _before(fixes, int(round(block_s * 1e9)))  # the coast: the cameras are blocked from block_s on
     write(f"trial/{label}/vision", t_ns=fixes.t_ns, tip_n=fixes.tip_n, shaft_n=fixes.shaft_n)
     ok = fixes.tip_ok
     u, cov_u, u_ok = fixes.shaft_directions()
@@ -414,7 +454,8 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
                     int(np.sum((tip_err > config.tip_limit_m) & ~alarm & (t_s >= t_start + config.static_s +
                                                                           config.settle_s))),
                     int(ok.sum()), float(np.nanmean(np.asarray(result["tip_nis"]))), skipped, gravity_mg, gyro_scale,
-                    gyro_sigma, arrays)
+                    gyro_sigma, arrays,
+                    "station cameras" if cameras is not None else "rendered in process (the station serves no cameras)")
 
 
 def run_accuracy_trial(station: Any, config: AccuracyTrialConfig, progress: Any,

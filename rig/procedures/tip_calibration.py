@@ -38,7 +38,7 @@ from tiptrack.procedures.tip_estimation import (
 
 @dataclass(frozen=True)
 class TipCalibrationConfig:
-    duration_s: float = 30.0  # pivoting, after the static start
+    duration_s: float = 60.0  # pivoting, after the static start (the IMU estimate: sigma ~0.3 mm per axis)
     static_s: float = 2.0
     imu_rate_hz: float = 100.0
     camera_fps: float = 20.0

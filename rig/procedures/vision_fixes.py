@@ -86,37 +86,54 @@ def _sigma_px(covariance: np.ndarray) -> np.ndarray:
     return np.sqrt(np.maximum(ev[..., -1], 1e-6))
 
 
-def measure_markers(rig, frames: Iterable[tuple[int, np.ndarray]], min_cameras: int = 2) -> MarkerFixes:  # noqa: ANN001
-    """Track the tip and shaft markers through the frame sets and triangulate both in every set."""
-    from tiptrack import _core
+class MarkerTracker:
+    """Frame sets in, fixes out, one set at a time (a live acquisition needs no frame kept): the trackers'
+    state (their regions of interest) carries from one set to the next."""
 
-    tracker = _core.FrameSetTracker(len(rig), 2)
-    t_nav = np.asarray(rig.T_nav_world)
-    r_nw, p_nw = t_nav[:3, :3], t_nav[:3, 3]
-    rows: list[tuple] = []
-    for t_ns, images in frames:
-        result = tracker.track(np.ascontiguousarray(images))
+    def __init__(self, rig, min_cameras: int = 2) -> None:  # noqa: ANN001
+        from tiptrack import _core
+
+        self._core = _core
+        self.rig = rig
+        self.min_cameras = min_cameras
+        self._tracker = _core.FrameSetTracker(len(rig), 2)
+        t_nav = np.asarray(rig.T_nav_world)
+        self._r_nw, self._p_nw = t_nav[:3, :3], t_nav[:3, 3]
+        self._rows: list[tuple] = []
+
+    def add(self, t_ns: int, images: np.ndarray) -> None:
+        result = self._tracker.track(np.ascontiguousarray(images))
         pixel = np.asarray(result["pixel"], dtype=float)  # (N, 2 markers, 2)
         found = np.asarray(result["found"], dtype=bool)
         cov = np.asarray(result["covariance"], dtype=float)
-        out = [int(t_ns)]
+        out: list = [int(t_ns)]
         for marker in range(2):
             px = np.where(found[:, marker, None], pixel[:, marker], np.nan)
-            if int(found[:, marker].sum()) < min_cameras:
+            if int(found[:, marker].sum()) < self.min_cameras:
                 out += [np.full(3, np.nan), np.full((3, 3), np.nan), 0]
                 continue
-            r = _core.triangulate(rig, px, "robust", _sigma_px(cov[:, marker]))
+            r = self._core.triangulate(self.rig, px, "robust", _sigma_px(cov[:, marker]))
             if not r["ok"]:
                 out += [np.full(3, np.nan), np.full((3, 3), np.nan), 0]
                 continue
-            point = r_nw @ np.asarray(r["point"]) + p_nw
-            covariance = r_nw @ np.asarray(r["covariance"]) @ r_nw.T
+            point = self._r_nw @ np.asarray(r["point"]) + self._p_nw
+            covariance = self._r_nw @ np.asarray(r["covariance"]) @ self._r_nw.T
             out += [point, covariance, int(r["used"])]
-        rows.append(tuple(out))
-    if not rows:
-        empty3 = np.empty((0, 3))
-        return MarkerFixes(np.empty(0, np.int64), empty3, np.empty((0, 3, 3)), empty3.copy(), np.empty((0, 3, 3)),
-                           np.empty(0, int), np.empty(0, int))
-    cols = list(zip(*rows))
-    return MarkerFixes(np.asarray(cols[0], np.int64), np.stack(cols[1]), np.stack(cols[2]), np.stack(cols[4]),
-                       np.stack(cols[5]), np.asarray(cols[3]), np.asarray(cols[6]))
+        self._rows.append(tuple(out))
+
+    def fixes(self) -> MarkerFixes:
+        if not self._rows:
+            empty3 = np.empty((0, 3))
+            return MarkerFixes(np.empty(0, np.int64), empty3, np.empty((0, 3, 3)), empty3.copy(),
+                               np.empty((0, 3, 3)), np.empty(0, int), np.empty(0, int))
+        cols = list(zip(*self._rows))
+        return MarkerFixes(np.asarray(cols[0], np.int64), np.stack(cols[1]), np.stack(cols[2]), np.stack(cols[4]),
+                           np.stack(cols[5]), np.asarray(cols[3]), np.asarray(cols[6]))
+
+
+def measure_markers(rig, frames: Iterable[tuple[int, np.ndarray]], min_cameras: int = 2) -> MarkerFixes:  # noqa: ANN001
+    """Track the tip and shaft markers through the frame sets and triangulate both in every set."""
+    tracker = MarkerTracker(rig, min_cameras)
+    for t_ns, images in frames:
+        tracker.add(t_ns, images)
+    return tracker.fixes()
