@@ -26,9 +26,9 @@ from tiptrack.records.raw import list_streams, read_stream
 from tiptrack.records.results_db import runs_of
 from tiptrack.run.registry import default_registry
 
-# The whole production sequence (soak and ramp included) takes far longer than the CI budget allows on 2 cores
-# today (docs/production-run.md): slow until the sequence fits; CI covers the mechanics in test_run.py.
-pytestmark = [pytest.mark.timeout(1500), pytest.mark.slow]
+# The whole production sequence runs once (about 8 minutes on 2 cores) and its outputs are checked by the tests
+# that share it; the corrupted-calibration trial (4 more minutes) and the interrupted soaks are slow.
+pytestmark = [pytest.mark.timeout(1500)]
 
 SERIAL = "TT-000100"
 ROOT = Path(__file__).resolve().parent.parent
@@ -101,6 +101,7 @@ def test_the_report_opens_in_headless_chromium_without_errors(production: dict[s
     assert shot.stat().st_size > 50_000
 
 
+@pytest.mark.slow  # a second full accuracy trial (4 x 62 s)
 def test_a_corrupted_imu_calibration_does_not_pass_the_trial_silently(production: dict[str, Any],
                                                                        tmp_path: Path) -> None:
     good = load_calibration(production["folder"] / "calibration.yaml")
