@@ -287,9 +287,11 @@ class Esp300Table(SafeOnExit):
         return self.query_number(f"{axis}MD?") == 1.0
 
     def wait_done(self, axis: int, timeout_s: float) -> None:
-        end = self.clock.now_ns() + int(timeout_s * 1e9)
+        # a Deadline, as every driver's wait: a starved host polling an emulated table at full speed must not
+        # see the run-time budget pass between two polls (the world ran 60 s ahead under a load of 3 on 2 cores)
+        deadline = Deadline(self.clock, timeout_s)
         while not self.is_done(axis):
-            if self.clock.now_ns() >= end:
+            if deadline.expired:
                 raise DeviceTimeout(self.device, f"axis {axis} still moving after {timeout_s:g} s")
             self.clock.sleep(self.config.poll_s)
 

@@ -27,6 +27,7 @@ class SimulatedClock:
         self._wall_origin = time.monotonic()
         self._sim_origin_ns = self._now_ns
         self._closed = False
+        self._waiters: dict[int, int] = {}  # thread id -> the time it waits for
 
     # --- the Clock protocol (rig/clock.py) ---
     def now_ns(self) -> int:
@@ -47,13 +48,26 @@ class SimulatedClock:
     def wait_until_ns(self, target_ns: int, wall_timeout_s: float | None = None) -> bool:
         """Block until simulated time reaches ``target_ns``; False on wall timeout or when the clock is closed."""
         deadline = None if wall_timeout_s is None else time.monotonic() + wall_timeout_s
+        me = threading.get_ident()
         with self._condition:
-            while self._now_ns < target_ns and not self._closed:
-                remaining = None if deadline is None else deadline - time.monotonic()
-                if remaining is not None and remaining <= 0:
-                    return False
-                self._condition.wait(timeout=remaining if remaining is not None else 0.5)
-            return self._now_ns >= target_ns
+            self._waiters[me] = int(target_ns)
+            try:
+                while self._now_ns < target_ns and not self._closed:
+                    remaining = None if deadline is None else deadline - time.monotonic()
+                    if remaining is not None and remaining <= 0:
+                        return False
+                    self._condition.wait(timeout=remaining if remaining is not None else 0.5)
+                return self._now_ns >= target_ns
+            finally:
+                del self._waiters[me]
+
+    def waiter_overdue(self) -> bool:
+        """A thread's wait has ended in simulated time but the thread has not resumed yet (it waits for a CPU or
+        the interpreter). The world holds on this (World: a hold from the start), so that a host that sleeps
+        wakes at its time, not after the world has run on while it was starved."""
+        with self._condition:
+            now = self._now_ns
+            return any(target <= now for target in self._waiters.values())
 
     def advance(self, step_ns: int) -> int:
         """Move simulated time forward by one physics step and wake the waiters. Returns the new time."""

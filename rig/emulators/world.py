@@ -25,7 +25,9 @@ every endpoint, and a table calibration a fifth of the host/world hand-overs. Wh
 command takes effect on a step boundary (the harness' ``clock.sleep`` wakes there), and a CANopen drive at rest
 sends its heartbeat once per long step rather than at its producer period.
 
-Time does not pass while a request is in flight. Before each step the world thread waits (in wall time, at
+Nor while a sleeper is due: a thread whose ``clock.sleep`` has ended in simulated time holds the world until it
+has resumed (SimulatedClock.waiter_overdue), so a starved host's poll loop does not see the world run on between
+two polls. Time does not pass while a request is in flight. Before each step the world thread waits (in wall time, at
 most ``MAX_HOLD_S`` per step) while any hold (``add_hold``: a predicate, e.g. "the turntable's line has bytes the
 endpoint has not answered yet") says busy. A device answers its host in the simulated time at which the request
 arrived, however little CPU the endpoint threads get on a loaded machine; a host's deadline in run time is then
@@ -72,6 +74,7 @@ class World:
         self._components: list[Component] = []
         self._listeners: list[Callable[[int], None]] = []
         self._holds: list[Callable[[], bool]] = []
+        self._holds.append(clock.waiter_overdue)  # a sleeper wakes at its time (SimulatedClock.waiter_overdue)
         self.held_s = 0.0  # wall time spent waiting for holds (diagnostics)
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()

@@ -72,6 +72,21 @@ def test_a_long_step_that_is_not_a_multiple_of_the_step_is_refused() -> None:
         World(SimulatedClock(speed=None), step_ns=50_000_000, quiet_step_ns=120_000_000)
 
 
+def test_a_sleeper_whose_time_has_come_holds_the_world_until_it_resumes() -> None:
+    clock = SimulatedClock(speed=None)
+    sleeper = threading.Thread(target=lambda: clock.wait_until_ns(1_000_000_000))
+    sleeper.start()
+    deadline = time.monotonic() + 10
+    while not clock._waiters and time.monotonic() < deadline:  # noqa: SLF001 - until it waits
+        time.sleep(0.001)
+    assert not clock.waiter_overdue()
+    with clock._condition:  # noqa: SLF001 - the sleeper is woken but cannot resume while this holds the clock
+        clock.advance(2_000_000_000)
+        assert clock.waiter_overdue()
+    sleeper.join(timeout=10)
+    assert not clock.waiter_overdue()
+
+
 def test_sleep_waits_for_the_world_thread() -> None:
     clock = SimulatedClock(speed=None)
     world = World(clock, step_ns=1_000_000)
