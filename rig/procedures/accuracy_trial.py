@@ -221,6 +221,9 @@ def static_gravity_error_mg(dvel: np.ndarray, dt: float, static: int, gravity_m_
     return float((np.linalg.norm(f) - gravity_m_s2) / 9.80665e-3)
 
 
+MIN_INDEPENDENT_LAGS = 10  # gyro_scale_against_vision: fewer and the run cannot assess the gyro scale
+
+
 def gyro_scale_against_vision(dtheta: np.ndarray, imu_t_ns: np.ndarray, fix_t_ns: np.ndarray, shaft_u: np.ndarray,
                               ok: np.ndarray, lag_s: float = 1.0, min_angle_deg: float = 3.0,
                               shaft_covariance: np.ndarray | None = None) -> tuple[float, float]:
@@ -258,6 +261,11 @@ def gyro_scale_against_vision(dtheta: np.ndarray, imu_t_ns: np.ndarray, fix_t_ns
     gyro = np.arccos(np.clip(np.einsum("ni,ni->n", gyro_u[a], gyro_u[b]), -1.0, 1.0))
     keep = vision > np.radians(min_angle_deg)
     if keep.sum() < 10:
+        return float("nan"), float("nan")
+    # overlapping pairs share their noise: the run must span enough independent lags for the block scatter
+    # below to mean anything (an 8 s run has four; its sigma came out at 0.04 % beside an error of 2.5 %)
+    independent = (fix_t_ns[b[keep]].max() - fix_t_ns[a[keep]].min()) * 1e-9 / lag_s
+    if independent < MIN_INDEPENDENT_LAGS:
         return float("nan"), float("nan")
     v, g = vision[keep], gyro[keep]
     slope = float(g @ v / (v @ v))
