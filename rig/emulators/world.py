@@ -13,7 +13,8 @@ sample. Commands that endpoints apply between steps take effect at the current c
 boundary.
 
 **Longer steps when nothing needs the fine one.** With ``quiet_step_ns`` set (the emulated station: 1 s),
-each step is as long as every component and activity allows: ``max_step_ns()`` on a component, or a callable
+and the clock unpaced (``speed=None``; a paced world keeps the fine step), each step is as long as every
+component and activity allows: ``max_step_ns()`` on a component, or a callable
 given to ``add_activity``, returns None (no limit), 0 (the fine step) or a length; a component without
 ``max_step_ns`` always gets the fine step. The step is then rounded down to a multiple of the fine step and
 ends on a multiple of itself. Who asks for what: the stage, a tool in motion and cameras rendering need the
@@ -128,7 +129,9 @@ class World:
     def _step_size_ns(self, t_ns: int) -> int:
         """The longest step every component and activity allows now (see "Longer steps"; lock held)."""
         fine, longest = self.step_ns, self.quiet_step_ns
-        if longest is None or longest == fine:
+        if longest is None or longest == fine or self.clock.speed is not None:
+            # paced to a speed factor the world gains nothing from long steps, and a jump of a whole long step
+            # takes up to its wall equivalent off a host's run-time deadline (stage SDO writes timed out at 10x)
             return fine
         allowed = longest
         limits = [getattr(c, "max_step_ns", None) for c in self._components]
