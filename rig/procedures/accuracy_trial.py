@@ -300,15 +300,6 @@ def _concatenate_poses(parts: list[Any], keep: np.ndarray) -> Any:
     return ToolPose(*(np.concatenate([getattr(p, f) for p in parts])[keep] for f in fields))
 
 
-def _before(fixes: Any, t_ns: int) -> Any:
-    """The fixes of the frame sets taken at or before ``t_ns``."""
-    from tiptrack.procedures.vision_fixes import MarkerFixes
-
-    keep = fixes.t_ns <= t_ns
-    return MarkerFixes(*(getattr(fixes, f)[keep] for f in ("t_ns", "tip_n", "tip_covariance", "shaft_n",
-                                                              "shaft_covariance", "tip_cameras", "shaft_cameras")))
-
-
 def _initial_attitude(dv: np.ndarray, dt: float, static: int, shaft_u: np.ndarray) -> np.ndarray:
     c = level_attitude(dv[:static].mean(axis=0) / dt)
     predicted = c @ np.array([0.0, 0.0, -1.0])
@@ -321,7 +312,7 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
     from tiptrack import _core
     from tiptrack.emulators.tool_motion import matrix_to_quaternion
     from tiptrack.imu_specs import load_spec
-    from tiptrack.procedures.vision_fixes import MarkerTracker, render_frames
+    from tiptrack.procedures.vision_fixes import MarkerTracker, frame_set_time_ns, render_frames
 
     label = f"{path}@{fps:g}fps"
     centre = np.asarray(config.stage_centre_m)
@@ -376,7 +367,7 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
             if cameras is not None:  # the frame sets up to this chunk's end, detected as they arrive
                 while last_set_ns < int(batch.t_ns[-1]) - frame_period_ns:
                     frame_set = cameras.read_frame_set()
-                    last_set_ns = int(np.median(np.asarray(frame_set.t_ns)))
+                    last_set_ns = frame_set_time_ns(frame_set)
                     on_grid = abs(last_set_ns - round(last_set_ns / frame_period_ns) * frame_period_ns)
                     if last_set_ns >= int(round(t_start * 1e9)) and on_grid < half_acquisition_ns:
                         tracker.add(last_set_ns, np.asarray(frame_set.images))
@@ -415,7 +406,7 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
         for t_frame_ns, images in render_frames(rig, _concatenate_poses(frame_pose_parts, keep), times[keep]):
             tracker.add(t_frame_ns, images)
     fixes = tracker.fixes()
-    fixes = _before(fixes, int(round(block_s * 1e9)))  # the coast: the cameras are blocked from block_s on
+    fixes = fixes.select(fixes.t_ns <= int(round(block_s * 1e9)))  # the coast: the cameras are blocked from block_s on
     write(f"trial/{label}/vision", t_ns=fixes.t_ns, tip_n=fixes.tip_n, shaft_n=fixes.shaft_n)
     ok = fixes.tip_ok
     u, cov_u, u_ok = fixes.shaft_directions()

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -333,16 +334,24 @@ def wait_imu_stable(rig: CalibrationRig, rate_c_per_min: float, poll_s: float, p
         clock.sleep(poll_s)
 
 
+def settle_at(rig: CalibrationRig, chamber: Any, config: SoakConfig | RampConfig, target_c: float,
+              air_stable: Callable[[], None] = lambda: None) -> None:
+    """The chamber to ``target_c``; wait for its air (then ``air_stable()``), then for the unit's own
+    temperature (``wait_imu_stable``)."""
+    chamber.set_setpoint_c(target_c)
+    chamber.wait_stable(target_c, config.chamber_tolerance_c, config.chamber_hold_s, config.chamber_timeout_s)
+    air_stable()
+    wait_imu_stable(rig, config.imu_stable_c_per_min, config.imu_poll_s, config.imu_stable_polls,
+                    config.imu_timeout_s)
+
+
 def return_to_room(rig: CalibrationRig, chamber: Any, config: SoakConfig | RampConfig, progress: Progress,
                    fraction: float) -> None:
     """The chamber to ``config.return_c`` and the unit left there until its own temperature is stable."""
     if config.return_c is None:
         return
     progress(fraction, f"back to {config.return_c:g} degC before the unit is handled")
-    chamber.set_setpoint_c(config.return_c)
-    chamber.wait_stable(config.return_c, config.chamber_tolerance_c, config.chamber_hold_s, config.chamber_timeout_s)
-    wait_imu_stable(rig, config.imu_stable_c_per_min, config.imu_poll_s, config.imu_stable_polls,
-                    config.imu_timeout_s)
+    settle_at(rig, chamber, config, config.return_c)
 
 
 def _base(config: SoakConfig | RampConfig) -> ImuCalibration:
@@ -370,11 +379,9 @@ def run_soak(station: Any, config: SoakConfig | None = None, progress: Progress 
             if name in completed:
                 continue
             progress(k / len(config.temperatures_c), f"{name}: chamber to {target:g} degC")
-            chamber.set_setpoint_c(target)
-            chamber.wait_stable(target, config.chamber_tolerance_c, config.chamber_hold_s, config.chamber_timeout_s)
-            progress((k + 0.3) / len(config.temperatures_c), f"{name}: waiting for the IMU temperature")
-            wait_imu_stable(rig, config.imu_stable_c_per_min, config.imu_poll_s, config.imu_stable_polls,
-                            config.imu_timeout_s)
+            settle_at(rig, chamber, config, target,
+                      lambda k=k, name=name: progress((k + 0.3) / len(config.temperatures_c),
+                                                      f"{name}: waiting for the IMU temperature"))
             progress((k + 0.6) / len(config.temperatures_c), f"{name}: calibration sequence")
             step = _run_step(rig, config, name, base, sink)
             sink(f"{name}/result", {k2: np.atleast_1d(np.asarray(v, dtype=float))

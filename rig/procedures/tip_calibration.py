@@ -221,7 +221,7 @@ def _calibrated(config_calibration: Any, dtheta: np.ndarray, dvel: np.ndarray, d
 
 def run_tip_calibration(station: Any, config: TipCalibrationConfig, progress: Any,
                         raw_sink: Any = lambda name, arrays: None) -> TipCalibrationResult:
-    from tiptrack.procedures.vision_fixes import measure_markers, render_frames
+    from tiptrack.procedures.vision_fixes import frame_set_time_ns, measure_markers, render_frames
 
     wall0 = time.monotonic()
     write = sink_writer(raw_sink)
@@ -243,8 +243,7 @@ def run_tip_calibration(station: Any, config: TipCalibrationConfig, progress: An
         def on_chunk(t_end_ns: int) -> None:
             while not frame_sets or frame_sets[-1][0] < t_end_ns - int(1e9 / config.camera_fps):
                 fs = cameras.read_frame_set()
-                t = int(np.median(np.asarray(fs.t_ns)))
-                frame_sets.append((t, np.asarray(fs.images)))
+                frame_sets.append((frame_set_time_ns(fs), np.asarray(fs.images)))
     else:
         on_chunk = None
     seconds = config.static_s + config.duration_s

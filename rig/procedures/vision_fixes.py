@@ -11,7 +11,7 @@ Frame sources:
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -30,6 +30,10 @@ class MarkerFixes:
     shaft_covariance: np.ndarray
     tip_cameras: np.ndarray
     shaft_cameras: np.ndarray
+
+    def select(self, keep: np.ndarray) -> MarkerFixes:
+        """The frame sets where ``keep`` (a mask or indices) holds."""
+        return MarkerFixes(*(getattr(self, f.name)[keep] for f in fields(self)))
 
     @property
     def tip_ok(self) -> np.ndarray:
@@ -78,6 +82,11 @@ def render_frames(rig, tool, times_s: np.ndarray, render_options=None) -> Iterab
         scene.set_tool_pose(m, velocity, angular, float(t))
         images, _ = renderer.render_sequence(rig, scene, [float(t)], k)
         yield int(round(t * 1e9)), images[0]
+
+
+def frame_set_time_ns(frame_set) -> int:  # noqa: ANN001 - a FrameSet of the station's cameras
+    """A frame set's instant: the median of its cameras' timestamps (ns)."""
+    return int(np.median(np.asarray(frame_set.t_ns)))
 
 
 def _sigma_px(covariance: np.ndarray) -> np.ndarray:
