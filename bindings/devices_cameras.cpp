@@ -207,6 +207,7 @@ py::dict feed_counters_dict(const FeedCounters& c) {
   d["stalls"] = c.stalls;
   d["fault_dropped"] = c.fault_dropped;
   d["fault_lossy"] = c.fault_lossy;
+  d["discarded"] = c.discarded;
   return d;
 }
 
@@ -264,6 +265,8 @@ void bind_devices_cameras(py::module_& m) {
       .def("lose_packets", [](EmulatedCameraFeed& f, double r, int n) { tiptrack::bindings::as_value_error([&] { f.lose_packets(r, n); }); },
            py::arg("ratio"), py::arg("frames"))
       .def("clear_faults", &EmulatedCameraFeed::clear_faults)
+      .def("discard_queued", &EmulatedCameraFeed::discard_queued,
+           "Discards the frames not yet sent (a camera whose acquisition stopped).")
       .def("close", &EmulatedCameraFeed::close)
       .def("counters", [](const EmulatedCameraFeed& f) { return feed_counters_dict(f.counters()); });
 
@@ -281,9 +284,17 @@ void bind_devices_cameras(py::module_& m) {
       .def_property_readonly("address", [](GigeServer& s) { return s.get().address(); })
       .def_property_readonly("serial_number", [](GigeServer& s) { return s.get().serial_number(); })
       .def_property_readonly("running", [](const GigeServer& s) { return static_cast<bool>(s.camera); })
+      .def_property_readonly("frame_rate_hz", [](GigeServer& s) { return s.get().frame_rate_hz(); },
+                             "The frame rate the host configured (AcquisitionFrameRate), Hz; 0 if unset.")
+      .def_property_readonly("acquiring", [](GigeServer& s) { return s.get().acquiring(); },
+                             "Whether the host has started the acquisition.")
       .def("stop", &GigeServer::stop, "Stops serving (joins the fake camera's thread); idempotent.");
 
   m.def("register_in_process_feed", &register_in_process_feed, py::arg("serial_number"), py::arg("feed"),
         "The in-process fallback: a host opening 'fake:<serial>' gets this feed's frames.");
   m.def("unregister_in_process_feed", &unregister_in_process_feed, py::arg("serial_number"));
+  m.def("in_process_frame_rate_hz", &in_process_frame_rate_hz, py::arg("serial_number"),
+        "The frame rate a host configured on the in-process fake camera of this feed; 0 before a host attaches.");
+  m.def("in_process_acquiring", &in_process_acquiring, py::arg("serial_number"),
+        "Whether a host acquires from the in-process fake camera of this feed.");
 }

@@ -3,7 +3,9 @@
 At every camera frame instant t_k = k / fps of the simulated clock (once the clock has reached it), the
 component renders each camera's image of the tool's markers with the C++ renderer (tiptrack._core
 FrameRenderer, the rig's camera models and poses) for the tool pose at t_k, and publishes it to that camera's
-feed (C++ EmulatedCameraFeed). The fake camera's fill-pattern callback (C++, on Aravis' fake-camera thread)
+feed (C++ EmulatedCameraFeed). ``fps`` is each camera's rate until a host configures one: then the camera's
+frame instants follow the AcquisitionFrameRate the host set (read back from the fake camera's frame-period
+register every step), on that rate's own grid k / rate, as a real free-running camera's would. The fake camera's fill-pattern callback (C++, on Aravis' fake-camera thread)
 sends the oldest published frame, stamped t_k in ns, through GVSP: a host acquiring through Aravis gets images
 timestamped in simulated time. See core/include/tiptrack/devices/emulated_gige_camera.hpp and docs/cameras.md.
 
@@ -195,7 +197,9 @@ class EmulatedCameraSet:
         self._servers: list[Any] = []
         self._netns_path: str | None = None
         self._endpoints: dict[str, Any] | None = None
-        self._next_frame = 0
+        self._next_ns: list[int] = []  # per camera: its next frame instant
+        self._period_of: list[int] = []  # per camera: the frame period its grid is on
+        self._was_acquiring: list[bool] = []
         self._history: OrderedDict[int, tuple[list[np.ndarray], np.ndarray]] = OrderedDict()
         self._running = False
 
@@ -233,7 +237,10 @@ class EmulatedCameraSet:
                 _core.register_in_process_feed(serial, feed)
             addresses = [f"fake:{s}" for s in self.serials]
         with self.world.lock:
-            self._next_frame = -(-self.world.clock.now_ns() // self.period_ns)  # first instant not in the past
+            first = -(-self.world.clock.now_ns() // self.period_ns) * self.period_ns  # first instant not in the past
+            self._next_ns = [first] * count
+            self._period_of = [self.period_ns] * count
+            self._was_acquiring = [False] * count
             self._running = True
         self.world.add(self)
         self._endpoints = {
@@ -307,27 +314,69 @@ class EmulatedCameraSet:
         """The fine step while acquiring with a tool to render (frame sets as the frames fall due)."""
         return 0 if self._running and self.pose_source is not None else None
 
+    def camera_period_ns(self, index: int) -> int:
+        """Camera ``index``'s frame period: the host's AcquisitionFrameRate once it has set one, else ``fps``."""
+        if self._servers:
+            rate = float(self._servers[index].frame_rate_hz)
+        elif self._endpoints is not None and self._endpoints["interface"] == "fake":
+            rate = float(_core.in_process_frame_rate_hz(self.serials[index]))
+        else:
+            rate = 0.0
+        return int(round(1e9 / rate)) if rate > 0 else self.period_ns
+
+    def camera_acquiring(self, index: int) -> bool:
+        """Whether a host has started camera ``index``'s acquisition (AcquisitionStart)."""
+        if self._servers:
+            return bool(self._servers[index].acquiring)
+        if self._endpoints is not None and self._endpoints["interface"] == "fake":
+            return bool(_core.in_process_acquiring(self.serials[index]))
+        return False
+
+    def _regrid(self, t_ns: int) -> None:
+        """A camera whose configured period changed continues on its new grid from the next instant after t_ns
+        that is also after the frames it has already rendered."""
+        for i in range(len(self._next_ns)):
+            period = self.camera_period_ns(i)
+            if period != self._period_of[i]:
+                last = self._next_ns[i] - self._period_of[i]
+                self._next_ns[i] = (max(last, t_ns - period) // period + 1) * period
+                self._period_of[i] = period
+
     def step(self, t_ns: int, dt_ns: int) -> None:
-        """Renders and publishes every frame instant up to the current time t_ns."""
+        """Renders and publishes every camera's frame instants up to the current time t_ns."""
         if not self._running:
             return
+        self._regrid(t_ns)
         if self.pose_source is None:
-            # nothing to render: the next frame is the first instant still to come, so that a tool appearing
+            # nothing to render: each next frame is the first instant still to come, so that a tool appearing
             # after hours of soak is rendered from then on, not from the hours of frame instants before it
-            self._next_frame = max(self._next_frame, t_ns // self.period_ns + 1)
+            self._next_ns = [max(n, (t_ns // p + 1) * p) for n, p in zip(self._next_ns, self._period_of)]
             return
-        while self._next_frame * self.period_ns <= t_ns:
-            instant_ns = self._next_frame * self.period_ns
+        acquiring = [self.camera_acquiring(i) for i in range(len(self._next_ns))]
+        for i, now in enumerate(acquiring):
+            if self._was_acquiring[i] and not now:
+                # a stopped camera sends nothing it exposed before: its unsent frames go, so that a restart
+                # begins with new frames on every camera alike (the host stops them one after another)
+                self._feeds[i].discard_queued()
+            self._was_acquiring[i] = now
+        while min(self._next_ns) <= t_ns:
+            instant_ns = min(self._next_ns)
+            due = [i for i, n in enumerate(self._next_ns) if n == instant_ns]
+            for i in due:
+                self._next_ns[i] += self._period_of[i]
+            publish = [i for i in due if acquiring[i]]
+            if not publish:  # a camera that is not acquiring exposes nothing it would later send
+                continue
             t_s = instant_ns * 1e-9
             T_world_tool, velocity, omega = self.tool_pose_world(t_s)
             self._scene.set_tool_pose(T_world_tool, velocity=velocity, angular_velocity=omega, t0=t_s)
-            images, _ = self._renderer.render_rig(self.rig, self._scene, t_s, self._next_frame)
-            for feed, image in zip(self._feeds, images):
-                feed.publish(instant_ns, image)
+            # the noise stream of a frame is keyed by its instant (in ms), whatever grid it is on
+            images, _ = self._renderer.render_rig(self.rig, self._scene, t_s, instant_ns // 1_000_000)
+            for i in publish:
+                self._feeds[i].publish(instant_ns, images[i])
             self._history[instant_ns] = (images, T_world_tool)
             while len(self._history) > _HISTORY:
                 self._history.popitem(last=False)
-            self._next_frame += 1
 
     # --- backdoor ---
     def inject(self, fault: CameraFault) -> None:

@@ -52,11 +52,7 @@ def path_point(name: str, t_s: float, centre: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class AccuracyTrialConfig:
     paths: tuple[str, ...] = ("planar", "3d")
-    camera_rates_fps: tuple[float, ...] = (20.0, 5.0)
-    # The station's cameras acquire at this rate and a run at a lower rate takes the frame sets on its own grid
-    # (k / fps): the emulated cameras render at the station's rate whatever AcquisitionFrameRate the host sets
-    # (docs/cameras.md), so a 5 fps acquisition lost every other set there. Each rate must divide it.
-    acquisition_fps: float = 20.0
+    camera_rates_fps: tuple[float, ...] = (20.0, 5.0)  # the cameras acquire at each rate in turn
     duration_s: float = 60.0
     coast_s: float = 3.0
     static_s: float = 2.0
@@ -330,12 +326,8 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
     tracker = MarkerTracker(rig)
     last_set_ns = -1
     frame_period_ns = int(round(1e9 / fps))
-    decimation = config.acquisition_fps / fps
-    if cameras is not None and (decimation < 1.0 or abs(decimation - round(decimation)) > 1e-9):
-        raise ValueError(f"camera rate {fps:g} fps does not divide the acquisition rate {config.acquisition_fps:g} fps")
-    half_acquisition_ns = int(round(0.5e9 / config.acquisition_fps))
     if cameras is not None:
-        cameras.start(fps=config.acquisition_fps)
+        cameras.start(fps=fps)
     first_ns = int(round((t_start + 1.0 / config.imu_rate_hz) * 1e9))
     total_s = config.static_s + config.duration_s
     per_chunk = max(1, int(round(config.waypoint_s / 3 * config.imu_rate_hz)))
@@ -368,8 +360,7 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
                 while last_set_ns < int(batch.t_ns[-1]) - frame_period_ns:
                     frame_set = cameras.read_frame_set()
                     last_set_ns = frame_set_time_ns(frame_set)
-                    on_grid = abs(last_set_ns - round(last_set_ns / frame_period_ns) * frame_period_ns)
-                    if last_set_ns >= int(round(t_start * 1e9)) and on_grid < half_acquisition_ns:
+                    if last_set_ns >= int(round(t_start * 1e9)):
                         tracker.add(last_set_ns, np.asarray(frame_set.images))
             else:
                 window = np.arange(math.floor(previous_end * fps) + 1, math.floor(epochs[-1] * fps) + 1) / fps

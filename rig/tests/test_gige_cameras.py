@@ -352,3 +352,38 @@ def test_software_trigger_gives_one_frame_per_trigger_and_the_hardware_line_is_c
     finally:
         world.stop()
         cameras.stop()
+
+
+def _frame_set_spacings(driver: AravisCameraSet, fps: float, sets: int) -> np.ndarray:
+    driver.start(fps=fps)
+    try:
+        times = np.array([int(driver.read_frame_set(timeout_s=2.0).t_ns[0]) for _ in range(sets)])
+    finally:
+        driver.stop()
+    return times
+
+
+@pytest.mark.parametrize("interface", ["gige", "fake"])
+def test_the_cameras_render_at_the_frame_rate_the_host_sets(interface: str) -> None:
+    """The host's AcquisitionFrameRate, not the emulator's default, sets the frame instants: 5 fps gives every
+    set on the 200 ms grid and none missing, and back at 20 fps the 50 ms grid again."""
+    if interface == "gige" and not CAN_NETNS:
+        pytest.skip("needs root and iproute2 for the cameras' network namespace")
+    world = World(SimulatedClock(speed=1.0), step_ns=25_000_000)
+    cameras = EmulatedCameraSet(world, _core.thesis_rig(), fps=FPS, pose_source=slow_tool, interface=interface)
+    endpoints = cameras.start()
+    world.start()
+    try:
+        with driver_for(world, endpoints) as driver:
+            slow = _frame_set_spacings(driver, 5.0, 6)
+            assert [cameras.camera_period_ns(i) for i in range(4)] == [200_000_000] * 4
+            fast = _frame_set_spacings(driver, FPS, 6)
+        assert np.all(slow % 200_000_000 == 0), slow
+        assert np.all(np.diff(slow) == 200_000_000), np.diff(slow)  # every set, none lost at the lower rate
+        assert np.all(fast % 50_000_000 == 0)
+        assert np.all(np.diff(fast) == 50_000_000), np.diff(fast)
+        # nothing is published while the host is not acquiring, so nothing queued up to overrun the feeds
+        assert all(feed["overruns"] == 0 for feed in cameras.truth()["feeds"])
+    finally:
+        world.stop()
+        cameras.stop()

@@ -91,6 +91,13 @@ void EmulatedCameraFeed::clear_faults() {
   loss_ratio_ = 0.0;
 }
 
+void EmulatedCameraFeed::discard_queued() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  counters_.discarded += size_;
+  head_ = 0;
+  size_ = 0;
+}
+
 void EmulatedCameraFeed::close() {
   {
     std::lock_guard<std::mutex> lock(mutex_);

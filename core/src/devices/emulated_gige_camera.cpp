@@ -31,6 +31,11 @@ void set_image_size(ArvFakeCamera* camera, int width, int height) {
   arv_fake_camera_write_register(camera, ARV_FAKE_CAMERA_REGISTER_PIXEL_FORMAT, ARV_PIXEL_FORMAT_MONO_8);
 }
 
+double frame_rate_from_period(ArvFakeCamera* camera) {
+  const std::uint32_t period_us = read_register(camera, ARV_FAKE_CAMERA_REGISTER_ACQUISITION_FRAME_PERIOD_US);
+  return period_us == 0 ? 0.0 : 1e6 / static_cast<double>(period_us);
+}
+
 /// The fake camera counts every fill (GVSP ids 1..65535, no 0); a slot that sends nothing must not look like a
 /// lost frame to the host, so the id sent is the fake camera's id shifted back by the empty slots so far.
 guint64 shifted_frame_id(guint64 fake_id, std::int64_t offset) {
@@ -111,6 +116,14 @@ EmulatedGigeCamera::~EmulatedGigeCamera() {
   g_object_unref(gv_camera_);  // joins the fake camera's thread
 }
 
+double EmulatedGigeCamera::frame_rate_hz() const {
+  return frame_rate_from_period(arv_gv_fake_camera_get_fake_camera(gv_camera_));
+}
+
+bool EmulatedGigeCamera::acquiring() const {
+  return arv_fake_camera_get_acquisition_status(arv_gv_fake_camera_get_fake_camera(gv_camera_)) != 0;
+}
+
 void EmulatedGigeCamera::fill(void* raw_buffer) {
   auto* buffer = static_cast<ArvBuffer*>(raw_buffer);
   ArvFakeCamera* fake = arv_gv_fake_camera_get_fake_camera(gv_camera_);
@@ -151,6 +164,20 @@ void unregister_in_process_feed(const std::string& serial_number) {
     registry().erase(it);
   }
   entry->feed->close();  // a host still attached holds the entry (attach's handle) and gets no more frames
+}
+
+double in_process_frame_rate_hz(const std::string& serial_number) {
+  std::lock_guard<std::mutex> lock(registry_mutex());
+  auto it = registry().find(serial_number);
+  if (it == registry().end() || it->second->camera == nullptr) return 0.0;
+  return frame_rate_from_period(it->second->camera);
+}
+
+bool in_process_acquiring(const std::string& serial_number) {
+  std::lock_guard<std::mutex> lock(registry_mutex());
+  auto it = registry().find(serial_number);
+  return it != registry().end() && it->second->camera != nullptr &&
+         arv_fake_camera_get_acquisition_status(it->second->camera) != 0;
 }
 
 std::shared_ptr<void> attach_in_process_feed(ArvFakeCamera* camera, const std::string& serial_number) {

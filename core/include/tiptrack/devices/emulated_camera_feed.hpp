@@ -28,6 +28,7 @@ struct FeedCounters {
   std::uint64_t stalls = 0;
   std::uint64_t fault_dropped = 0;  ///< frames lost by drop_frames
   std::uint64_t fault_lossy = 0;    ///< frames sent with packet loss
+  std::uint64_t discarded = 0;      ///< frames discarded unsent when the acquisition stopped
 };
 
 /// What the emitter does with the frame it took.
@@ -55,6 +56,9 @@ class EmulatedCameraFeed {
   void drop_frames(int count);
   void lose_packets(double ratio, int frames);
   void clear_faults();
+  /// Discards the frames not yet taken (counted: discarded) — a camera whose acquisition stops sends nothing it
+  /// exposed before, so a restarted acquisition begins with new frames on every camera alike.
+  void discard_queued();
   /// Wakes a waiting emitter and makes later takes return at once (teardown).
   void close();
 

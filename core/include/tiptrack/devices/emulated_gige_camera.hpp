@@ -45,6 +45,15 @@ class EmulatedGigeCamera {
   const std::string& serial_number() const { return serial_; }
   EmulatedCameraFeed& feed() { return *feed_; }
 
+  /// The frame rate the host has configured (AcquisitionFrameRate, which the fake camera keeps as its
+  /// AcquisitionFramePeriod register in µs), so that the world renders this camera's frames at the instants the
+  /// host asked for. 0 if the period register reads 0.
+  double frame_rate_hz() const;
+
+  /// Whether the host has started the acquisition (AcquisitionStart, until AcquisitionStop): a real camera sends
+  /// nothing it exposed before, so the world publishes only while this holds.
+  bool acquiring() const;
+
   /// The fill-pattern callback's work (public for the C callback).
   void fill(void* buffer);
 
@@ -60,6 +69,11 @@ class EmulatedGigeCamera {
 /// The in-process fallback's registry (process-wide; thread-safe).
 void register_in_process_feed(const std::string& serial_number, std::shared_ptr<EmulatedCameraFeed> feed);
 void unregister_in_process_feed(const std::string& serial_number);
+/// The frame rate a host has configured on the in-process fake camera fed by this serial's feed; 0 while no host
+/// has attached (or no feed is registered).
+double in_process_frame_rate_hz(const std::string& serial_number);
+/// Whether a host acquires from the in-process fake camera of this serial's feed.
+bool in_process_acquiring(const std::string& serial_number);
 /// Installs the registered feed's fill pattern on an in-process fake camera. Returns a handle that keeps the
 /// callback's data alive (hold it as long as the fake camera lives); null if no feed is registered.
 std::shared_ptr<void> attach_in_process_feed(ArvFakeCamera* camera, const std::string& serial_number);
