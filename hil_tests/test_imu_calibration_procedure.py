@@ -4,7 +4,9 @@
 * five seeds (five units with different true errors): accel and gyro scale factors within 100 ppm,
   misalignments within 0.01 deg, accel bias within 0.1 mg, gyro bias within 0.01 deg/s, the bias truth being
   the emulator's bias averaged over the test (minus the g-sensitivity's share, which the calibration carries as
-  G). Slow (half a minute each): not yet met on every unit and run.
+  G). Slow (half a minute each): the acceptance measurement at the limits, which sit 3.1-3.7 of the fit's
+  honest sigmas from zero (accel bias, accel scale factor), so five units x twelve terms miss one by chance
+  in a few percent of runs; CI checks one unit against 4 sigma (rig/tests/test_imu_calibration.py).
 * soak and ramp, each after the unit's own calibration: the bias residual over -20..60 degC after
   compensation is at most 10 % of the uncompensated spread, for both triads; the simulated time of each is
   recorded in the comparison. Slow (two minutes).
@@ -45,9 +47,6 @@ def _calibrate(station_name: str, seed: int) -> dict[str, float]:
     return worst
 
 
-# slow: the gyro bias error is ~0.006 deg/s (1 sigma) against the 0.01 deg/s limit, and the gyro scale factor
-# of seed 31 came out at 21-99 ppm over four runs (speed None is not bit-reproducible): acceptance 2 does not
-# hold on every run yet (4 of 5 fresh units on the last one; docs/procedures-imu.md). --run-slow runs it.
 @pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_calibration_recovers_one_unit(station_name: str) -> None:
@@ -57,8 +56,8 @@ def test_calibration_recovers_one_unit(station_name: str) -> None:
 
 @pytest.mark.slow
 @pytest.mark.timeout(1200)
-@pytest.mark.parametrize("seed", [32, 33, 34, 35])  # with seed 31 above: five units (the bias-walk defaults
-# were chosen on seeds 1-4 and 11; these are fresh)
+@pytest.mark.parametrize("seed", [32, 33, 34, 35])  # with seed 31 above: five units (the sequence and the
+# bias model were designed on seeds 36-48; these are fresh)
 def test_calibration_recovers_four_more_units(station_name: str, seed: int) -> None:
     worst = _calibrate(station_name, seed)
     assert all(worst[k] <= LIMITS[k] for k in LIMITS), worst

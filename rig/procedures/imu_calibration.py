@@ -19,7 +19,9 @@ from typing import Any
 
 import numpy as np
 
+from tiptrack.imu_specs import load_spec
 from tiptrack.procedures.emulated_fixture import emulated_extras
+from tiptrack.procedures.imu_bias_process import BiasProcess
 from tiptrack.procedures.imu_calibration_estimation import CalibrationFit, Window, fit_imu, predict
 from tiptrack.procedures.imu_calibration_model import ImuCalibration
 from tiptrack.procedures.imu_calibration_sequence import (
@@ -61,12 +63,13 @@ class ImuCalibrationConfig:
     sequence: SequenceConfig = field(default_factory=SequenceConfig)
     reference_temperature_c: float = 25.0
     g_sensitivity: bool = True
-    # The bias wander between windows, modelled as a random walk of this rate (0 = a constant bias). The
-    # 3DM-GX1's wander (datasheet bias instability, rig/data/imu_specs/3dm-gx1.yaml: a Gauss-Markov bank plus
-    # a rate random walk) grows like a walk of 0.1 mg/sqrt(s) and 0.01 deg/s/sqrt(s) over 1 s, 0.023 mg/sqrt(s)
-    # over 600 s and 0.0012 deg/s/sqrt(s) over the test's ~3000 s. A walk fitted to the short lags lets the
-    # bias follow the spins' even terms and doubles the bias error; the defaults were chosen on seeds 1-4
-    # against the emulator's truth (docs/procedures-imu.md) and checked on other seeds.
+    # The bias wander the fit carries as correlated noise: the unit class' spec (its Gauss-Markov bank and rate
+    # random walk, rig/data/imu_specs/<spec>.yaml; imu_bias_process.py). The fit is then generalised least
+    # squares with honest sigmas (reduced chi-square 0.8-1.0 on the emulated 3DM-GX1) and the reported bias is
+    # the best estimate of the bias' mean over the test. None: a random walk of the rates below instead (0 = a
+    # constant bias; the 3DM-GX1 wander's random-walk equivalent at the test's time scale, which understates the
+    # fast wander: chi-square 1.5-2.1 and sigmas ~40 % short).
+    bias_model_spec: str | None = "3dm-gx1"
     accel_bias_walk_mg_per_sqrt_s: float = 0.025
     gyro_bias_walk_dps_per_sqrt_s: float = 0.0012
     limits: CalibrationLimits = field(default_factory=CalibrationLimits)
@@ -178,9 +181,14 @@ class ImuCalibrationResult:
 
 def calibrate_windows(windows: list[Window], holdout: list[Window], config: ImuCalibrationConfig
                       ) -> tuple[CalibrationFit, Validation]:
+    gyro_process = accel_process = None
+    if config.bias_model_spec is not None:
+        spec = load_spec(config.bias_model_spec)
+        gyro_process, accel_process = BiasProcess.from_spec(spec.gyro), BiasProcess.from_spec(spec.accel)
     fit = fit_imu(windows, reference_c=config.reference_temperature_c, g_sensitivity=config.g_sensitivity,
                   gyro_bias_walk=(config.gyro_bias_walk_dps_per_sqrt_s * DPS) ** 2,
-                  accel_bias_walk=(config.accel_bias_walk_mg_per_sqrt_s * MG) ** 2)
+                  accel_bias_walk=(config.accel_bias_walk_mg_per_sqrt_s * MG) ** 2,
+                  gyro_process=gyro_process, accel_process=accel_process)
     return fit, validate(fit.calibration, holdout)
 
 

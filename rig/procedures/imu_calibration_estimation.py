@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tiptrack.procedures.imu_bias_process import BiasProcess
 from tiptrack.procedures.imu_calibration_model import ImuCalibration, TriadCalibration
 
 
@@ -146,6 +147,26 @@ class _Solution:
     bias_track: np.ndarray  # K x 3, the bias at each window (constant when it does not walk)
 
 
+def _observable(normal: np.ndarray, names: list[str], p0: int, p: int, triad: str
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The normal matrix' diagonal scale and its equilibrated form, or UnobservableError naming the terms."""
+    diag = np.sqrt(np.diag(normal))
+    unexcited = [names[i] for i in range(min(p0, len(names))) if not diag[i] > 0]
+    if unexcited:
+        raise UnobservableError(
+            f"{triad}: the windows do not determine {', '.join(unexcited)} (never excited); add orientations "
+            f"or rates that excite them (another mounting of the IMU on its fixture)")
+    equilibrated = normal / np.outer(diag, diag)
+    rank = np.linalg.matrix_rank(equilibrated, tol=1e-11 * p)
+    if rank < p:
+        null = np.linalg.svd(equilibrated)[2][rank:]
+        worst = [names[int(np.argmax(np.abs(v[: len(names)])))] for v in null if np.abs(v[: len(names)]).max() > 0.1]
+        raise UnobservableError(
+            f"{triad}: the windows do not determine {', '.join(sorted(set(worst))) or 'the bias track'} "
+            f"(rank {rank} of {p}); add orientations or rates that excite them")
+    return diag, equilibrated
+
+
 def _solve(h_static: np.ndarray, y: np.ndarray, var: np.ndarray, times_s: np.ndarray, durations_s: np.ndarray,
            walk: float, names: list[str], triad: str) -> tuple[_Solution, float]:
     """Stacked fit of y_k = H_k theta + b_k + e_k (k windows, 3 rows each). ``walk`` = 0: b_k = b, one constant
@@ -179,20 +200,7 @@ def _solve(h_static: np.ndarray, y: np.ndarray, var: np.ndarray, times_s: np.nda
                 normal[j + axis, j + axis] += weight
                 normal[i + axis, j + axis] -= weight
                 normal[j + axis, i + axis] -= weight
-    diag = np.sqrt(np.diag(normal))
-    unexcited = [names[i] for i in range(min(p0, len(names))) if not diag[i] > 0]
-    if unexcited:
-        raise UnobservableError(
-            f"{triad}: the windows do not determine {', '.join(unexcited)} (never excited); add orientations "
-            f"or rates that excite them (another mounting of the IMU on its fixture)")
-    equilibrated = normal / np.outer(diag, diag)
-    rank = np.linalg.matrix_rank(equilibrated, tol=1e-11 * p)
-    if rank < p:
-        null = np.linalg.svd(equilibrated)[2][rank:]
-        worst = [names[int(np.argmax(np.abs(v[: len(names)])))] for v in null if np.abs(v[: len(names)]).max() > 0.1]
-        raise UnobservableError(
-            f"{triad}: the windows do not determine {', '.join(sorted(set(worst))) or 'the bias track'} "
-            f"(rank {rank} of {p}); add orientations or rates that excite them")
+    diag, equilibrated = _observable(normal, names, p0, p, triad)
     # solve in the equilibrated form (the walk's priors and the data weights differ by many decades)
     cov_eq = np.linalg.inv(equilibrated)
     theta_full = np.linalg.solve(equilibrated, rhs / diag) / diag
@@ -261,11 +269,104 @@ def _solve(h_static: np.ndarray, y: np.ndarray, var: np.ndarray, times_s: np.nda
                      bias_track=track), float(agreement.max())
 
 
+def _solve_process(h_static: np.ndarray, y: np.ndarray, var: np.ndarray, mid_s: np.ndarray, span_s: float,
+                   process: BiasProcess, names: list[str], triad: str) -> tuple[_Solution, float]:
+    """Stacked fit of y_k = H_k theta + c + b(t_k) + e_k with b the unit class' bias process (imu_bias_process.py:
+    Gauss-Markov bank plus rate random walk, zero at the start) and c a constant bias; t_k = window mid-times
+    from the test's start, span_s its length.
+
+    Batch: generalised least squares with the process marginalised, per axis C = diag(var) + K_b (the axes'
+    rows are independent), theta = (sum H_i^T C^-1 H_i)^-1 sum H_i^T C^-1 y_i; the reported bias is the best
+    linear estimate of c + the process' mean over the span (universal kriging: c + kbar^T C^-1 (y - H theta)),
+    its variance kbarbar - kbar^T C^-1 kbar + m^T V m with m = e_c - H^T C^-1 kbar, and its covariance with theta
+    V m. Recursion: eq. 2.9 with the state augmented by the process (per axis J Gauss-Markov states and the
+    walk), its exact discrete time update between windows, and the measurement H_k theta + sum of those
+    states: the Kalman form of the same least-squares problem, so its final theta equals the batch's."""
+    k_count, _, p0 = h_static.shape
+    scale = _column_scale(h_static.reshape(-1, p0))
+    hs = h_static / scale
+    p = p0 + 3
+    h_full = np.concatenate([hs, np.broadcast_to(np.eye(3), (k_count, 3, 3))], axis=2)
+    k_b = process.covariance(mid_s)
+    kbar = process.mean_covariance(mid_s, span_s)
+    normal = np.zeros((p, p))
+    rhs = np.zeros(p)
+    c_inv_h, c_inv_y, c_inv_k = [], [], []
+    for axis in range(3):
+        c = k_b + np.diag(var[:, axis])
+        solved = np.linalg.solve(c, np.column_stack([h_full[:, axis, :], y[:, axis], kbar]))
+        c_inv_h.append(solved[:, :p])
+        c_inv_y.append(solved[:, p])
+        c_inv_k.append(solved[:, p + 1])
+        normal += h_full[:, axis, :].T @ solved[:, :p]
+        rhs += h_full[:, axis, :].T @ solved[:, p]
+    normal = 0.5 * (normal + normal.T)
+    diag, equilibrated = _observable(normal, names, p0, p, triad)
+    cov_full = np.linalg.inv(equilibrated) / np.outer(diag, diag)
+    theta_full = np.linalg.solve(equilibrated, rhs / diag) / diag
+    track = np.zeros((k_count, 3))
+    bias = np.zeros(3)
+    m = np.zeros((p, 3))
+    chi2_sum = 0.0
+    for axis in range(3):
+        e = y[:, axis] - h_full[:, axis, :] @ theta_full
+        alpha = c_inv_y[axis] - c_inv_h[axis] @ theta_full  # C^-1 e
+        chi2_sum += float(e @ alpha)
+        track[:, axis] = theta_full[p0 + axis] + k_b @ alpha
+        bias[axis] = theta_full[p0 + axis] + kbar @ alpha
+        m[:, axis] = -h_full[:, axis, :].T @ c_inv_k[axis]
+        m[p0 + axis, axis] += 1.0
+    bias_cov = m.T @ cov_full @ m + np.diag([process.mean_variance(span_s) - kbar @ c_inv_k[a] for a in range(3)])
+    cross = (cov_full @ m)[:p0]
+    chi2 = chi2_sum / max(1, y.size - p)
+    # the recursion
+    prior = (1e3 * theta_full) ** 2 + 1e6 * np.diag(cov_full)
+    n_proc = process.states
+    n = p + 3 * n_proc
+    state = np.zeros(n)
+    cov = np.zeros((n, n))
+    cov[:p, :p] = np.diag(prior)
+    cov[p:, p:] = np.diag(np.tile(process.initial_variance(), 3))
+    h_process = np.kron(np.eye(3), np.ones((1, n_proc)))  # each axis' bias = the sum of its process states
+    for k in range(k_count):
+        if k:
+            phi, q = process.transition(max(1e-3, mid_s[k] - mid_s[k - 1]))
+            f = np.concatenate([np.ones(p), np.tile(phi, 3)])
+            state = f * state
+            cov = cov * np.outer(f, f)
+            cov[p:, p:] += np.diag(np.tile(q, 3))
+        h = np.concatenate([h_full[k], h_process], axis=1)
+        r = np.diag(var[k])
+        innovation_cov = r + h @ cov @ h.T
+        gain = np.linalg.solve(innovation_cov.T, (cov @ h.T).T).T
+        state = state + gain @ (y[k] - h @ state)
+        a = np.eye(n) - gain @ h
+        cov = a @ cov @ a.T + gain @ r @ gain.T
+    static_r = state[:p0]
+    bias_r = state[p0:p] + (h_process @ state[p:])  # the bias at the last window
+    static = theta_full[:p0]
+    cov_theta = np.block([[cov_full[:p0, :p0], cross], [cross.T, bias_cov]])
+    unscale = np.concatenate([scale, np.ones(3)])
+    cov_theta = cov_theta / np.outer(unscale, unscale)
+    block = normal[:p0, :p0]
+    d = np.sqrt(np.diag(block))
+    condition = float(np.linalg.cond(block / np.outer(d, d)))
+    theta = np.concatenate([static / scale, bias])
+    theta_rls = np.concatenate([static_r / scale, bias_r])
+    theta_batch_last = np.concatenate([static / scale, track[-1]])
+    sigma = np.sqrt(np.diag(cov_theta))
+    agreement = np.abs(theta_rls - theta_batch_last) / np.where(sigma > 0, sigma, 1.0)
+    return _Solution(theta=theta, theta_rls=theta_rls, covariance=cov_theta, condition=condition, chi2=chi2,
+                     bias_track=track), float(agreement.max())
+
+
 def fit_triad(windows: list[Window], triad: str, options: TriadOptions, passes: int = 3,
-              bias_walk: float = 0.0) -> tuple[TriadCalibration, np.ndarray, LinearFit]:
+              bias_walk: float = 0.0, bias_process: BiasProcess | None = None
+              ) -> tuple[TriadCalibration, np.ndarray, LinearFit]:
     """Fit one triad ('gyro' or 'accel'). Returns the calibration (bias = the test's mean, at the windows'
     temperature; no thermal terms), the g-sensitivity (zeros for the accel or when not estimated) and the fit.
-    ``bias_walk``: the bias' random-walk variance rate ([u]^2/s); 0 = a constant bias."""
+    ``bias_process``: the unit class' bias wander (imu_bias_process.py), which the fit then carries as
+    correlated noise; else ``bias_walk``: a random walk of that variance rate ([u]^2/s), 0 = a constant bias."""
     if not windows:
         raise ValueError(f"{triad}: no windows to fit")
     order = np.argsort([w.t_start_ns for w in windows], kind="stable")
@@ -286,8 +387,14 @@ def fit_triad(windows: list[Window], triad: str, options: TriadOptions, passes: 
         for k in range(len(windows)):
             h, names = _rows(inputs[k], u[k], forces[k], options)
             h_list.append(h[:, :-3])
-        solution, agreement = _solve(np.array(h_list), outputs, variances, times, durations, bias_walk, names[:-3],
-                                     triad)
+        if bias_process is not None:
+            solution, agreement = _solve_process(np.array(h_list), outputs, variances,
+                                                 times + 0.5 * durations - times[0],
+                                                 float((times + durations).max() - times[0]), bias_process,
+                                                 names[:-3], triad)
+        else:
+            solution, agreement = _solve(np.array(h_list), outputs, variances, times, durations, bias_walk,
+                                         names[:-3], triad)
         theta = solution.theta
         calibration, g_sens = _unpack(theta, names, options)
         h_all = np.array(h_list)
@@ -335,15 +442,18 @@ class CalibrationFit:
 
 
 def fit_imu(windows: list[Window], reference_c: float = 25.0, g_sensitivity: bool = True,
-            gyro_bias_walk: float = 0.0, accel_bias_walk: float = 0.0, accel_from_spins: bool = True
+            gyro_bias_walk: float = 0.0, accel_bias_walk: float = 0.0, accel_from_spins: bool = True,
+            gyro_process: BiasProcess | None = None, accel_process: BiasProcess | None = None
             ) -> CalibrationFit:
-    """Both triads from the same windows. Bias walks in [u]^2/s. The accelerometer uses the static windows,
-    and the spin windows too when ``accel_from_spins`` (valid with the IMU on the spin axis: a lever arm r
-    adds w^2 r of centripetal force, which this model does not carry)."""
+    """Both triads from the same windows. Bias walks in [u]^2/s, or the unit class' bias processes (which take
+    precedence). The accelerometer uses the static windows, and the spin windows too when ``accel_from_spins``
+    (valid with the IMU on the spin axis: a lever arm r adds w^2 r of centripetal force, which this model does
+    not carry)."""
     static = [w for w in windows if w.kind == "static" or accel_from_spins]
-    accel_cal, _, accel_fit = fit_triad(static, "accel", TriadOptions(), bias_walk=accel_bias_walk)
+    accel_cal, _, accel_fit = fit_triad(static, "accel", TriadOptions(), bias_walk=accel_bias_walk,
+                                        bias_process=accel_process)
     gyro_cal, g_sens, gyro_fit = fit_triad(windows, "gyro", TriadOptions(g_sensitivity=g_sensitivity),
-                                           bias_walk=gyro_bias_walk)
+                                           bias_walk=gyro_bias_walk, bias_process=gyro_process)
     temps = np.array([w.temperature_c for w in windows], dtype=float)
     temperature = float(np.nanmean(temps)) if np.isfinite(temps).any() else reference_c
     calibration = ImuCalibration(gyro=gyro_cal, accel=accel_cal, g_sensitivity=g_sens,

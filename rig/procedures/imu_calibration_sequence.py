@@ -73,7 +73,12 @@ class Mount:
 
 
 MOUNT_A = Mount("A", ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)))
-MOUNT_X = Mount("X", ((0.0, -1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)))  # IMU x along the platform y
+# The three calibration mountings put each IMU axis once along the platform y (both signs of gravity and of an
+# azimuth spin, by the tilt) and once along the platform z (spins of both signs, gravity of one): every axis is
+# spun in two mountings. (The first X mounting had IMU y along the tilt axis, so the y gyro was spun in
+# one mounting only: its scale-factor sigma was 30 ppm against 13-17 ppm for x and z, and fresh units came out
+# at up to 109 ppm from truth. The accelerometer's y, likewise, was its worst axis.)
+MOUNT_X = Mount("X", ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)))  # IMU x along the platform y, y along z
 MOUNT_Y = Mount("Y", ((-1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, -1.0)))  # IMU y along y, z upside down
 MOUNT_Z = Mount("Z", ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0), (1.0, 0.0, 0.0)))  # IMU z along y, x along z
 MOUNT_S = Mount("S", _skew_mount())
@@ -88,14 +93,20 @@ class SequenceConfig:
     # (the bias wanders between windows; far-apart neighbours make each pair informative)
     static_tilts_deg: tuple[float, ...] = (-90.0, 15.0, -60.0, 45.0, -30.0, 75.0, 0.0, -75.0, 30.0, -45.0, 60.0,
                                            -15.0)
-    static_repeats: int = 3  # passes over the tilts per mounting
+    # Many short windows rather than few long ones: the 3DM-GX1's bias wanders by ~0.2 mg / 0.02 deg/s within
+    # 10-30 s (its Gauss-Markov bank), which a longer window does not average away, while neighbours a few
+    # seconds apart share most of it; so the scale factors come from many quick contrasts. Against the
+    # emulator's truth (ten units each, docs/procedures-imu.md): 6 s statics x 3 passes and 8 s spins x 2
+    # cycles gave an honest accel scale-factor sigma of 37 ppm; 3 s x 6 passes and 4 s x 4 cycles give 28 ppm
+    # (gyro 21 -> 16.5 ppm) for 20 % more table time (~3300 s).
+    static_repeats: int = 6  # passes over the tilts per mounting
     holdout_tilts_deg: tuple[float, ...] = (-52.5, 37.5)  # validation orientations, not fitted
-    static_dwell_s: float = 6.0
+    static_dwell_s: float = 3.0
     settle_s: float = 0.5
     spin_rates_dps: tuple[float, ...] = (90.0, 180.0, 270.0)
     holdout_rates_dps: tuple[float, ...] = (135.0,)
-    spin_segment_s: float = 8.0
-    spin_cycles: int = 2  # ABBA cycles per rate
+    spin_segment_s: float = 4.0
+    spin_cycles: int = 4  # cycles of four windows per rate
     spin_tilts_deg: dict[str, tuple[float, ...]] | None = None  # per mount; None = derived from the mount
     rate_hz: float = 100.0
     move_velocity_dps: float = 150.0
@@ -106,6 +117,8 @@ class SequenceConfig:
     latitude_deg: float = 45.0
     detector: StaticDetectorConfig = field(default_factory=StaticDetectorConfig)
     move_timeout_s: float = 60.0
+    # statics spread between the spin sets (interleaved_plan) rather than all before them
+    interleave: bool = True
 
     def spin_tilts(self, mount: Mount) -> tuple[float, ...]:
         """Tilts at which an azimuth spin puts the most rate on each IMU axis that the mounting lets the table
@@ -304,19 +317,29 @@ def run_static(rec: Recorder, config: SequenceConfig, mount: Mount, tilt_deg: fl
 
 def run_spin_set(rec: Recorder, config: SequenceConfig, mount: Mount, tilt_deg: float, rate_dps: float,
                  label: str) -> list[RecordedWindow]:
-    """ABBA windows at one rate. At a tilt of +-90 deg the sign is flipped by the tilt (+90, -90, -90, +90 at a
-    constant azimuth rate): the spin axis and gravity both reverse in platform axes, so the gyro and the
-    accelerometer of the axis along the platform y both alternate sign between neighbouring windows. At other
-    tilts the azimuth rate reverses (+w, -w, -w, +w)."""
+    """The windows of one spin rate, ``4 * spin_cycles`` of them.
+
+    At a tilt other than +-90 deg the azimuth rate reverses in ABBA order (+w, -w, -w, +w) at a constant tilt:
+    a bias drifting linearly cancels from the scale factor, and the specific force is the same in every window,
+    so the gyro's g-sensitivity G f is an even term (with the bias, a|u| and n u^2), apart from the scale factor.
+
+    At +-90 deg (an IMU axis along the platform y) each cycle walks the four combinations of tilt and rate sign,
+    changing one of them per window: (+90, +w), (-90, +w), (-90, -w), (+90, -w). That axis' rate then alternates
+    sign from window to window (its scale factor is measured between neighbours, seconds apart, which the bias
+    wander cannot fake), its gravity changes sign every two windows (the same for the accelerometer), and over a
+    cycle rate and specific force are uncorrelated, so G_yy is not confounded with the scale factor. (The first
+    version flipped the tilt alone: rate and gravity reversed together and G_yy g was odd like the scale factor.)"""
     table = rec.rig.table
-    flip_tilt = abs(abs(tilt_deg) - 90.0) < 1e-6
-    signs = (1.0, -1.0, -1.0, 1.0) * config.spin_cycles
+    both_tilts = abs(abs(tilt_deg) - 90.0) < 1e-6
+    if both_tilts:
+        plan = [(tilt_deg, 1.0), (-tilt_deg, 1.0), (-tilt_deg, -1.0), (tilt_deg, -1.0)] * config.spin_cycles
+    else:
+        plan = [(tilt_deg, sign) for sign in (1.0, -1.0, -1.0, 1.0) * config.spin_cycles]
     out = []
     current_rate = 0.0
     current_tilt = None
-    for k, sign in enumerate(signs):
-        tilt = sign * tilt_deg if flip_tilt else tilt_deg
-        w = rate_dps if flip_tilt else sign * rate_dps
+    for k, (tilt, sign) in enumerate(plan):
+        w = sign * rate_dps
         if tilt != current_tilt:
             table.move_to(TILT, tilt, config.move_velocity_dps)
             rec.until_done((TILT,), config.move_timeout_s)
@@ -345,6 +368,28 @@ def run_spin_set(rec: Recorder, config: SequenceConfig, mount: Mount, tilt_deg: 
     table.stop(AZIMUTH)
     rec.until_done((AZIMUTH,), config.move_timeout_s)
     return out
+
+
+def interleaved_plan(statics: list[Any], spin_sets: list[Any], interleave: bool = True
+                     ) -> list[tuple[str, Any]]:
+    """The order of one mounting's steps: ("static", (index, step)) and ("spin", step).
+
+    Interleaved (the default), the statics are spread in equal chunks before, between and after the spin sets.
+    During a spin set the spun axis' bias is not seen directly (its even terms a|u| + n u^2 are fitted from the
+    same windows), so the fit interpolates the bias wander across it from the statics on either side; with all
+    the statics first, that gap was a whole mounting's spins (~600 s, where the 3DM-GX1 wanders by several
+    0.01 deg/s), with the chunks it is one spin set (~80 s). Same windows, same time."""
+    numbered = [("static", (index, step)) for index, step in enumerate(statics)]
+    spins = [("spin", step) for step in spin_sets]
+    if not interleave or not spins:
+        return numbered + spins
+    slots = len(spins) + 1
+    plan: list[tuple[str, Any]] = []
+    for k in range(slots):
+        plan.extend(numbered[k * len(numbered) // slots:(k + 1) * len(numbered) // slots])
+        if k < len(spins):
+            plan.append(spins[k])
+    return plan
 
 
 def run_sequence(rig: CalibrationRig, config: SequenceConfig, progress: Progress = _no_progress,
@@ -380,24 +425,27 @@ def run_sequence(rig: CalibrationRig, config: SequenceConfig, progress: Progress
         for k, t in enumerate(config.holdout_tilts_deg):
             statics.insert(min(len(statics), (k + 1) * len(statics) // (len(config.holdout_tilts_deg) + 1)),
                            (t, True))
-        for index, (tilt, holdout) in enumerate(statics):
-            label = f"{mount.name} #{index} tilt {tilt:+g}" + (" (hold-out)" if holdout else "")
-            recorded = run_static(rec, config, mount, tilt, label)
-            recorded.holdout = holdout
-            out.append(recorded)
-            raw_sink(f"{name}/{label}", recorded.raw)
-            done += 1
-            progress(done / steps_total, label)
         rates = [(r, False) for r in config.spin_rates_dps] + [(r, True) for r in config.holdout_rates_dps]
-        for tilt in config.spin_tilts(mount):
-            for rate, holdout in rates:
-                label = f"{mount.name} spin at tilt {tilt:+g}" + (" (hold-out)" if holdout else "")
-                for recorded in run_spin_set(rec, config, mount, tilt, rate, label):
-                    recorded.holdout = holdout
-                    out.append(recorded)
-                    raw_sink(f"{name}/{recorded.window.label}", recorded.raw)
+        spin_sets = [(tilt, rate, holdout) for tilt in config.spin_tilts(mount) for rate, holdout in rates]
+        for kind, step in interleaved_plan(statics, spin_sets, config.interleave):
+            if kind == "static":
+                index, (tilt, holdout) = step
+                label = f"{mount.name} #{index} tilt {tilt:+g}" + (" (hold-out)" if holdout else "")
+                recorded = run_static(rec, config, mount, tilt, label)
+                recorded.holdout = holdout
+                out.append(recorded)
+                raw_sink(f"{name}/{label}", recorded.raw)
                 done += 1
-                progress(done / steps_total, f"{label} {rate:g} deg/s")
+                progress(done / steps_total, label)
+                continue
+            tilt, rate, holdout = step
+            label = f"{mount.name} spin at tilt {tilt:+g}" + (" (hold-out)" if holdout else "")
+            for recorded in run_spin_set(rec, config, mount, tilt, rate, label):
+                recorded.holdout = holdout
+                out.append(recorded)
+                raw_sink(f"{name}/{recorded.window.label}", recorded.raw)
+            done += 1
+            progress(done / steps_total, f"{label} {rate:g} deg/s")
     table.move_to(TILT, 0.0, config.move_velocity_dps)
     table.wait_done(TILT, config.move_timeout_s)
     return out

@@ -17,6 +17,7 @@ import pytest
 from tiptrack import _core
 from tiptrack.imu_specs import load_spec
 from tiptrack.procedures.emulated_bench import EmulatedBench
+from tiptrack.procedures.imu_bias_process import BiasProcess
 from tiptrack.procedures.imu_calibration import ImuCalibrationConfig, run_imu_calibration
 from tiptrack.procedures.imu_calibration_estimation import UnobservableError, Window, fit_imu
 from tiptrack.procedures.imu_calibration_model import ImuCalibration
@@ -106,6 +107,92 @@ def test_rls_and_batch_recover_a_known_model_from_exact_windows() -> None:
             np.testing.assert_allclose(triad_fit.theta_rls[:-3], triad_fit.theta_batch[:-3], rtol=1e-5, atol=1e-7)
 
 
+def test_the_bias_process_fit_is_exact_on_exact_windows_and_its_recursion_equals_its_batch() -> None:
+    spec, params = _unit(5)
+    truth = ImuCalibration.from_core(params, spec.reference_temperature_c)
+    for triad in (truth.gyro, truth.accel):
+        triad.thermal.bias[:] = 0.0
+        triad.thermal.scale[:] = 0.0
+        triad.thermal.hysteresis[:] = 0.0
+    windows = _synthetic_windows(truth, (MOUNT_X, MOUNT_Y, MOUNT_Z))
+    fit = fit_imu(windows, gyro_process=BiasProcess.from_spec(spec.gyro),
+                  accel_process=BiasProcess.from_spec(spec.accel))
+    c = fit.calibration
+    np.testing.assert_allclose(c.accel.matrix, truth.accel.matrix, atol=1e-9)
+    np.testing.assert_allclose(c.gyro.matrix, truth.gyro.matrix, atol=1e-9)
+    np.testing.assert_allclose(c.accel.bias, truth.accel.bias, atol=1e-9)
+    np.testing.assert_allclose(c.gyro.bias, truth.gyro.bias, atol=1e-11)
+    assert fit.accel.rls_vs_batch_sigma < 1e-4 and fit.gyro.rls_vs_batch_sigma < 1e-4
+
+
+def _noisy_draws(truth: ImuCalibration, spec: object, draws: int, seed: int
+                 ) -> list[tuple[list[Window], np.ndarray, np.ndarray]]:
+    """The synthetic plan's windows with white noise (a 6 s window of the 3DM-GX1: 0.024 deg/s, 0.16 mg) and a
+    realisation of the spec's bias process (Gauss-Markov bank + rate random walk, sampled jointly at the window
+    mid-times and on a 1 s grid over the span); with each draw the true mean bias over the span."""
+    exact = _synthetic_windows(truth, (MOUNT_X, MOUNT_Y, MOUNT_Z))
+    t0 = exact[0].t_start_ns * 1e-9
+    mids = np.array([w.t_start_ns * 1e-9 + 0.5 * w.duration_s for w in exact]) - t0
+    span = max(w.t_start_ns * 1e-9 + w.duration_s for w in exact) - t0
+    grid = np.arange(0.5, span, 1.0)
+    times = np.concatenate([mids, grid])
+    white = {"gyro": (0.024 * math.pi / 180.0) ** 2, "accel": (0.16e-3 * G) ** 2}
+    factors = {}
+    for triad in ("gyro", "accel"):
+        cov = BiasProcess.from_spec(getattr(spec, triad)).covariance(times)
+        factors[triad] = np.linalg.cholesky(cov + 1e-18 * np.eye(times.size))
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(draws):
+        process = {t: factors[t] @ rng.standard_normal((times.size, 3)) for t in factors}
+        windows = []
+        for k, w in enumerate(exact):
+            noise = {t: process[t][k] + rng.normal(0.0, math.sqrt(white[t]), 3) for t in white}
+            windows.append(Window(label=w.label, kind=w.kind, rate=w.rate, force=w.force, gyro=w.gyro + noise["gyro"],
+                                  accel=w.accel + noise["accel"], gyro_var=np.full(3, white["gyro"]),
+                                  accel_var=np.full(3, white["accel"]), duration_s=w.duration_s,
+                                  t_start_ns=w.t_start_ns))
+        true_gyro = truth.gyro.bias + process["gyro"][mids.size:].mean(axis=0)
+        true_accel = truth.accel.bias + process["accel"][mids.size:].mean(axis=0)
+        out.append((windows, true_gyro, true_accel))
+    return out
+
+
+def test_the_bias_process_fit_reports_honest_sigmas_where_a_random_walk_does_not() -> None:
+    """Monte Carlo over 40 draws of the spec's own noise: the squared errors of the scale factors and of the
+    test-mean biases, over their reported variances, average 1 (the chi-square band of 40 x 6 terms) for the
+    fit that carries the bias process, and far more for a random-walk fit of the test-scale rate."""
+    spec, params = _unit(7)
+    truth = ImuCalibration.from_core(params, spec.reference_temperature_c)
+    for triad in (truth.gyro, truth.accel):
+        triad.thermal.bias[:] = 0.0
+        triad.thermal.scale[:] = 0.0
+        triad.thermal.hysteresis[:] = 0.0
+    draws = _noisy_draws(truth, spec, 40, seed=11)
+    gyro_process, accel_process = BiasProcess.from_spec(spec.gyro), BiasProcess.from_spec(spec.accel)
+
+    def normalised(**fit_options: object) -> np.ndarray:
+        z2 = []
+        for windows, true_gyro, true_accel in draws:
+            fit = fit_imu(windows, **fit_options)
+            for triad_fit, estimate, true_matrix, true_bias in (
+                (fit.accel, fit.calibration.accel, truth.accel.matrix, true_accel),
+                (fit.gyro, fit.calibration.gyro, truth.gyro.matrix, true_gyro),
+            ):
+                sigma = dict(zip(triad_fit.names, triad_fit.sigma()))
+                for i, axis in enumerate("xyz"):
+                    z2.append(((estimate.matrix[i, i] - true_matrix[i, i]) / sigma[f"M{axis}{axis}"]) ** 2)
+                    z2.append(((estimate.bias[i] - true_bias[i]) / sigma[f"b{axis}"]) ** 2)
+        return np.array(z2)
+
+    honest = normalised(gyro_process=gyro_process, accel_process=accel_process)
+    # 240 terms, correlated in pairs at most: the mean of chi-square(1) terms is 1 +- 0.13 (1 sigma, with the
+    # correlation); the band is +-3.5 of those
+    assert 0.55 < honest.mean() < 1.45, honest.mean()
+    walk = normalised(gyro_bias_walk=(0.0012 * math.pi / 180.0) ** 2, accel_bias_walk=(0.025e-3 * G) ** 2)
+    assert walk.mean() > 1.5 * honest.mean(), (walk.mean(), honest.mean())
+
+
 def test_one_mounting_leaves_the_matrix_unobservable_and_says_which_terms() -> None:
     spec, params = _unit(5)
     truth = ImuCalibration.from_core(params, spec.reference_temperature_c)
@@ -130,18 +217,19 @@ def test_static_detection_names_the_position_and_the_statistic() -> None:
 
 @pytest.fixture(scope="module")
 def emulated_run() -> tuple[dict[str, float], object]:
-    seed = 12  # not one of the seeds the bias-walk defaults were chosen on (1-4, 11)
+    seed = 12  # not one of the seeds the sequence was designed on (36-48)
     with EmulatedBench(seed, speed=None) as station:
         imu_physics = station.emulator.bench.imu
         truth = TruthRecorder(imu_physics)
         result = run_imu_calibration(station, ImuCalibrationConfig())
         average = truth.stop(result.span_ns)
-    return compare(result.calibration, imu_physics, average).worst(), result
+    return compare(result.calibration, imu_physics, average), result
 
 
 @pytest.mark.timeout(300)
 def test_calibration_recovers_scale_factors_and_misalignments_of_the_emulated_unit(emulated_run) -> None:
     errors, result = emulated_run
+    errors = errors.worst()
     keys = ("accel_scale_ppm", "gyro_scale_ppm", "accel_misalignment_deg", "gyro_misalignment_deg")
     failures = {k: errors[k] for k in keys if errors[k] > LIMITS[k]}
     assert not failures, (failures, errors)
@@ -153,12 +241,17 @@ def test_calibration_recovers_scale_factors_and_misalignments_of_the_emulated_un
     assert result.fit.accel.rls_vs_batch_sigma < 0.01 and result.fit.gyro.rls_vs_batch_sigma < 0.01
 
 
-# slow: not met on every unit and run yet (hil_tests/test_imu_calibration_procedure.py); --run-slow runs it
-@pytest.mark.slow
 @pytest.mark.timeout(300)
 def test_calibration_recovers_the_test_averaged_biases_of_the_emulated_unit(emulated_run) -> None:
-    """Acceptance: accel bias within 0.1 mg, gyro bias within 0.01 deg/s of the emulator's bias averaged over
-    the test (its span: first window start to last window end)."""
-    errors, _ = emulated_run
-    failures = {k: errors[k] for k in ("accel_bias_mg", "gyro_bias_dps") if errors[k] > LIMITS[k]}
-    assert not failures, (failures, errors)
+    """The biases against the emulator's bias averaged over the test (its span: first window start to last
+    window end), per axis within 4 of the fit's own sigmas (honest: the fit carries the unit class' bias
+    process; one axis in 16 000 would fail by chance), and within the acceptance limits (0.1 mg, 0.01 deg/s,
+    3.1 and 3.7 of those sigmas: the five-unit check is hil_tests/test_imu_calibration_procedure.py)."""
+    errors, result = emulated_run
+    for triad, error, unit in (("accel", errors.accel_bias_mg, 9.80665e-3), ("gyro", errors.gyro_bias_dps, math.pi / 180)):
+        fit = getattr(result.fit, triad)
+        sigma = np.array([dict(zip(fit.names, fit.sigma()))[f"b{a}"] for a in "xyz"]) / unit
+        assert np.all(np.abs(error) <= 4.0 * sigma), (triad, error, sigma)
+    worst = errors.worst()
+    failures = {k: worst[k] for k in ("accel_bias_mg", "gyro_bias_dps") if worst[k] > LIMITS[k]}
+    assert not failures, (failures, worst)
