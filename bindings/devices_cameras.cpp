@@ -265,6 +265,7 @@ void bind_devices_cameras(py::module_& m) {
       .def("lose_packets", [](EmulatedCameraFeed& f, double r, int n) { tiptrack::bindings::as_value_error([&] { f.lose_packets(r, n); }); },
            py::arg("ratio"), py::arg("frames"))
       .def("clear_faults", &EmulatedCameraFeed::clear_faults)
+      .def_property_readonly("queued", &EmulatedCameraFeed::queued, "Frames published and not yet sent.")
       .def("discard_queued", &EmulatedCameraFeed::discard_queued,
            "Discards the frames not yet sent (a camera whose acquisition stopped).")
       .def("close", &EmulatedCameraFeed::close)

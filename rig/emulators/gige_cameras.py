@@ -48,7 +48,11 @@ from tiptrack.emulators.world import World
 PoseSource = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 _HISTORY = 64  # rendered frames kept for truth look-ups (per camera set)
+# The world waits while an acquiring camera has this many frames published and not yet sent: the fake camera
+# sends in wall time at the host's rate, so an unpaced world must not run ahead of it (a 5 fps acquisition,
+# whose host waits up to 200 ms for a set, let the IMU line's hold lapse and the world overran the feeds by 1.6 s)
 _VELOCITY_STEP_S = 1e-3
+BACKLOG_FRAMES = 2
 
 
 @dataclass(frozen=True)
@@ -243,6 +247,7 @@ class EmulatedCameraSet:
             self._was_acquiring = [False] * count
             self._running = True
         self.world.add(self)
+        self.world.add_hold(self.backlogged)
         self._endpoints = {
             "addresses": addresses,
             "netns": self._netns_path,
@@ -267,6 +272,7 @@ class EmulatedCameraSet:
             self._netns_path = None
 
     def stop(self) -> None:
+        self.world.remove_hold(self.backlogged)
         with self.world.lock:
             self._running = False
         if self._endpoints is not None and self._endpoints["interface"] == "fake":
@@ -323,6 +329,12 @@ class EmulatedCameraSet:
         else:
             rate = 0.0
         return int(round(1e9 / rate)) if rate > 0 else self.period_ns
+
+    def backlogged(self) -> bool:
+        """World hold: an acquiring camera has BACKLOG_FRAMES frames waiting to be sent (its emitter, paced in
+        wall time at the host's rate, is behind the world)."""
+        return any(acquiring and feed.queued >= BACKLOG_FRAMES
+                   for acquiring, feed in zip(self._was_acquiring, self._feeds))
 
     def camera_acquiring(self, index: int) -> bool:
         """Whether a host has started camera ``index``'s acquisition (AcquisitionStart)."""

@@ -387,3 +387,22 @@ def test_the_cameras_render_at_the_frame_rate_the_host_sets(interface: str) -> N
     finally:
         world.stop()
         cameras.stop()
+
+
+def test_an_unpaced_world_waits_for_the_cameras_instead_of_overrunning_them() -> None:
+    """At speed None the world runs as fast as it can, but the fake cameras send in wall time at the host's
+    rate: the world is held while a camera has frames waiting, so every set arrives, none is overrun."""
+    if not CAN_NETNS:
+        pytest.skip("needs root and iproute2 for the cameras' network namespace")
+    world = World(SimulatedClock(speed=None), step_ns=25_000_000)
+    cameras = EmulatedCameraSet(world, _core.thesis_rig(), fps=FPS, pose_source=slow_tool, interface="gige")
+    endpoints = cameras.start()
+    world.start()
+    try:
+        with driver_for(world, endpoints) as driver:
+            times = _frame_set_spacings(driver, 5.0, 12)
+        assert np.all(np.diff(times) == 200_000_000), np.diff(times)
+        assert all(feed["overruns"] == 0 for feed in cameras.truth()["feeds"])
+    finally:
+        world.stop()
+        cameras.stop()

@@ -91,6 +91,11 @@ void EmulatedCameraFeed::clear_faults() {
   loss_ratio_ = 0.0;
 }
 
+std::size_t EmulatedCameraFeed::queued() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return size_;
+}
+
 void EmulatedCameraFeed::discard_queued() {
   std::lock_guard<std::mutex> lock(mutex_);
   counters_.discarded += size_;

@@ -63,6 +63,8 @@ class EmulatedCameraFeed {
   void close();
 
   FeedCounters counters() const;
+  /// Frames published and not yet taken by the emitter.
+  std::size_t queued() const;
 
  private:
   struct Slot {
