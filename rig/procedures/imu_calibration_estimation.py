@@ -122,14 +122,19 @@ def mimo_rls(h_rows: list[np.ndarray], y_rows: list[np.ndarray], r_rows: list[np
     theta = np.zeros(p)
     cov = np.diag(np.broadcast_to(np.asarray(prior_variance, dtype=float), (p,)).copy())
     for h, y, r in zip(h_rows, y_rows, r_rows):
-        s = r + h @ cov @ h.T
-        gain = np.linalg.solve(s.T, (cov @ h.T).T).T  # P H^T S^-1
-        theta = theta + gain @ (y - h @ theta)
-        # eq. 2.9's P_k = P_{k-1} - K U P_{k-1}, evaluated in the Joseph form (the same value, but it stays
-        # symmetric and positive in floating point when R is many decades below the prior)
-        a = np.eye(p) - gain @ h
-        cov = a @ cov @ a.T + gain @ r @ gain.T
+        theta, cov = _joseph_update(theta, cov, h, y, r)
     return theta, cov
+
+
+def _joseph_update(theta: np.ndarray, cov: np.ndarray, h: np.ndarray, y: np.ndarray, r: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """One step of eq. 2.9: K = P H^T (R + H P H^T)^-1, theta += K (y - H theta), and P_k = P_{k-1} - K H P_{k-1}
+    evaluated in the Joseph form (the same value, but it stays symmetric and positive in floating point when R
+    is many decades below the prior)."""
+    s = r + h @ cov @ h.T
+    gain = np.linalg.solve(s.T, (cov @ h.T).T).T  # P H^T S^-1
+    a = np.eye(theta.size) - gain @ h
+    return theta + gain @ (y - h @ theta), a @ cov @ a.T + gain @ r @ gain.T
 
 
 def _column_scale(h: np.ndarray) -> np.ndarray:
@@ -221,12 +226,8 @@ def _solve(h_static: np.ndarray, y: np.ndarray, var: np.ndarray, times_s: np.nda
         for k in range(k_count):
             if k:
                 cov[p0:, p0:] += np.eye(3) * walk * max(1e-3, times_s[k] - times_s[k - 1])
-            h = np.concatenate([hs[k], np.eye(3)], axis=1)
-            innovation_cov = np.diag(var[k]) + h @ cov @ h.T
-            gain = np.linalg.solve(innovation_cov.T, (cov @ h.T).T).T
-            state = state + gain @ (y[k] - h @ state)
-            a = np.eye(p0 + 3) - gain @ h
-            cov = a @ cov @ a.T + gain @ np.diag(var[k]) @ gain.T
+            state, cov = _joseph_update(state, cov, np.concatenate([hs[k], np.eye(3)], axis=1), y[k],
+                                        np.diag(var[k]))
         static_r, bias_r = state[:p0], state[p0:]
     static = theta_full[:p0]
     if walk <= 0.0:
@@ -253,7 +254,18 @@ def _solve(h_static: np.ndarray, y: np.ndarray, var: np.ndarray, times_s: np.nda
     residual = y - np.einsum("kip,p->ki", hs, static) - track
     dof = max(1, y.size - p0 - (3 if walk <= 0 else 0))
     chi2 = float(np.sum(residual**2 * w) / dof)
-    cov_theta = np.block([[cov_full[:p0, :p0], cross], [cross.T, bias_cov]])
+    return _assemble(scale, normal, cov_full[:p0, :p0], cross, bias_cov, static, bias, static_r, bias_r, last,
+                     chi2, track)
+
+
+def _assemble(scale: np.ndarray, normal: np.ndarray, cov_static: np.ndarray, cross: np.ndarray,
+              bias_cov: np.ndarray, static: np.ndarray, bias: np.ndarray, static_r: np.ndarray, bias_r: np.ndarray,
+              bias_last: np.ndarray, chi2: float, track: np.ndarray) -> tuple[_Solution, float]:
+    """Both solvers' common end: the parameters back in their units (the static ones were column-scaled), the
+    covariance of [static, bias], the condition number of the static block and the recursion's agreement with
+    the batch, compared where both estimate the same thing (the bias at the last window)."""
+    p0 = static.size
+    cov_theta = np.block([[cov_static, cross], [cross.T, bias_cov]])
     unscale = np.concatenate([scale, np.ones(3)])
     cov_theta = cov_theta / np.outer(unscale, unscale)
     block = normal[:p0, :p0]
@@ -261,8 +273,7 @@ def _solve(h_static: np.ndarray, y: np.ndarray, var: np.ndarray, times_s: np.nda
     condition = float(np.linalg.cond(block / np.outer(d, d)))
     theta = np.concatenate([static / scale, bias])
     theta_rls = np.concatenate([static_r / scale, bias_r])
-    # compare the recursion with the batch where both estimate the same thing (the bias at the last window)
-    theta_batch_last = np.concatenate([static / scale, last])
+    theta_batch_last = np.concatenate([static / scale, bias_last])
     sigma = np.sqrt(np.diag(cov_theta))
     agreement = np.abs(theta_rls - theta_batch_last) / np.where(sigma > 0, sigma, 1.0)
     return _Solution(theta=theta, theta_rls=theta_rls, covariance=cov_theta, condition=condition, chi2=chi2,
@@ -335,29 +346,12 @@ def _solve_process(h_static: np.ndarray, y: np.ndarray, var: np.ndarray, mid_s: 
             state = f * state
             cov = cov * np.outer(f, f)
             cov[p:, p:] += np.diag(np.tile(q, 3))
-        h = np.concatenate([h_full[k], h_process], axis=1)
-        r = np.diag(var[k])
-        innovation_cov = r + h @ cov @ h.T
-        gain = np.linalg.solve(innovation_cov.T, (cov @ h.T).T).T
-        state = state + gain @ (y[k] - h @ state)
-        a = np.eye(n) - gain @ h
-        cov = a @ cov @ a.T + gain @ r @ gain.T
+        state, cov = _joseph_update(state, cov, np.concatenate([h_full[k], h_process], axis=1), y[k],
+                                    np.diag(var[k]))
     static_r = state[:p0]
     bias_r = state[p0:p] + (h_process @ state[p:])  # the bias at the last window
-    static = theta_full[:p0]
-    cov_theta = np.block([[cov_full[:p0, :p0], cross], [cross.T, bias_cov]])
-    unscale = np.concatenate([scale, np.ones(3)])
-    cov_theta = cov_theta / np.outer(unscale, unscale)
-    block = normal[:p0, :p0]
-    d = np.sqrt(np.diag(block))
-    condition = float(np.linalg.cond(block / np.outer(d, d)))
-    theta = np.concatenate([static / scale, bias])
-    theta_rls = np.concatenate([static_r / scale, bias_r])
-    theta_batch_last = np.concatenate([static / scale, track[-1]])
-    sigma = np.sqrt(np.diag(cov_theta))
-    agreement = np.abs(theta_rls - theta_batch_last) / np.where(sigma > 0, sigma, 1.0)
-    return _Solution(theta=theta, theta_rls=theta_rls, covariance=cov_theta, condition=condition, chi2=chi2,
-                     bias_track=track), float(agreement.max())
+    return _assemble(scale, normal, cov_full[:p0, :p0], cross, bias_cov, theta_full[:p0], bias, static_r, bias_r,
+                     track[-1], chi2, track)
 
 
 def fit_triad(windows: list[Window], triad: str, options: TriadOptions, passes: int = 3,

@@ -62,6 +62,17 @@ def test_calibration_model_inverts_exactly_like_the_core() -> None:
     assert ImuCalibration.from_dict(calibration.to_dict()).to_dict() == calibration.to_dict()
 
 
+def _ambient_truth(seed: int) -> tuple[object, ImuCalibration]:
+    """A drawn unit's calibration model without its thermal terms (the windows are at one temperature)."""
+    spec, params = _unit(seed)
+    truth = ImuCalibration.from_core(params, spec.reference_temperature_c)
+    for triad in (truth.gyro, truth.accel):
+        triad.thermal.bias[:] = 0.0
+        triad.thermal.scale[:] = 0.0
+        triad.thermal.hysteresis[:] = 0.0
+    return spec, truth
+
+
 def _synthetic_windows(truth: ImuCalibration, mounts: tuple, walk_mg_per_s: float = 0.0) -> list[Window]:
     """Exact window means from a known model (no noise), for the static tilts and spins of the sequence."""
     out = []
@@ -84,12 +95,7 @@ def _synthetic_windows(truth: ImuCalibration, mounts: tuple, walk_mg_per_s: floa
 
 
 def test_rls_and_batch_recover_a_known_model_from_exact_windows() -> None:
-    spec, params = _unit(5)
-    truth = ImuCalibration.from_core(params, spec.reference_temperature_c)
-    for triad in (truth.gyro, truth.accel):
-        triad.thermal.bias[:] = 0.0
-        triad.thermal.scale[:] = 0.0
-        triad.thermal.hysteresis[:] = 0.0
+    spec, truth = _ambient_truth(5)
     windows = _synthetic_windows(truth, (MOUNT_X, MOUNT_Y, MOUNT_Z))
     for walk in (0.0, 1e-6):
         fit = fit_imu(windows, g_sensitivity=True, gyro_bias_walk=walk * 1e-2, accel_bias_walk=walk)
@@ -108,12 +114,7 @@ def test_rls_and_batch_recover_a_known_model_from_exact_windows() -> None:
 
 
 def test_the_bias_process_fit_is_exact_on_exact_windows_and_its_recursion_equals_its_batch() -> None:
-    spec, params = _unit(5)
-    truth = ImuCalibration.from_core(params, spec.reference_temperature_c)
-    for triad in (truth.gyro, truth.accel):
-        triad.thermal.bias[:] = 0.0
-        triad.thermal.scale[:] = 0.0
-        triad.thermal.hysteresis[:] = 0.0
+    spec, truth = _ambient_truth(5)
     windows = _synthetic_windows(truth, (MOUNT_X, MOUNT_Y, MOUNT_Z))
     fit = fit_imu(windows, gyro_process=BiasProcess.from_spec(spec.gyro),
                   accel_process=BiasProcess.from_spec(spec.accel))
@@ -162,12 +163,7 @@ def test_the_bias_process_fit_reports_honest_sigmas_where_a_random_walk_does_not
     """Monte Carlo over 40 draws of the spec's own noise: the squared errors of the scale factors and of the
     test-mean biases, over their reported variances, average 1 (the chi-square band of 40 x 6 terms) for the
     fit that carries the bias process, and far more for a random-walk fit of the test-scale rate."""
-    spec, params = _unit(7)
-    truth = ImuCalibration.from_core(params, spec.reference_temperature_c)
-    for triad in (truth.gyro, truth.accel):
-        triad.thermal.bias[:] = 0.0
-        triad.thermal.scale[:] = 0.0
-        triad.thermal.hysteresis[:] = 0.0
+    spec, truth = _ambient_truth(7)
     draws = _noisy_draws(truth, spec, 40, seed=11)
     gyro_process, accel_process = BiasProcess.from_spec(spec.gyro), BiasProcess.from_spec(spec.accel)
 
