@@ -5,8 +5,8 @@ component renders each camera's image of the tool's markers with the C++ rendere
 FrameRenderer, the rig's camera models and poses) for the tool pose at t_k, and publishes it to that camera's
 feed (C++ EmulatedCameraFeed). ``fps`` is each camera's rate until a host configures one: then the camera's
 frame instants follow the AcquisitionFrameRate the host set (read back from the fake camera's frame-period
-register every step), on that rate's own grid k / rate, as a real free-running camera's would. The fake camera's fill-pattern callback (C++, on Aravis' fake-camera thread)
-sends the oldest published frame, stamped t_k in ns, through GVSP: a host acquiring through Aravis gets images
+register every step), on that rate's own grid k / rate, as a real free-running camera's would. The fake
+camera's fill-pattern callback (C++, on Aravis' fake-camera thread) sends the oldest published frame, stamped t_k in ns, through GVSP: a host acquiring through Aravis gets images
 timestamped in simulated time. See core/include/tiptrack/devices/emulated_gige_camera.hpp and docs/cameras.md.
 
 Transport (``start()`` returns the endpoints):
@@ -48,10 +48,10 @@ from tiptrack.emulators.world import World
 PoseSource = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 _HISTORY = 64  # rendered frames kept for truth look-ups (per camera set)
+_VELOCITY_STEP_S = 1e-3
 # The world waits while an acquiring camera has this many frames published and not yet sent: the fake camera
 # sends in wall time at the host's rate, so an unpaced world must not run ahead of it (a 5 fps acquisition,
 # whose host waits up to 200 ms for a set, let the IMU line's hold lapse and the world overran the feeds by 1.6 s)
-_VELOCITY_STEP_S = 1e-3
 BACKLOG_FRAMES = 2
 
 
@@ -320,15 +320,22 @@ class EmulatedCameraSet:
         """The fine step while acquiring with a tool to render (frame sets as the frames fall due)."""
         return 0 if self._running and self.pose_source is not None else None
 
+    def _host_setting(self, index: int) -> tuple[int, bool]:
+        """Camera ``index`` as the host has set it: its frame period (the host's AcquisitionFrameRate once it has
+        set one, else ``fps``) and whether it acquires (AcquisitionStart)."""
+        if self._servers:
+            server = self._servers[index]
+            rate, acquiring = float(server.frame_rate_hz), bool(server.acquiring)
+        elif self._endpoints is not None and self._endpoints["interface"] == "fake":
+            serial = self.serials[index]
+            rate, acquiring = float(_core.in_process_frame_rate_hz(serial)), bool(_core.in_process_acquiring(serial))
+        else:
+            rate, acquiring = 0.0, False
+        return (int(round(1e9 / rate)) if rate > 0 else self.period_ns), acquiring
+
     def camera_period_ns(self, index: int) -> int:
         """Camera ``index``'s frame period: the host's AcquisitionFrameRate once it has set one, else ``fps``."""
-        if self._servers:
-            rate = float(self._servers[index].frame_rate_hz)
-        elif self._endpoints is not None and self._endpoints["interface"] == "fake":
-            rate = float(_core.in_process_frame_rate_hz(self.serials[index]))
-        else:
-            rate = 0.0
-        return int(round(1e9 / rate)) if rate > 0 else self.period_ns
+        return self._host_setting(index)[0]
 
     def backlogged(self) -> bool:
         """World hold: an acquiring camera has BACKLOG_FRAMES frames waiting to be sent (its emitter, paced in
@@ -336,19 +343,10 @@ class EmulatedCameraSet:
         return any(acquiring and feed.queued >= BACKLOG_FRAMES
                    for acquiring, feed in zip(self._was_acquiring, self._feeds))
 
-    def camera_acquiring(self, index: int) -> bool:
-        """Whether a host has started camera ``index``'s acquisition (AcquisitionStart)."""
-        if self._servers:
-            return bool(self._servers[index].acquiring)
-        if self._endpoints is not None and self._endpoints["interface"] == "fake":
-            return bool(_core.in_process_acquiring(self.serials[index]))
-        return False
-
-    def _regrid(self, t_ns: int) -> None:
+    def _regrid(self, t_ns: int, periods: list[int]) -> None:
         """A camera whose configured period changed continues on its new grid from the next instant after t_ns
         that is also after the frames it has already rendered."""
-        for i in range(len(self._next_ns)):
-            period = self.camera_period_ns(i)
+        for i, period in enumerate(periods):
             if period != self._period_of[i]:
                 last = self._next_ns[i] - self._period_of[i]
                 self._next_ns[i] = (max(last, t_ns - period) // period + 1) * period
@@ -358,13 +356,14 @@ class EmulatedCameraSet:
         """Renders and publishes every camera's frame instants up to the current time t_ns."""
         if not self._running:
             return
-        self._regrid(t_ns)
+        settings = [self._host_setting(i) for i in range(len(self._next_ns))]
+        self._regrid(t_ns, [period for period, _ in settings])
         if self.pose_source is None:
             # nothing to render: each next frame is the first instant still to come, so that a tool appearing
             # after hours of soak is rendered from then on, not from the hours of frame instants before it
             self._next_ns = [max(n, (t_ns // p + 1) * p) for n, p in zip(self._next_ns, self._period_of)]
             return
-        acquiring = [self.camera_acquiring(i) for i in range(len(self._next_ns))]
+        acquiring = [on for _, on in settings]
         for i, now in enumerate(acquiring):
             if self._was_acquiring[i] and not now:
                 # a stopped camera sends nothing it exposed before: its unsent frames go, so that a restart

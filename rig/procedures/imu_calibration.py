@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from tiptrack.imu_specs import load_spec
+from tiptrack.imu_specs import DEFAULT_SPEC, load_spec
 from tiptrack.procedures.emulated_fixture import emulated_extras
 from tiptrack.procedures.imu_bias_process import BiasProcess
 from tiptrack.procedures.imu_calibration_estimation import CalibrationFit, Window, fit_imu, predict
@@ -69,7 +69,7 @@ class ImuCalibrationConfig:
     # the best estimate of the bias' mean over the test. None: a random walk of the rates below instead (0 = a
     # constant bias; the 3DM-GX1 wander's random-walk equivalent at the test's time scale, which understates the
     # fast wander: chi-square 1.5-2.1 and sigmas ~40 % short).
-    bias_model_spec: str | None = "3dm-gx1"
+    bias_model_spec: str | None = DEFAULT_SPEC
     accel_bias_walk_mg_per_sqrt_s: float = 0.025
     gyro_bias_walk_dps_per_sqrt_s: float = 0.0012
     limits: CalibrationLimits = field(default_factory=CalibrationLimits)

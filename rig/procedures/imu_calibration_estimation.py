@@ -23,6 +23,11 @@ with R_k the window mean's noise covariance (sample variance / count, per axis).
 theta = (H^T W H)^-1 H^T W Y of the same stacked system is the cross-check; its covariance (H^T W H)^-1 is
 scaled by the reduced chi-square when that exceeds 1 (bias wander makes the windows' scatter larger than white
 noise alone), and its condition number is that of the column-equilibrated normal matrix.
+
+**Bias wander.** The bias is a constant (eq. 2.5-2.9 as written), a random walk between windows (``_solve``),
+or the unit class' own bias process from its spec (``_solve_process``: generalised least squares for the batch
+and the same problem in Kalman form for the recursion; imu_bias_process.py). The production calibration uses
+the last (ImuCalibrationConfig.bias_model_spec).
 """
 
 from __future__ import annotations

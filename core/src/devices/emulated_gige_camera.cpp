@@ -166,18 +166,24 @@ void unregister_in_process_feed(const std::string& serial_number) {
   entry->feed->close();  // a host still attached holds the entry (attach's handle) and gets no more frames
 }
 
+namespace {
+/// The in-process fake camera a host has attached to this serial's feed, or null (call with the registry locked).
+ArvFakeCamera* attached_camera(const std::string& serial_number) {
+  auto it = registry().find(serial_number);
+  return it == registry().end() ? nullptr : it->second->camera;
+}
+}  // namespace
+
 double in_process_frame_rate_hz(const std::string& serial_number) {
   std::lock_guard<std::mutex> lock(registry_mutex());
-  auto it = registry().find(serial_number);
-  if (it == registry().end() || it->second->camera == nullptr) return 0.0;
-  return frame_rate_from_period(it->second->camera);
+  ArvFakeCamera* camera = attached_camera(serial_number);
+  return camera == nullptr ? 0.0 : frame_rate_from_period(camera);
 }
 
 bool in_process_acquiring(const std::string& serial_number) {
   std::lock_guard<std::mutex> lock(registry_mutex());
-  auto it = registry().find(serial_number);
-  return it != registry().end() && it->second->camera != nullptr &&
-         arv_fake_camera_get_acquisition_status(it->second->camera) != 0;
+  ArvFakeCamera* camera = attached_camera(serial_number);
+  return camera != nullptr && arv_fake_camera_get_acquisition_status(camera) != 0;
 }
 
 std::shared_ptr<void> attach_in_process_feed(ArvFakeCamera* camera, const std::string& serial_number) {
