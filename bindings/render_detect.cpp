@@ -602,7 +602,8 @@ void bind_render_detect(py::module_& m) {
   py::class_<FrameSetTracker>(m, "FrameSetTracker",
                               "N cameras × M markers (detect_frame_set.hpp). Results: pixel (N, M, 2), found, status "
                               "(codes of detection_status_names()), covariance (N, M, 2, 2), flux_dn.")
-      .def(py::init([](std::size_t camera_count, const py::object& markers, double blend_margin_px, int seen_memory_frames) {
+      .def(py::init([](std::size_t camera_count, const py::object& markers, double blend_margin_px, int seen_memory_frames,
+                       const py::object& frame_rate_hz) {
              std::vector<TrackerOptions> options;
              if (py::isinstance<py::int_>(markers)) {
                const int count = py::cast<int>(markers);
@@ -614,13 +615,22 @@ void bind_render_detect(py::module_& m) {
              if (camera_count == 0) throw py::value_error("camera_count must be >= 1");
              if (options.empty()) throw py::value_error("markers must not be empty");
              FrameSetOptions fo;
+             if (!frame_rate_hz.is_none()) {
+               const double rate = py::cast<double>(frame_rate_hz);
+               if (!(rate > 0)) throw py::value_error("frame_rate_hz must be > 0");
+               fo = FrameSetOptions::for_frame_rate(rate);
+             } else {
+               fo.seen_memory_frames = seen_memory_frames;
+             }
              fo.blend_margin_px = blend_margin_px;
-             fo.seen_memory_frames = seen_memory_frames;
              fo.validate();
              return std::make_unique<FrameSetTracker>(camera_count, options, fo);
            }),
            py::arg("camera_count"), py::arg("markers") = 2, py::arg("blend_margin_px") = 3.0, py::arg("seen_memory_frames") = 3,
-           "markers: a count (sub-pixel trackers ranked by flux) or a list of TrackerOptions (one per marker).")
+           py::arg("frame_rate_hz") = py::none(),
+           "markers: a count (sub-pixel trackers ranked by flux) or a list of TrackerOptions (one per marker). "
+           "frame_rate_hz: the cameras' rate; if given, seen_memory_frames is FrameSetOptions::for_frame_rate's "
+           "(0.15 s of frames) instead.")
       .def_property_readonly("camera_count", &FrameSetTracker::camera_count)
       .def_property_readonly("marker_count", &FrameSetTracker::marker_count)
       .def(

@@ -196,6 +196,92 @@ TEST(FrameSetTracker, FourCamerasTwoMarkersOnTheThesisRig) {
   EXPECT_THROW(tracker.start(4, 0, Vec2(1, 1)), std::out_of_range);
 }
 
+namespace {
+
+struct MarkerCounts {
+  int found[2] = {0, 0};
+  int eligible[2] = {0, 0};
+  double worst_px[2] = {0, 0};
+};
+
+// Frames f0 … f1 − 1 of a scenario through a frame-set tracker; counts per marker over every camera.
+MarkerCounts track_frames(const DetectionScenario& s, FrameSetTracker& tracker, int f0, int f1) {
+  FrameRenderer renderer(s.render);
+  std::vector<cv::Mat> images(s.rig.size());
+  std::vector<RenderTruth> truths(s.rig.size());
+  MarkerCounts counts;
+  for (int f = f0; f < f1; ++f) {
+    for (std::size_t c = 0; c < s.rig.size(); ++c)
+      truths[c] = renderer.render(s.rig.camera(c).model, s.rig.camera(c).T_world_cam, s.scene, s.frame_time(f), f,
+                                  static_cast<int>(c), images[c]);
+    const auto& results = tracker.track(images);
+    for (std::size_t c = 0; c < s.rig.size(); ++c) {
+      for (std::size_t m = 0; m < 2; ++m) {
+        const MarkerTruth& t = truths[c].markers[m];
+        const MarkerDetection& d = results[c][m];
+        const bool eligible = t.in_image && t.visible_fraction > 0.999 &&
+                              (truths[c].markers[0].pixel - truths[c].markers[1].pixel).norm() > 8.0;
+        if (!eligible) continue;
+        ++counts.eligible[m];
+        if (!d.found()) continue;
+        ++counts.found[m];
+        counts.worst_px[m] = std::max(counts.worst_px[m], (d.pixel - t.pixel).norm());
+      }
+    }
+  }
+  return counts;
+}
+
+}  // namespace
+
+// At 5 frames/s on hand-3d the tip moves 10 px (median) to 25 px (p99) between frames in a thesis-rig
+// camera, more than the 21 px window's half-width, and the window often holds the other marker. Measured
+// before the immediate search of detect_tracker.hpp: 70 % of the tips found; after: 95 %. Markers closer
+// than 8 px (blends) are not counted.
+TEST(FrameSetTracker, KeepsBothMarkersAtFiveFramesPerSecond) {
+  DetectionScenarioOptions so;
+  so.frame_rate_hz = 5.0;
+  const DetectionScenario s = make_thesis_detection_scenario(so);
+  FrameSetTracker tracker(s.rig.size(), ranked_marker_options(DetectorKind::kSubpixel, 2),
+                          FrameSetOptions::for_frame_rate(so.frame_rate_hz));
+  FrameRenderer renderer(s.render);
+  for (std::size_t c = 0; c < s.rig.size(); ++c) {
+    cv::Mat image;
+    const RenderTruth& t = renderer.render(s.rig.camera(c).model, s.rig.camera(c).T_world_cam, s.scene,
+                                           s.frame_time(0), 0, static_cast<int>(c), image);
+    for (std::size_t m = 0; m < 2; ++m) tracker.start(c, m, t.markers[m].pixel);
+  }
+  const MarkerCounts counts = track_frames(s, tracker, 0, 100);
+  for (int m = 0; m < 2; ++m) {
+    EXPECT_GT(counts.found[m], 0.9 * counts.eligible[m]) << "marker " << m;
+    EXPECT_LT(counts.worst_px[m], 0.6) << "marker " << m;
+  }
+  EXPECT_EQ(FrameSetOptions::for_frame_rate(20.0).seen_memory_frames, 3);
+  EXPECT_EQ(FrameSetOptions::for_frame_rate(5.0).seen_memory_frames, 0);
+  EXPECT_THROW(FrameSetOptions::for_frame_rate(0.0), std::invalid_argument);
+}
+
+// Both trackers of every camera started on the tip (as when the first frame shows the two markers merged):
+// the shaft marker's tracker must leave the tip's blob and find its own, instead of the two following one
+// blob (each reported blended) for the rest of the run.
+TEST(FrameSetTracker, TwoTrackersOnOneBlobSeparate) {
+  const DetectionScenario s = make_thesis_detection_scenario({});
+  FrameSetTracker tracker(s.rig.size(), ranked_marker_options(DetectorKind::kSubpixel, 2));
+  FrameRenderer renderer(s.render);
+  for (std::size_t c = 0; c < s.rig.size(); ++c) {
+    cv::Mat image;
+    const RenderTruth& t = renderer.render(s.rig.camera(c).model, s.rig.camera(c).T_world_cam, s.scene,
+                                           s.frame_time(0), 0, static_cast<int>(c), image);
+    for (std::size_t m = 0; m < 2; ++m) tracker.start(c, m, t.markers[0].pixel);
+  }
+  track_frames(s, tracker, 0, 5);
+  const MarkerCounts counts = track_frames(s, tracker, 5, 40);
+  for (int m = 0; m < 2; ++m) {
+    EXPECT_GT(counts.found[m], 0.85 * counts.eligible[m]) << "marker " << m;
+    EXPECT_LT(counts.worst_px[m], 0.6) << "marker " << m;
+  }
+}
+
 TEST(TrackerOptions, AreValidatedNamingTheField) {
   TrackerOptions o;
   o.window_px = 20;

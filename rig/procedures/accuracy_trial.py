@@ -323,7 +323,7 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
     t_start = station.clock.now_s()
     rig = station.camera_rig()
     cameras = getattr(station, "cameras", None)
-    tracker = MarkerTracker(rig)
+    tracker = MarkerTracker(rig, frame_rate_hz=fps)
     last_set_ns = -1
     frame_period_ns = int(round(1e9 / fps))
     if cameras is not None:

@@ -99,13 +99,15 @@ class MarkerTracker:
     """Frame sets in, fixes out, one set at a time (a live acquisition needs no frame kept): the trackers'
     state (their regions of interest) carries from one set to the next."""
 
-    def __init__(self, rig, min_cameras: int = 2) -> None:  # noqa: ANN001
+    def __init__(self, rig, min_cameras: int = 2, frame_rate_hz: float | None = None) -> None:  # noqa: ANN001
         from tiptrack import _core
 
         self._core = _core
         self.rig = rig
         self.min_cameras = min_cameras
-        self._tracker = _core.FrameSetTracker(len(rig), 2)
+        # with the rate, a marker's last-seen position counts for blends for 0.15 s, not 3 frames
+        # (core/.../vision/detect_frame_set.hpp, FrameSetOptions::for_frame_rate)
+        self._tracker = _core.FrameSetTracker(len(rig), 2, frame_rate_hz=frame_rate_hz)
         t_nav = np.asarray(rig.T_nav_world)
         self._r_nw, self._p_nw = t_nav[:3, :3], t_nav[:3, 3]
         self._rows: list[tuple] = []

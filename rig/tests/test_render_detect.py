@@ -122,6 +122,23 @@ def test_frame_set_tracker_on_rendered_thesis_rig_sequences() -> None:
     assert thesis["found"][:, :, 0].mean() > 0.8
 
 
+def test_frame_set_tracker_at_five_frames_per_second() -> None:
+    # At 5 frames/s the tip moves ~10 px between frames: the trackers search the frame when their window holds
+    # the other marker, and a marker's memory for blends is 0.15 s of frames (core tests measure the rest).
+    scenario = _core.thesis_detection_scenario(seed=1, frame_rate_hz=5.0)
+    times = [scenario.frame_time(k) for k in range(40)]
+    images, truth = _core.FrameRenderer(scenario.render_options).render_sequence(scenario.rig, scenario.scene, times)
+    tracker = _core.FrameSetTracker(4, 2, frame_rate_hz=5.0)
+    for c in range(4):
+        for m in range(2):
+            tracker.start(c, m, truth["pixel"][0, c, m])
+    result = tracker.track_sequence(images)
+    separated = np.linalg.norm(truth["pixel"][:, :, 0] - truth["pixel"][:, :, 1], axis=-1) > 8.0
+    assert result["found"][:, :, 0][separated].mean() > 0.9
+    with pytest.raises(ValueError, match="frame_rate_hz"):
+        _core.FrameSetTracker(4, 2, frame_rate_hz=0.0)
+
+
 def test_scene_trajectory_and_board_setters() -> None:
     rig = _core.thesis_rig()
     trajectory = _core.Trajectory("hand-3d", seed=3, origin_n=rig.T_nav_world[:3, :3] @ _core.thesis_workspace_centre())

@@ -176,7 +176,8 @@ TrialInputs make_trial_inputs(const SimTrialOptions& options, const TrialProgres
   vision::TrackerOptions tracker_base;
   tracker_base.subpixel.electrons_per_dn = render.sensor.electrons_per_dn;
   const std::size_t markers = scene.tool.markers.size() >= 2 && options.shaft_direction ? 2 : 1;
-  vision::FrameSetTracker tracker(in.rig.size(), vision::ranked_marker_options(options.detector, markers, tracker_base));
+  vision::FrameSetTracker tracker(in.rig.size(), vision::ranked_marker_options(options.detector, markers, tracker_base),
+                                  vision::FrameSetOptions::for_frame_rate(options.camera_fps));
   std::vector<cv::Mat> images(in.rig.size());
 
   const double frame_period = 1.0 / options.camera_fps;

@@ -1,6 +1,7 @@
 // Detection on a frame set from N cameras (detect_frame_set.hpp).
 #include "tiptrack/vision/detect_frame_set.hpp"
 
+#include <cmath>
 #include <limits>
 #include <stdexcept>
 #include <string>
@@ -20,6 +21,14 @@ std::vector<TrackerOptions> ranked_marker_options(DetectorKind detector, std::si
 void FrameSetOptions::validate() const {
   if (!(blend_margin_px >= 0)) throw std::invalid_argument("frame set blend_margin_px must be >= 0");
   if (seen_memory_frames < 0) throw std::invalid_argument("frame set seen_memory_frames must be >= 0");
+}
+
+FrameSetOptions FrameSetOptions::for_frame_rate(double frames_per_second) {
+  if (!(frames_per_second > 0)) throw std::invalid_argument("frame set frame rate must be > 0");
+  constexpr double kSeenMemoryS = 0.15;
+  FrameSetOptions options;
+  options.seen_memory_frames = static_cast<int>(std::floor(kSeenMemoryS * frames_per_second + 1e-9));
+  return options;
 }
 
 FrameSetTracker::FrameSetTracker(std::size_t camera_count, const std::vector<TrackerOptions>& marker_options,
@@ -78,6 +87,7 @@ const std::vector<std::vector<MarkerDetection>>& FrameSetTracker::track(const st
     }
     for (std::size_t m = 0; m < marker_count_; ++m) {
       if (!blended_[m]) continue;
+      row[m].discard_brightness();
       out[m].status = DetectionStatus::kBlended;
       out[m].pixel.setConstant(std::numeric_limits<double>::quiet_NaN());
       out[m].covariance.setConstant(std::numeric_limits<double>::quiet_NaN());

@@ -33,6 +33,7 @@ void TrackerOptions::validate() const {
   if (!(identity_smoothing > 0 && identity_smoothing <= 1)) throw std::invalid_argument("tracker identity_smoothing must be in (0, 1]");
   if (!(claim_radius_px >= 0)) throw std::invalid_argument("tracker claim_radius_px must be >= 0");
   if (max_gated_frames < 0) throw std::invalid_argument("tracker max_gated_frames must be >= 0");
+  if (!(recentre_px >= 0)) throw std::invalid_argument("tracker recentre_px must be >= 0");
   subpixel.validate();
   thesis.validate();
 }
@@ -54,6 +55,8 @@ void MarkerTracker::reset() {
   gated_frames_ = 0;
   reference_ = 0.0;
   identity_ = 0.0;
+  previous_reference_ = 0.0;
+  previous_identity_ = 0.0;
 }
 
 double MarkerTracker::brightness(const MarkerDetection& d) const {
@@ -80,14 +83,29 @@ void MarkerTracker::apply_gate(MarkerDetection* d) const {
   else if (b * gate > reference_ || b * k > identity_) d->status = DetectionStatus::kFluxJump;
 }
 
+bool MarkerTracker::is_claimed(const Vec2& pixel, const std::vector<Vec2>& claimed) const {
+  if (!pixel.allFinite()) return false;
+  const double claim_sq = options_.claim_radius_px * options_.claim_radius_px;
+  for (const Vec2& c : claimed)
+    if (c.allFinite() && (pixel - c).squaredNorm() <= claim_sq) return true;
+  return false;
+}
+
+void MarkerTracker::discard_brightness() {
+  reference_ = previous_reference_;
+  identity_ = previous_identity_;
+}
+
+bool MarkerTracker::another_marker(const MarkerDetection& d) const {
+  if (!(identity_ > 0) || !d.pixel.allFinite() || !(brightness(d) > 0)) return false;
+  return std::abs(std::log(brightness(d) / identity_)) > -std::log(options_.identity_ratio);
+}
+
 MarkerDetection MarkerTracker::acquire(const cv::Mat& image, const std::vector<Vec2>& claimed) {
   const std::vector<BlobCandidate>& blobs = subpixel_.find_blobs(image);
   candidates_.clear();
-  const double claim_sq = options_.claim_radius_px * options_.claim_radius_px;
   for (const BlobCandidate& b : blobs) {
-    bool taken = false;
-    for (const Vec2& c : claimed) taken = taken || (c.allFinite() && (b.centroid - c).squaredNorm() <= claim_sq);
-    if (!taken && candidates_.size() < kMaxSearchCandidates) candidates_.push_back(&b);
+    if (!is_claimed(b.centroid, claimed) && candidates_.size() < kMaxSearchCandidates) candidates_.push_back(&b);
   }
   MarkerDetection chosen;
   chosen.status = DetectionStatus::kNotTracked;
@@ -121,9 +139,25 @@ MarkerDetection MarkerTracker::track(const cv::Mat& image, const std::vector<Vec
   DetectionStatus window_status = DetectionStatus::kNotTracked;
   if (last_) {
     d = detect_in(image, *last_);
+    // Sub-pixel detector: re-centre once on the estimate when the marker has moved off the window's centre:
+    // the window cut the blob (a streak at hand speeds), and the aperture that the detector sizes from the
+    // blob's core inside the window came out too small, which biases the centroid by tenths of a pixel. (The
+    // thesis pipeline takes the largest boundary in its window; it is left as the thesis runs it.)
+    if (options_.detector == DetectorKind::kSubpixel && d.pixel.allFinite() &&
+        (d.pixel - *last_).norm() > options_.recentre_px) {
+      d = detect_in(image, d.pixel);
+    }
     apply_gate(&d);
-    seen(d.pixel);
-    const bool gated = gated_status(d.status);
+    // The window holds a blob that is not this marker's: its brightness is another marker's (at a low frame
+    // rate the window, placed where the marker was a frame ago, can catch another one), or another marker of
+    // this camera has already taken it (two trackers on one merged blob would otherwise follow it together
+    // for ever once the images separate). Search this frame now, claimed blobs excluded, instead of following
+    // it. A taken blob still counts as where this marker was seen (it is probably merged into it), so that
+    // the other marker is reported blended (detect_frame_set.hpp).
+    const bool taken = is_claimed(d.pixel, claimed);
+    const bool other = taken || another_marker(d);
+    if (!other || taken) seen(d.pixel);
+    const bool gated = gated_status(d.status) && !other;
     if (gated && ++gated_frames_ <= options_.max_gated_frames) {
       // The marker is probably there, partly hidden or merged with another blob: the window follows the raw
       // estimate, the result is reported not found.
@@ -133,6 +167,7 @@ MarkerDetection MarkerTracker::track(const cv::Mat& image, const std::vector<Vec
     }
     if (!gated) gated_frames_ = 0;
     window_status = d.status;
+    if (other) d.status = DetectionStatus::kNotTracked;
   }
   if (!d.found()) {
     d = acquire(image, claimed);
@@ -148,6 +183,8 @@ MarkerDetection MarkerTracker::track(const cv::Mat& image, const std::vector<Vec
   }
   gated_frames_ = 0;
   last_ = d.pixel;
+  previous_reference_ = reference_;
+  previous_identity_ = identity_;
   const double b = brightness(d);
   reference_ = reference_ > 0 ? (1 - options_.reference_smoothing) * reference_ + options_.reference_smoothing * b : b;
   identity_ = identity_ > 0 ? (1 - options_.identity_smoothing) * identity_ + options_.identity_smoothing * b : b;

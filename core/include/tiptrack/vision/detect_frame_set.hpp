@@ -26,9 +26,12 @@ std::vector<TrackerOptions> ranked_marker_options(DetectorKind detector, std::si
 
 struct FrameSetOptions {
   double blend_margin_px = 3.0;
-  int seen_memory_frames = 3;
+  int seen_memory_frames = 3;  ///< 0.15 s at 20 frames/s (the design rate); for_frame_rate() scales it
   /// Throws std::invalid_argument naming the bad field.
   void validate() const;
+  /// The defaults with the seen-memory held at 0.15 s of frames at this rate: a position seen 0.6 s ago (3
+  /// frames at 5 frames/s) is ~10 px off on a hand-held tool and would declare blends that are not there.
+  static FrameSetOptions for_frame_rate(double frames_per_second);
 };
 
 class FrameSetTracker {

@@ -10,7 +10,10 @@
 //
 // State machine per frame:
 //  - tracking: detect in the window centred on the last estimate (or the known start position given to
-//    start()); on success re-centre the window on the new estimate.
+//    start()); sub-pixel: if the estimate lies more than recentre_px from the window's centre, detect once more in a
+//    window centred on it (the first window cut the blob, and the aperture sized from that cut core is too
+//    small: a 4 px streak measured through a 3 px aperture was 0.18 px off); on success re-centre the window
+//    on the new estimate.
 //  - brightness gate (once a reference exists): a window detection below gate·fast reference or below
 //    identity_ratio·slow reference is reported kFluxDrop (a partly hidden marker biases the centroid), one
 //    above fast/gate or slow/identity_ratio kFluxJump (another blob merged into it); gate =
@@ -19,6 +22,11 @@
 //    follows the 1/Z² change of the flux: at 20 frames/s a tip approaching a camera at 0.84 m at 0.5 m/s
 //    gains 6 % a frame, and the EMA lags such a ramp by (1 − gain)/gain of a step, 6 %; the slow one lags
 //    the ±25 % flux swings of a ±10 cm depth excursion by less than its ×2 gate.
+//  - another marker's blob in the window: its brightness is outside [identity_ratio, 1/identity_ratio] of the
+//    slow reference, or another marker of this camera found it already (`claimed`). The frame is searched at
+//    once (below), claimed blobs excluded, instead of holding the window on it: at 5 frames/s the window,
+//    placed where the marker was 0.2 s ago, often holds the other marker, and two trackers that started on
+//    one merged blob would otherwise follow it together after the images separate.
 //  - blend (detect_subpixel.hpp step 6, detect_thesis.hpp): reported not found.
 //  - after a gate or blend failure the window follows the raw estimate (the marker is probably there) for up
 //    to max_gated_frames consecutive frames; then the marker counts as lost.
@@ -56,6 +64,7 @@ struct TrackerOptions {
   double identity_smoothing = 0.05; ///< EMA gain of the slow (identity) reference brightness
   double claim_radius_px = 4.0;     ///< blobs this close to a claimed position are not candidates
   int max_gated_frames = 2;         ///< consecutive gated/blended window detections before a search
+  double recentre_px = 2.0;         ///< sub-pixel: estimate this far off the window centre → detect again there
   SubpixelDetectorOptions subpixel;
   ThesisDetectorOptions thesis;
   /// Throws std::invalid_argument naming the bad field.
@@ -86,9 +95,18 @@ class MarkerTracker {
   /// The brightness this tracker gates on (flux or peak, see top).
   double brightness(const MarkerDetection& d) const;
 
+  /// Undo the last found detection's update of the reference brightnesses: FrameSetTracker calls it when it
+  /// reports that detection blended (its flux includes another marker's light and must not become this
+  /// marker's identity).
+  void discard_brightness();
+
  private:
   MarkerDetection detect_in(const cv::Mat& image, const Vec2& centre);
   void apply_gate(MarkerDetection* d) const;
+  /// A detection whose brightness is outside [identity_ratio, 1/identity_ratio] of the slow reference: a
+  /// different marker, not this one partly hidden.
+  bool another_marker(const MarkerDetection& d) const;
+  bool is_claimed(const Vec2& pixel, const std::vector<Vec2>& claimed) const;
   MarkerDetection acquire(const cv::Mat& image, const std::vector<Vec2>& claimed);
   void seen(const Vec2& pixel);
 
@@ -100,6 +118,8 @@ class MarkerTracker {
   int frames_since_seen_ = 0;
   double reference_ = 0.0;
   double identity_ = 0.0;
+  double previous_reference_ = 0.0;
+  double previous_identity_ = 0.0;
   int gated_frames_ = 0;
   std::vector<const BlobCandidate*> candidates_;
 };
