@@ -119,5 +119,49 @@ TEST(EskfPcrb, BoundIsBelowTheAchievedErrorAndTight) {
   EXPECT_NEAR(pcrb_efficiency(std::sqrt(3e-8), bounds), 1.0, 1e-12);
 }
 
+
+// Delayed delivery (pcrb.hpp, "Delayed measurements"): delivery at the exposure epoch is the on-time bound
+// exactly; a latency of d epochs leaves the bound at epoch k equal to the on-time bound's epoch k − d state
+// propagated, i.e. never below the on-time bound, equal to it once the fix is in and no other is pending,
+// and above it while one is pending; a delivery after the run's end leaves only the prior propagated.
+TEST(EskfPcrb, DelayedDeliveryBoundsTheReplayingFilter) {
+  ScenarioConfig config;
+  config.duration_s = 2.0;
+  const Scenario s = make_scenario(config);
+  const PcrbTruth truth = truth_of(s);
+  const PcrbResult on_time = posterior_cramer_rao_bound(s.options, s.initial, truth, s.tips, {});
+  const double h = 1.0 / config.imu_rate_hz;
+  auto epoch_of = [&](const TipPositionMeasurement& m) {
+    return static_cast<std::int64_t>(std::llround(ns_to_seconds(m.t_ns) / h));
+  };
+  PcrbDelivery at_exposure, late, never;
+  for (const TipPositionMeasurement& m : s.tips) {
+    at_exposure.tip_epoch.push_back(epoch_of(m));
+    late.tip_epoch.push_back(epoch_of(m) + 3);
+    never.tip_epoch.push_back(static_cast<std::int64_t>(truth.imu.size()) + 10);
+  }
+  const PcrbResult same = posterior_cramer_rao_bound(s.options, s.initial, truth, s.tips, {}, at_exposure);
+  const PcrbResult delayed = posterior_cramer_rao_bound(s.options, s.initial, truth, s.tips, {}, late);
+  const PcrbResult none = posterior_cramer_rao_bound(s.options, s.initial, truth, s.tips, {}, never);
+  const PcrbResult no_fixes = posterior_cramer_rao_bound(s.options, s.initial, truth, {}, {});
+  ASSERT_EQ(same.tip_position.size(), on_time.tip_position.size());
+  int above = 0;
+  for (std::size_t k = 0; k < on_time.tip_position.size(); ++k) {
+    const double reference = on_time.tip_position[k].trace();
+    EXPECT_NEAR(same.tip_position[k].trace(), reference, 1e-12 * reference) << "epoch " << k;
+    EXPECT_GE(delayed.tip_position[k].trace(), reference * (1 - 1e-9)) << "epoch " << k;
+    EXPECT_NEAR(none.tip_position[k].trace(), no_fixes.tip_position[k].trace(),
+                1e-9 * no_fixes.tip_position[k].trace()) << "epoch " << k;
+    if (delayed.tip_position[k].trace() > 1.01 * reference) ++above;
+  }
+  // Three of every five epochs between 50 ms fixes have the newest one pending.
+  const double pending_share = static_cast<double>(above) / on_time.tip_position.size();
+  EXPECT_GT(pending_share, 0.4);
+  EXPECT_LT(pending_share, 0.8);
+  PcrbDelivery wrong;
+  wrong.tip_epoch.assign(s.tips.size() + 1, 0);
+  EXPECT_THROW(posterior_cramer_rao_bound(s.options, s.initial, truth, s.tips, {}, wrong), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace tiptrack::fusion

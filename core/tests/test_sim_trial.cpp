@@ -193,15 +193,18 @@ TEST_F(SimTrialShortRun, EskfTracksTheTipAtTheImuRateWithAnHonestCovariance) {
   EXPECT_GT(m.nis_mean, 1.0);
   EXPECT_LT(m.nis_mean, 6.0);
   EXPECT_EQ(m.fixes_accepted + m.fixes_rejected, inputs_->vision.tip_fixes);
-  // The PCRB bounds an estimator whose fixes arrive on time; with the default 30 ms latency the output is a
-  // 30 ms longer prediction (measured: efficiency 1.63, tip 0.267 mm). On time: 1.20, 0.197 mm.
+  // The PCRB bounds the estimator given the fixes as delivered (pcrb.hpp, "Delayed measurements"): with the
+  // camera latency the output is a longer prediction, and the bound is larger by as much, so the efficiency
+  // stays near 1 with and without it (measured at 30 ms: 1.05 late, 1.06 on time; tip 0.26 / 0.19 mm).
   TrialInputs on_time = *inputs_;
   set_camera_latency(on_time, 0.0);
   const TrialMetrics t = run_trial_filter(on_time, "eskf").metrics;
   EXPECT_LT(t.tip_rms_mm, m.tip_rms_mm);
-  EXPECT_GT(t.pcrb_efficiency, 0.8);
-  EXPECT_LT(t.pcrb_efficiency, 1.35);
-  EXPECT_GT(m.pcrb_efficiency, t.pcrb_efficiency);
+  for (const TrialMetrics* r : {&t, &m}) {
+    EXPECT_GT(r->pcrb_efficiency, 0.8);
+    EXPECT_LT(r->pcrb_efficiency, 1.35);
+  }
+  EXPECT_GT(m.tip_rms_mm / m.pcrb_efficiency, t.tip_rms_mm / t.pcrb_efficiency);  // the bounds themselves
 }
 
 TEST_F(SimTrialShortRun, EveryFilterRunsOnTheSameInputs) {

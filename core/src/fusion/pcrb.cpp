@@ -35,11 +35,22 @@ EskfNominal nominal_at(const KinematicState& imu, const EskfOptions& options) {
 
 PcrbResult posterior_cramer_rao_bound(const EskfOptions& options, const TipInitialState& initial,
                                       const PcrbTruth& truth, const std::vector<TipPositionMeasurement>& tips,
-                                      const std::vector<ShaftDirectionMeasurement>& shafts) {
+                                      const std::vector<ShaftDirectionMeasurement>& shafts,
+                                      const PcrbDelivery& delivery) {
   if (truth.imu.size() != truth.increments.size() + 1) {
     throw std::invalid_argument("posterior_cramer_rao_bound: truth.imu must have increments.size() + 1 = " +
                                 std::to_string(truth.increments.size() + 1) + " states (got " +
                                 std::to_string(truth.imu.size()) + ")");
+  }
+  if (!delivery.tip_epoch.empty() && delivery.tip_epoch.size() != tips.size()) {
+    throw std::invalid_argument("posterior_cramer_rao_bound: delivery.tip_epoch has " +
+                                std::to_string(delivery.tip_epoch.size()) + " entries for " +
+                                std::to_string(tips.size()) + " tip measurements");
+  }
+  if (!delivery.shaft_epoch.empty() && delivery.shaft_epoch.size() != shafts.size()) {
+    throw std::invalid_argument("posterior_cramer_rao_bound: delivery.shaft_epoch has " +
+                                std::to_string(delivery.shaft_epoch.size()) + " entries for " +
+                                std::to_string(shafts.size()) + " shaft measurements");
   }
   // Initial covariance exactly as the filter's (an Eskf reset at the truth).
   Eskf start(options);
@@ -68,18 +79,33 @@ PcrbResult posterior_cramer_rao_bound(const EskfOptions& options, const TipIniti
   };
   std::vector<std::vector<std::size_t>> tips_at(epochs), shafts_at(epochs);
   std::vector<std::vector<double>> tip_delta(epochs), shaft_delta(epochs);
+  // The latest delivery epoch of the measurements exposed at each epoch (−1: none exposed there).
+  std::vector<std::int64_t> delivered_at(epochs, -1);
+  auto note_delivery = [&](std::size_t k, const std::vector<std::int64_t>& when, std::size_t i) {
+    const std::int64_t d = when.empty() ? static_cast<std::int64_t>(k) : std::max<std::int64_t>(when[i], k);
+    delivered_at[k] = std::max(delivered_at[k], d);
+  };
   for (std::size_t i = 0; i < tips.size(); ++i) {
     double delta = 0.0;
     const std::size_t k = nearest(tips[i].t_ns, &delta);
     tips_at[k].push_back(i);
     tip_delta[k].push_back(delta);
+    note_delivery(k, delivery.tip_epoch, i);
   }
   for (std::size_t i = 0; i < shafts.size(); ++i) {
     double delta = 0.0;
     const std::size_t k = nearest(shafts[i].t_ns, &delta);
     shafts_at[k].push_back(i);
     shaft_delta[k].push_back(delta);
+    note_delivery(k, delivery.shaft_epoch, i);
   }
+  // Branches of the bound without the pending measurements (see pcrb.hpp), oldest first.
+  struct PendingBranch {
+    std::int64_t delivered_at;
+    EskfMatrix bound;
+  };
+  std::vector<PendingBranch> pending;
+  pending.reserve(8);
 
   PcrbResult result;
   result.t_ns.reserve(epochs);
@@ -95,9 +121,16 @@ PcrbResult posterior_cramer_rao_bound(const EskfOptions& options, const TipIniti
       step.delta_velocity = increment.delta_velocity;
       step.c_previous = truth.imu[k - 1].q_nb.toRotationMatrix();
       step.c_current = truth.imu[k].q_nb.toRotationMatrix();
-      propagate_covariance(bound, eskf_transition(step, at, options.noise),
-                           eskf_process_noise(increment.dt, options.noise), layout);
+      const auto transition = eskf_transition(step, at, options.noise);
+      const auto process_noise = eskf_process_noise(increment.dt, options.noise);
+      propagate_covariance(bound, transition, process_noise, layout);
+      for (PendingBranch& branch : pending) propagate_covariance(branch.bound, transition, process_noise, layout);
     }
+    const auto epoch = static_cast<std::int64_t>(k);
+    pending.erase(std::remove_if(pending.begin(), pending.end(),
+                                 [epoch](const PendingBranch& b) { return b.delivered_at <= epoch; }),
+                  pending.end());
+    if (delivered_at[k] > epoch) pending.push_back({delivered_at[k], bound});
     for (std::size_t j = 0; j < tips_at[k].size(); ++j) {
       const TipPositionMeasurement& m = tips[tips_at[k][j]];
       auto linear = tip_position_measurement(at, layout, Vec3::Zero(), m.covariance, tip_delta[k][j]);
@@ -110,9 +143,10 @@ PcrbResult posterior_cramer_rao_bound(const EskfOptions& options, const TipIniti
       joseph_update(bound, linear, layout.dimension);
     }
     const Eigen::Matrix<double, 3, kEskfMaxStates> j = tip_position_jacobian(at, layout);
+    const EskfMatrix& reported = pending.empty() ? bound : pending.front().bound;
     result.t_ns.push_back(k == 0 ? initial.t_ns : truth.increments[k - 1].t_ns);
-    result.tip_position.push_back(j * bound * j.transpose());
-    result.attitude.push_back(bound.block<3, 3>(eskf_index::kAttitude, eskf_index::kAttitude));
+    result.tip_position.push_back(j * reported * j.transpose());
+    result.attitude.push_back(reported.block<3, 3>(eskf_index::kAttitude, eskf_index::kAttitude));
   }
   return result;
 }

@@ -39,7 +39,8 @@ double mean_tip_pcrb(const TrialInputs& inputs) {
   truth.increments = inputs.exact;
   truth.imu = inputs.imu_truth;
   const fusion::PcrbResult bound =
-      fusion::posterior_cramer_rao_bound(options, inputs.initial, truth, inputs.tips, inputs.shafts);
+      fusion::posterior_cramer_rao_bound(options, inputs.initial, truth, inputs.tips, inputs.shafts,
+                                         fusion::PcrbDelivery{inputs.tip_delivery_epoch, inputs.shaft_delivery_epoch});
   double sum = 0.0;
   for (const Mat3& b : bound.tip_position) sum += b.trace();
   return bound.tip_position.empty() ? kNaN : sum / static_cast<double>(bound.tip_position.size());

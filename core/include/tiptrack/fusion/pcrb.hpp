@@ -18,6 +18,17 @@
 // P₀⁻¹ from the same sigmas as Eskf::reset. Measurements are assigned to their nearest epoch, as the filter
 // does. The bound on the tip: B_tip = T B Tᵀ with T = ∂p_tip/∂δx at the truth (eskf_state.hpp).
 // Efficiency of a run: achieved tip RMS / √(mean over epochs of trace B_tip) (1 = efficient).
+//
+// Delayed measurements (PcrbDelivery). A fix exposed at epoch e but delivered at epoch D > e (camera
+// latency) cannot inform any output before D. The estimator that replays it (eskf.hpp) is, at each epoch k,
+// the on-time estimator given the measurements delivered by k; so is its bound. With delivery in exposure
+// order (a constant latency), the measurements pending at k are exactly those exposed from the oldest pending
+// one's epoch e* on, so the bound at k is B⁻(e*) — the bound just before the updates at e* — propagated
+// through e* + 1 … k without updates. The recursion keeps one such branch per pending exposure epoch (at most
+// ⌈latency · camera rate⌉ + 1 at a time) and reports the oldest; B itself still takes every update at its
+// exposure epoch. Without delivery epochs (or with D = e) the bound is the on-time one.
+// Validated in test_eskf_pcrb.cpp: zero latency gives the on-time bound exactly; a latency longer than the
+// run gives the prior propagated without any update.
 #include "tiptrack/fusion/eskf_options.hpp"
 #include "tiptrack/fusion/tip_filter.hpp"
 
@@ -37,10 +48,19 @@ struct PcrbResult {
   std::vector<Mat3> attitude;      ///< bound on the attitude error covariance (rad²)
 };
 
-/// Throws std::invalid_argument if imu.size() != increments.size() + 1.
+/// Delivery epochs (indices 0..N of PcrbTruth::imu) of the measurements, same indexing as tips / shafts; an
+/// empty vector means every measurement of that kind is delivered at its exposure epoch.
+struct PcrbDelivery {
+  std::vector<std::int64_t> tip_epoch;
+  std::vector<std::int64_t> shaft_epoch;
+};
+
+/// Throws std::invalid_argument if imu.size() != increments.size() + 1, or if a non-empty delivery vector's
+/// size differs from its measurements'.
 PcrbResult posterior_cramer_rao_bound(const EskfOptions& options, const TipInitialState& initial,
                                       const PcrbTruth& truth, const std::vector<TipPositionMeasurement>& tips,
-                                      const std::vector<ShaftDirectionMeasurement>& shafts);
+                                      const std::vector<ShaftDirectionMeasurement>& shafts,
+                                      const PcrbDelivery& delivery = {});
 
 /// achieved_rms / √(mean trace bound); bounds from `first` on (skip a start-up transient if wanted).
 double pcrb_efficiency(double achieved_tip_rms_m, const std::vector<Mat3>& tip_bounds, std::size_t first = 0);
