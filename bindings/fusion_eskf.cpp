@@ -404,7 +404,7 @@ void bind_fusion_eskf(py::module_& m) {
       py::arg("tip_covariance") = py::none(), py::arg("tip_arrival_t_ns") = py::none(),
       py::arg("shaft_t_ns") = py::none(), py::arg("shaft_direction") = py::none(),
       py::arg("shaft_covariance") = py::none(), py::arg("shaft_arrival_t_ns") = py::none(),
-      py::arg("tip_limit_m") = 1e-3, py::arg("attitude_limit_rad") = M_PI / 180.0, py::arg("sigma_multiplier") = 3.0,
+      py::arg("tip_limit_m") = 1e-3, py::arg("attitude_limit_rad") = M_PI / 180.0, py::arg("sigma_multiplier") = IntegrityOptions{}.sigma_multiplier,
       py::arg("smooth") = false,
       "Run the ESKF over N IMU increments (N×3 dtheta rad, N×3 dvel m/s, N dt s, N t_ns) from the initial tip "
       "state, with tip fixes (M tip_t_ns, M×3 tip_position, M×3×3 tip_covariance m²) and shaft directions "

@@ -1,5 +1,6 @@
 // The integrity monitor (integrity_monitor.hpp) on the ESKF during vision outages.
 #include "eskf_test_scenario.hpp"
+#include "tiptrack/fusion/chi_square.hpp"
 #include "tiptrack/fusion/integrity_monitor.hpp"
 
 #include <gtest/gtest.h>
@@ -69,7 +70,11 @@ TEST(EskfIntegrity, AlarmPrecedesTheTrueErrorAndClearsAfterReanchoring) {
 
 // The bounds: k·√λ_max, attitude limit in radians; non-finite covariances alarm; re-zero resets.
 TEST(EskfIntegrity, BoundsHysteresisAndReset) {
+  // The default multiplier bounds the 3-D norm at the 3σ probability.
+  EXPECT_NEAR(IntegrityOptions{}.sigma_multiplier, std::sqrt(chi_square_quantile(0.9973002, 3)), 1e-4);
   IntegrityOptions options;
+  options.sigma_multiplier = 3.0;
+  options.anchor_fixes = 1;
   options.clear_fraction = 0.8;
   IntegrityMonitor monitor(options);
   TipEstimate e;
@@ -97,6 +102,28 @@ TEST(EskfIntegrity, BoundsHysteresisAndReset) {
   e.attitude_covariance = Mat3::Identity() * 1e-8;
   EXPECT_TRUE(monitor.update(e, true).alarm);
   EXPECT_THROW(IntegrityMonitor(IntegrityOptions{0.0}), std::invalid_argument);
+  IntegrityOptions no_anchor;
+  no_anchor.anchor_fixes = 0;
+  EXPECT_THROW(IntegrityMonitor{no_anchor}, std::invalid_argument);
+}
+
+// Re-anchoring after an outage takes anchor_fixes accepted vision measurements, however small the bound.
+TEST(EskfIntegrity, ClearingWaitsForTheAnchorFixes) {
+  IntegrityOptions options;
+  options.anchor_fixes = 3;
+  IntegrityMonitor monitor(options);
+  TipEstimate e;
+  e.valid = true;
+  e.attitude_covariance = Mat3::Identity() * 1e-8;
+  e.tip_position_covariance = Mat3::Identity() * std::pow(0.5e-3, 2);  // 1.5 mm
+  EXPECT_TRUE(monitor.update(e, false).raised);
+  e.tip_position_covariance = Mat3::Identity() * std::pow(0.1e-3, 2);  // 0.3 mm
+  EXPECT_TRUE(monitor.update(e, true).alarm);   // 1 fix
+  EXPECT_TRUE(monitor.update(e, false).alarm);  // none
+  EXPECT_TRUE(monitor.update(e, true).alarm);   // 2
+  const IntegrityStatus s = monitor.update(e, true);  // 3
+  EXPECT_FALSE(s.alarm);
+  EXPECT_TRUE(s.cleared);
 }
 
 // A re-zero in the holder (TipFilter::reset) after an outage brings the filter back to its initial

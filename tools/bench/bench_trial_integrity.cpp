@@ -4,9 +4,10 @@
 // Run: rendering, detection and triangulation for real (core/fusion/trial_inputs.hpp).
 //
 //   build/<dir>/tools/bench/bench_trial_integrity [--seeds 20] [--first-seed 1] [--trajectory hand-3d]
-//       [--duration 20] [--fps 16] [--at 8] [--filter eskf] [--sigma-multiplier 3]
-// --sigma-multiplier: k of the monitor's bound k·√λ_max (3 = the 3σ, per axis; 3.76 bounds the 3-D
-// norm of the error at 99.7 %, integrity_monitor.hpp — the missed-sample count is about the norm).
+//       [--duration 20] [--fps 16] [--at 8] [--filter eskf] [--sigma-multiplier 3.7625]
+// --sigma-multiplier: k of the monitor's bound k·√λ_max; the default, 3.7625 = √χ²₃(0.9973), bounds the norm
+// of the 3-D error at 99.73 % (integrity_monitor.hpp; the missed-sample count is about the norm); 3 is the
+// per-axis 3σ.
 // The occluded pair rotates with the seed: cameras (s mod 4, s + 1 mod 4), i.e. adjacent and opposite-ish
 // views in turn.
 #include "tiptrack/fusion/sim_trial.hpp"
@@ -22,7 +23,7 @@ int main(int argc, char** argv) {
   int seeds = 20;
   std::uint64_t first_seed = 1;
   std::string trajectory = "hand-3d", filter = "eskf";
-  double duration = 20.0, fps = 16.0, at = 8.0, sigma_multiplier = 3.0;
+  double duration = 20.0, fps = 16.0, at = 8.0, sigma_multiplier = fusion::IntegrityOptions{}.sigma_multiplier;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string arg = argv[i], value = argv[i + 1];
     if (arg == "--seeds") seeds = std::stoi(value);

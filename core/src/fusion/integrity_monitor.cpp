@@ -18,6 +18,10 @@ IntegrityMonitor::IntegrityMonitor(const IntegrityOptions& options) : options_(o
   positive(options.tip_limit_m, "tip_limit_m");
   positive(options.attitude_limit_rad, "attitude_limit_rad");
   positive(options.sigma_multiplier, "sigma_multiplier");
+  if (options.anchor_fixes < 1) {
+    throw std::invalid_argument("IntegrityOptions: anchor_fixes must be >= 1 (got " +
+                                std::to_string(options.anchor_fixes) + ")");
+  }
   if (!(options.clear_fraction > 0.0 && options.clear_fraction <= 1.0)) {
     throw std::invalid_argument("IntegrityOptions: clear_fraction must be in (0, 1] (got " +
                                 std::to_string(options.clear_fraction) + ")");
@@ -40,16 +44,16 @@ IntegrityStatus IntegrityMonitor::update(const TipEstimate& estimate, bool visio
   const bool exceeded = !(status.tip_bound_m <= options_.tip_limit_m) ||
                         !(status.attitude_bound_rad <= options_.attitude_limit_rad);
   if (alarm_) {
-    anchored_since_alarm_ = anchored_since_alarm_ || vision_accepted;
+    if (vision_accepted) ++anchors_since_alarm_;
     const bool inside = status.tip_bound_m <= options_.clear_fraction * options_.tip_limit_m &&
                         status.attitude_bound_rad <= options_.clear_fraction * options_.attitude_limit_rad;
-    if (inside && anchored_since_alarm_) {
+    if (inside && anchors_since_alarm_ >= options_.anchor_fixes) {
       alarm_ = false;
       status.cleared = true;
     }
   } else if (exceeded) {
     alarm_ = true;
-    anchored_since_alarm_ = false;
+    anchors_since_alarm_ = 0;
     status.raised = true;
   }
   status.alarm = alarm_;
@@ -58,7 +62,7 @@ IntegrityStatus IntegrityMonitor::update(const TipEstimate& estimate, bool visio
 
 void IntegrityMonitor::reset() {
   alarm_ = false;
-  anchored_since_alarm_ = false;
+  anchors_since_alarm_ = 0;
 }
 
 }  // namespace tiptrack::fusion
