@@ -88,7 +88,7 @@ int main(int argc, char** argv) {
   double duration = 60.0;
   double min_pixel_sigma = SimTrialOptions{}.min_pixel_sigma_px;
   std::string out_path = "docs/fusion-table8.md", csv_path;
-  std::string command = "build/dev-trialsim/tools/bench/bench_table8";
+  std::string command = argv[0];
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     auto next = [&]() -> std::string {
@@ -143,10 +143,13 @@ int main(int argc, char** argv) {
                 inputs.vision.frame_sets, inputs.vision.fix_error_rms_m * 1e3};
         mine.push_back(row);
       }
-      // The ESKF once more with every fix on time (latency 0): what the PCRB bounds (see trial_inputs.hpp).
+      // The ESKF once more with every fix on time (latency 0), against the bound of on-time delivery
+      // (pcrb.hpp: the bound depends on when the fixes arrive).
       TrialInputs on_time = inputs;
       set_camera_latency(on_time, 0.0);
-      mine.push_back(Row{jobs[j], "eskf-on-time", run_trial_filter(on_time, "eskf", run_options).metrics,
+      TrialRunOptions on_time_options = run_options;
+      on_time_options.mean_tip_pcrb_m2 = mean_tip_pcrb(on_time);
+      mine.push_back(Row{jobs[j], "eskf-on-time", run_trial_filter(on_time, "eskf", on_time_options).metrics,
                          inputs.vision.tip_fixes, inputs.vision.frame_sets, inputs.vision.fix_error_rms_m * 1e3});
       std::lock_guard<std::mutex> lock(mutex);
       rows.insert(rows.end(), mine.begin(), mine.end());
@@ -211,8 +214,8 @@ int main(int argc, char** argv) {
       md << "\n";
     }
     md << "\nESKF in detail (median (IQR) over the seeds; NEES and NIS of the tip, 3 dof; PCRB efficiency = tip RMS / "
-          "√(mean PCRB); \"on time\": the same inputs with every fix delivered at its exposure epoch, the case the PCRB "
-          "bounds):\n\n| camera rate | tip RMS mm | attitude RMS deg | tip p95 mm | tip max mm | NEES mean | NIS mean | PCRB efficiency | output Hz | "
+          "√(mean PCRB), the bound for the fixes as delivered (pcrb.hpp); \"on time\": the same inputs with every fix "
+          "delivered at its exposure epoch, against its own bound):\n\n| camera rate | tip RMS mm | attitude RMS deg | tip p95 mm | tip max mm | NEES mean | NIS mean | PCRB efficiency | output Hz | "
           "samples > 1 mm unalarmed | fix RMS mm | fixes / frame sets |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for (const double fps : rates) for (const char* variant : {"eskf", "eskf-on-time"}) {
       const auto e = [&](auto field) { return select(trajectory, fps, variant, field); };
