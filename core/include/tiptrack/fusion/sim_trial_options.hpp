@@ -39,7 +39,10 @@ struct SimTrialOptions {
   vision::DetectorKind detector = vision::DetectorKind::kSubpixel;
   /// Frame k is exposed around t = k / camera_fps + camera_phase_s (off the IMU grid on purpose).
   double camera_phase_s = 0.0037;
-  /// A frame set's fix reaches the filter this long after its mid-exposure (readout + processing).
+  /// A frame set's fix reaches the filter this long after its mid-exposure. 30 ms for cameras of the thesis'
+  /// class (Table 1, 2:1 interlaced NTSC): the second half of the 1/60 s exposure (8.3 ms), one field's
+  /// readout (16.7 ms), then the grabber's transfer, detection and triangulation (≈ 5 ms). The filter applies
+  /// a fix at the first IMU epoch at or after its arrival, so the effective delay is 30–40 ms.
   double camera_latency_s = 0.03;
   /// Floor of the per-camera, per-axis pixel σ given to triangulation (the detector's own covariance counts
   /// shot and read noise only; the floor covers the rest of the centroid error: blur, defocus, sampling).
