@@ -23,9 +23,15 @@ and the twist about the axis make observable in all three components.
   see it), gyro bias from the same static mean, then the gyros integrated (exact rotation-vector steps).
 - The residual attitude error psi (nav, small) of that integration leaks gravity into the regressand:
   C^T g = C_hat^T g + C_hat^T [g x] psi. It is modelled as psi(t) = psi_0 + G(t) beta with G(t) = int C_hat dt
-  (an initial levelling error and a residual gyro bias beta), and a constant accelerometer bias b_a is added.
-  Unknowns [r (3), b_a (3), psi_0 x/y (2), beta (3)] solve one linear least squares; the covariance is the
-  residual variance times (A^T A)^-1 (white-residual approximation; the smoothing correlates neighbouring rows,
+  (an initial levelling error and a residual gyro bias beta), and an accelerometer bias b_a is added.
+- The 3DM-GX1's biases wander within tens of seconds (0.2 mg and 0.02 deg/s at its 15 s Allan floor). Divided by
+  the pivot's omega^2 (1-4 rad^2/s^2), a constant-bias fit turns 0.2 mg of wander into ~1 mm of r, and the same
+  seed scattered 0.3-1.9 mm from run to run. So b_a is piecewise linear in time (knots every 10 s) and beta
+  piecewise constant (5 s segments, G_j integrating C_hat over segment j only): the wander is slow against the
+  0.5-0.9 Hz pivoting that carries r, so it separates. On the recorded runs of the production fixture this took
+  the error from 0.33 / 0.43 / 1.69 / 1.75 mm to 0.14 / 0.13 / 0.85 / 0.74 mm.
+  Unknowns [r (3), b_a knots (3 K), psi_0 x/y (2), beta (3 per segment)] solve one linear least squares; the
+  covariance is the residual variance times (A^T A)^-1 (white-residual approximation; the smoothing correlates neighbouring rows,
   so the LS sigma is scaled by the square root of the filter's noise-equivalent number of samples).
 
 **From the cameras** (the standard pivot calibration): the shaft marker moves on a sphere about the pivot,
@@ -142,12 +148,26 @@ def _advance(signal: np.ndarray, dt_s: float, delay_s: float) -> np.ndarray:
     return np.stack([np.interp(t + delay_s, t, signal[:, i]) for i in range(signal.shape[1])], axis=1)
 
 
+def _hat_basis(t_s: np.ndarray, knot_s: float) -> np.ndarray:
+    """Piecewise-linear ("hat") basis over t_s with knots every knot_s from t_s[0]: (n, K), rows sum to 1."""
+    knots = t_s[0] + knot_s * np.arange(max(2, int(math.ceil((t_s[-1] - t_s[0]) / knot_s)) + 1))
+    position = np.clip((t_s - knots[0]) / knot_s, 0.0, knots.size - 1.0)
+    lower = np.minimum(np.floor(position).astype(int), knots.size - 2)
+    frac = position - lower
+    basis = np.zeros((t_s.size, knots.size))
+    basis[np.arange(t_s.size), lower] = 1.0 - frac
+    basis[np.arange(t_s.size), lower + 1] = frac
+    return basis
+
+
 def estimate_tip_from_imu(dtheta: np.ndarray, dvel: np.ndarray, dt_s: float, static_s: float,
                           window_s: float = 0.21, order: int = 4, gravity_m_s2: float = GRAVITY_M_S2,
-                          delays_s: tuple[float, float] = (0.0, 0.0)) -> ImuTipEstimate:
+                          delays_s: tuple[float, float] = (0.0, 0.0), accel_bias_knot_s: float | None = 10.0,
+                          gyro_bias_segment_s: float | None = 5.0) -> ImuTipEstimate:
     """r from calibrated increments recorded with the tip in the divot: the first ``static_s`` still (the
-    levelling), then pivoting; ``delays_s`` = the (gyro, accelerometer) filter delays to undo. See the module
-    text."""
+    levelling), then pivoting; ``delays_s`` = the (gyro, accelerometer) filter delays to undo. The
+    accelerometer bias is piecewise linear with knots every ``accel_bias_knot_s`` and the residual gyro bias
+    piecewise constant over ``gyro_bias_segment_s`` (None: constant over the record). See the module text."""
     dtheta = _advance(np.asarray(dtheta, dtype=float), dt_s, delays_s[0])
     dvel = _advance(np.asarray(dvel, dtype=float), dt_s, delays_s[1])
     n = dtheta.shape[0]
@@ -180,21 +200,29 @@ def estimate_tip_from_imu(dtheta: np.ndarray, dvel: np.ndarray, dt_s: float, sta
     y = f[sel] + np.einsum("nji,j->ni", c, g_n)  # = -M r + b_a - C^T [g x] psi
     g_skew = _skew(g_n[None])[0]
     ct_g = np.einsum("nji,jk->nik", c, g_skew)  # C^T [g x]
-    integral = np.cumsum(c_mid, axis=0) * dt_s  # G(t) = int C_hat dt
     rows = y.shape[0]
-    a = np.zeros((rows, 3, 11))
-    a[:, :, 0:3] = -m
-    a[:, :, 3:6] = np.eye(3)
-    a[:, :, 6:8] = -ct_g[:, :, 0:2]
-    a[:, :, 8:11] = -ct_g @ integral[sel]
-    a = a.reshape(rows * 3, 11)
+    t_rows = np.arange(n)[sel] * dt_s
+    bias_basis = _hat_basis(t_rows, accel_bias_knot_s) if accel_bias_knot_s else np.ones((rows, 1))
+    # G_j(t) = int over segment j (up to t) of C_hat dt: psi(t) = psi_0 + sum_j G_j(t) beta_j
+    t_all = np.arange(n) * dt_s
+    segments = (np.floor(t_all / gyro_bias_segment_s).astype(int) if gyro_bias_segment_s
+                else np.zeros(n, dtype=int))
+    blocks = [-m]
+    blocks += [bias_basis[:, j, None, None] * np.eye(3)[None] for j in range(bias_basis.shape[1])]
+    blocks.append(-ct_g[:, :, 0:2])
+    for j in np.unique(segments):
+        integral = np.cumsum(c_mid * (segments == j)[:, None, None], axis=0) * dt_s
+        blocks.append(-ct_g @ integral[sel])
+    a = np.concatenate(blocks, axis=2)
+    unknowns = a.shape[2]
+    a = a.reshape(rows * 3, unknowns)
     b = y.reshape(rows * 3)
     scale = np.linalg.norm(a, axis=0)
     scale[scale == 0] = 1.0
     solution, _, _, singular = np.linalg.lstsq(a / scale, b, rcond=None)
     x = solution / scale
     residual = b - a @ x
-    dof = max(1, b.shape[0] - 11)
+    dof = max(1, b.shape[0] - unknowns)
     sigma2 = float(residual @ residual) / dof
     # the smoothing makes about `window / (noise-equivalent width)` consecutive rows carry the same noise
     nen = float(1.0 / np.sum(savgol_filter(np.eye(window)[window // 2], window, order) ** 2))
@@ -202,7 +230,7 @@ def estimate_tip_from_imu(dtheta: np.ndarray, dvel: np.ndarray, dt_s: float, sta
     return ImuTipEstimate(
         tip_offset_b=x[0:3].copy(),
         covariance=covariance[0:3, 0:3].copy(),
-        accel_bias_b=x[3:6].copy(),
+        accel_bias_b=(bias_basis.mean(axis=0) @ x[3:3 + 3 * bias_basis.shape[1]].reshape(-1, 3)).copy(),
         residual_rms_m_s2=math.sqrt(float(residual @ residual) / b.shape[0]),
         condition_number=float(singular[0] / singular[-1]),
         samples=rows,

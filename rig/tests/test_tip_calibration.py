@@ -33,6 +33,17 @@ def test_levelling_inverts_gravity() -> None:
     assert np.allclose(level_attitude(f), c, atol=1e-12)
 
 
+def test_the_bias_basis_is_a_partition_of_unity_that_follows_a_linear_drift() -> None:
+    from tiptrack.procedures.tip_estimation import _hat_basis
+
+    t = np.arange(0.25, 61.0, 0.01)
+    basis = _hat_basis(t, 10.0)
+    assert basis.shape == (t.size, 8) and np.allclose(basis.sum(axis=1), 1.0) and (basis >= 0).all()
+    drift = 0.3e-3 + 2e-5 * t  # a bias walking linearly is represented exactly by its knot values
+    knots, *_ = np.linalg.lstsq(basis, drift, rcond=None)
+    assert np.allclose(basis @ knots, drift, atol=1e-12)
+
+
 def test_tip_calibration_on_the_emulated_station_meets_acceptance_3() -> None:
     from tiptrack.procedures.imu_calibration_model import ImuCalibration
     from tiptrack.procedures.tip_calibration import TipCalibrationConfig, run_tip_calibration
