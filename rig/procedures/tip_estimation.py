@@ -31,8 +31,8 @@ and the twist about the axis make observable in all three components.
   0.5-0.9 Hz pivoting that carries r, so it separates. On the recorded runs of the production fixture this took
   the error from 0.33 / 0.43 / 1.69 / 1.75 mm to 0.14 / 0.13 / 0.85 / 0.74 mm.
   Unknowns [r (3), b_a knots (3 K), psi_0 x/y (2), beta (3 per segment)] solve one linear least squares; the
-  covariance is the residual variance times (A^T A)^-1 (white-residual approximation; the smoothing correlates neighbouring rows,
-  so the LS sigma is scaled by the square root of the filter's noise-equivalent number of samples).
+  covariance is the residual variance times (A^T A)^-1 (white-residual approximation; the smoothing correlates
+  neighbouring rows, so the LS sigma is scaled by the square root of the filter's noise-equivalent number of samples).
 
 **From the cameras** (the standard pivot calibration): the shaft marker moves on a sphere about the pivot,
 |m_k - c|^2 = rho^2. The algebraic fit |m|^2 = 2 m.c + (rho^2 - |c|^2) is linear in (c, rho^2 - |c|^2); a few

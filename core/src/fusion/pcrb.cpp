@@ -42,16 +42,14 @@ PcrbResult posterior_cramer_rao_bound(const EskfOptions& options, const TipIniti
                                 std::to_string(truth.increments.size() + 1) + " states (got " +
                                 std::to_string(truth.imu.size()) + ")");
   }
-  if (!delivery.tip_epoch.empty() && delivery.tip_epoch.size() != tips.size()) {
-    throw std::invalid_argument("posterior_cramer_rao_bound: delivery.tip_epoch has " +
-                                std::to_string(delivery.tip_epoch.size()) + " entries for " +
-                                std::to_string(tips.size()) + " tip measurements");
-  }
-  if (!delivery.shaft_epoch.empty() && delivery.shaft_epoch.size() != shafts.size()) {
-    throw std::invalid_argument("posterior_cramer_rao_bound: delivery.shaft_epoch has " +
-                                std::to_string(delivery.shaft_epoch.size()) + " entries for " +
-                                std::to_string(shafts.size()) + " shaft measurements");
-  }
+  auto check_delivery = [](const std::vector<std::int64_t>& epochs, std::size_t measurements, const char* kind) {
+    if (epochs.empty() || epochs.size() == measurements) return;
+    throw std::invalid_argument(std::string("posterior_cramer_rao_bound: delivery.") + kind + "_epoch has " +
+                                std::to_string(epochs.size()) + " entries for " + std::to_string(measurements) +
+                                " " + kind + " measurements");
+  };
+  check_delivery(delivery.tip_epoch, tips.size(), "tip");
+  check_delivery(delivery.shaft_epoch, shafts.size(), "shaft");
   // Initial covariance exactly as the filter's (an Eskf reset at the truth).
   Eskf start(options);
   TipInitialState at_truth = initial;
