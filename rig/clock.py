@@ -8,6 +8,8 @@ Times are int64 nanoseconds on one monotonic clock per run (``now_ns``); interva
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from typing import Protocol
 
 
@@ -21,6 +23,12 @@ class Clock(Protocol):
     def wall_timeout(self, seconds: float) -> float:
         """The wall-clock time in which ``seconds`` of run time pass (for I/O deadlines: a driver's deadline is
         run time, a serial read waits in wall time)."""
+
+    def waiting(self, ready: Callable[[], bool] | None = None) -> AbstractContextManager[None]:
+        """Around a driver's wait for a device: the run's time may pass meanwhile. On the emulated station the
+        world holds while the procedure's thread runs outside such a wait (so a busy host costs no simulated
+        time), and while ``ready()`` says the wait is about to end (the data is there); on the bench time passes
+        anyway."""
 
 
 class WallClock:
@@ -38,6 +46,9 @@ class WallClock:
 
     def wall_timeout(self, seconds: float) -> float:
         return max(0.0, seconds)
+
+    def waiting(self, ready: Callable[[], bool] | None = None) -> AbstractContextManager[None]:
+        return nullcontext()
 
     def now_s(self) -> float:
         return self.now_ns() * 1e-9

@@ -173,7 +173,8 @@ class AravisCameraSet:
         while True:
             wait = min(_READ_SLICE_S, deadline.remaining())
             try:
-                got = cameras.read_frame_set(timeout_s=wait)
+                with deadline.waiting():
+                    got = cameras.read_frame_set(timeout_s=wait)
             except _core.CameraError as error:
                 raise _mapped(error, self._name) from error
             if got is not None:

@@ -23,11 +23,15 @@ Expiry, fixed when the call starts:
 Against the emulators a deadline is honest under load: the world's clock stands still while a request is
 being answered (tiptrack.emulators.line_hold), so a live emulator's answer is on the line before the run-time
 budget can pass, and a late answer (DelayBytes) or none (DropBytes, a silent node) is timed in simulated time.
+Every blocking call a driver makes on a device sits inside ``waiting()``: only there may the run's time pass
+(tiptrack.emulators.sim_clock, "The host gate").
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 
 from tiptrack.clock import Clock
 
@@ -89,4 +93,11 @@ class Deadline:
         """Let a little wall time pass (at most ``remaining()``), for loops that poll without I/O to block on."""
         pause = min(self.remaining(), POLL_S)
         if pause > 0:
-            time.sleep(pause)
+            with self.waiting():
+                time.sleep(pause)
+
+    def waiting(self, ready: Callable[[], bool] | None = None) -> AbstractContextManager[None]:
+        """Around the blocking call that waits for the device (``Clock.waiting``; ``ready()``: the wait is about
+        to end): the run's time passes only there on the emulated station; everywhere else in a driver it
+        stands still."""
+        return self._clock.waiting(ready)

@@ -19,6 +19,21 @@ from tiptrack.devices.deadline import Deadline
 from tiptrack.devices.errors import DeviceDisconnected, DeviceTimeout
 
 
+def _readable(fd: int) -> bool:
+    """The line has bytes for us now (a wait on it is about to end: Clock.waiting's ``ready``)."""
+    try:
+        return bool(select.select([fd], [], [], 0.0)[0])
+    except (OSError, ValueError):
+        return True  # closed: the wait ends with an error
+
+
+def _writable(fd: int) -> bool:
+    try:
+        return bool(select.select([], [fd], [], 0.0)[1])
+    except (OSError, ValueError):
+        return True
+
+
 @dataclass(frozen=True)
 class SerialSettings:
     port: str
@@ -80,7 +95,10 @@ class SerialPort:
         view = memoryview(data)
         while view:
             try:
-                _, writable, _ = select.select([], [self._fd], [], deadline.remaining())
+                _, writable, _ = select.select([], [self._fd], [], 0.0)
+                if not writable:  # only a wait that blocks is one (Clock.waiting: the run's time passes there)
+                    with deadline.waiting(lambda: _writable(self._fd)):
+                        _, writable, _ = select.select([], [self._fd], [], deadline.remaining())
                 if not writable:
                     raise DeviceTimeout(self.device, f"could not send {len(view)} bytes within {deadline.seconds:g} s")
                 written = os.write(self._fd, view)
@@ -93,8 +111,10 @@ class SerialPort:
     def _fill(self, deadline: Deadline | None) -> bool:
         """Wait (up to the deadline; not at all without one) for bytes and append them to the buffer."""
         try:
-            timeout = 0.0 if deadline is None else deadline.remaining()
-            readable, _, _ = select.select([self._fd], [], [], timeout)
+            readable, _, _ = select.select([self._fd], [], [], 0.0)
+            if not readable and deadline is not None:
+                with deadline.waiting(lambda: _readable(self._fd)):
+                    readable, _, _ = select.select([self._fd], [], [], deadline.remaining())
             if not readable:
                 return False
             chunk = os.read(self._fd, 65536)
@@ -177,7 +197,10 @@ class ClockedSerial(serial.Serial):
         view = memoryview(bytes(data))
         total = len(view)
         while view:
-            _, writable, _ = select.select([], [self.fileno()], [], deadline.remaining())
+            _, writable, _ = select.select([], [self.fileno()], [], 0.0)
+            if not writable:
+                with deadline.waiting(lambda: _writable(self.fileno())):
+                    _, writable, _ = select.select([], [self.fileno()], [], deadline.remaining())
             if writable:
                 try:
                     written = os.write(self.fileno(), view)
@@ -193,7 +216,10 @@ class ClockedSerial(serial.Serial):
         deadline = Deadline(self.clock, self.budget_s)
         out = bytearray()
         while len(out) < size:
-            readable, _, _ = select.select([self.fileno()], [], [], deadline.remaining())
+            readable, _, _ = select.select([self.fileno()], [], [], 0.0)
+            if not readable:
+                with deadline.waiting(lambda: _readable(self.fileno())):
+                    readable, _, _ = select.select([self.fileno()], [], [], deadline.remaining())
             if readable:
                 out += super().read(size - len(out))
             elif deadline.expired:

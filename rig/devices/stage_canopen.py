@@ -34,6 +34,7 @@ import struct
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import can
 import canopen
@@ -203,6 +204,7 @@ class CanopenStage:
             node.emcy.add_callback(lambda error, axis=name: self._on_emcy(axis, error))
             self._axes[name] = _Axis(name, axis_settings, node, axis_settings.min_m, axis_settings.max_m)
             node.nmt.add_heartbeat_callback(lambda state, axis=name: self._on_heartbeat(axis, state))
+            self._wait_for_answers_on_the_clock(node.sdo)
         try:
             budget_s = open_timeout_s or settings.timeout_s
             for name in self._axes:
@@ -210,6 +212,18 @@ class CanopenStage:
         except BaseException:
             self.close()
             raise
+
+    def _wait_for_answers_on_the_clock(self, sdo: Any) -> None:
+        """The SDO client's wait for an answer (after it has sent the request) is a wait for the device
+        (Clock.waiting), about to end once the answer is queued: on the emulated station the run's time passes
+        there and nowhere else in an exchange."""
+        read_response = sdo.read_response
+
+        def waiting_read_response() -> bytes:
+            with self.clock.waiting(lambda: not sdo.responses.empty()):
+                return read_response()
+
+        sdo.read_response = waiting_read_response
 
     # ------------------------------------------------------------------------------------------ life cycle
     def close(self) -> None:

@@ -48,10 +48,14 @@ class _RequestTracker:
 
 
 def _unread(fd: int) -> int:
-    """Bytes waiting on the host's side of the pty (the slave's input queue)."""
+    """Bytes waiting on the host's side of the pty (the slave's input queue). A write to the master reaches
+    that queue through the kernel's flip buffer, a work item that runs microseconds to milliseconds later
+    (measured here: median 8 us, up to 4 ms), and FIONREAD alone does not see bytes still in it; a poll of the
+    slave pushes them through first (n_tty_poll flushes the buffer work), so the count is exact."""
     try:
+        select.select([fd], [], [], 0)
         return struct.unpack("i", fcntl.ioctl(fd, termios.FIONREAD, b"\0\0\0\0"))[0]
-    except OSError:
+    except (OSError, ValueError):
         return 0
 
 
@@ -81,7 +85,7 @@ def line_busy(endpoint: PtyEndpoint, count_output: bool = True) -> Callable[[], 
         thread = endpoint._thread  # noqa: SLF001
         if not endpoint.connected or endpoint.error is not None or thread is None or not thread.is_alive():
             return False
-        if tracker.active:
+        if tracker.active or endpoint.serving:
             return True
         try:
             readable, _, _ = select.select([endpoint._master], [], [], 0)  # noqa: SLF001

@@ -63,6 +63,12 @@ class PtyEndpoint:
         self._closed = False
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
+        # what the world's holds see of the endpoint thread's work (tiptrack.emulators.line_hold): wake-ups asked
+        # for and served, and bytes taken from the line whose handling has not ended
+        self._wake_lock = threading.Lock()
+        self._wakes_asked = 0
+        self._wakes_served = 0
+        self._servicing = False
 
     # ------------------------------------------------------------------------------------------------ control
     def start(self) -> PtyEndpoint:
@@ -73,6 +79,8 @@ class PtyEndpoint:
 
     def wake(self) -> None:
         """Thread-safe: make the endpoint thread run ``on_tick`` soon."""
+        with self._wake_lock:
+            self._wakes_asked += 1
         try:
             os.write(self._wake_w, b"\0")
         except (BlockingIOError, OSError):
@@ -94,6 +102,13 @@ class PtyEndpoint:
         """The device goes away: close the pseudo-terminal (from any thread)."""
         self.faults._disconnect = True  # noqa: SLF001 - the endpoint owns its fault state
         self.wake()
+
+    @property
+    def serving(self) -> bool:
+        """The endpoint thread has work in hand: a wake-up not yet served (its ``on_tick`` and the write of what
+        that sent), or host bytes it has taken from the line and not finished answering."""
+        with self._wake_lock:
+            return self._servicing or self._wakes_served < self._wakes_asked
 
     @property
     def connected(self) -> bool:
@@ -153,6 +168,9 @@ class PtyEndpoint:
                 timeout = 0.002 if self.faults.holding else self.idle_wait_s
                 writers = [self._master] if self._pending else []
                 readable, _, _ = select.select([self._master, self._wake_r], writers, [], timeout)
+                with self._wake_lock:  # served by this iteration: every wake-up asked for until now
+                    asked = self._wakes_asked
+                    self._servicing = self._master in readable
                 if self._wake_r in readable:
                     try:
                         while os.read(self._wake_r, 4096):
@@ -174,6 +192,9 @@ class PtyEndpoint:
                 self.handler.on_tick(self)
                 self._queue(self.faults.release(self.clock.now_ns()))
                 self._flush()
+                with self._wake_lock:
+                    self._wakes_served = asked
+                    self._servicing = False
         except BaseException as error:  # noqa: BLE001 - recorded for the backdoor and the tests
             self._error = error
             raise

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 MAX_LAG_S = 0.2
 
@@ -28,6 +30,9 @@ class SimulatedClock:
         self._sim_origin_ns = self._now_ns
         self._closed = False
         self._waiters: dict[int, int] = {}  # thread id -> the time it waits for
+        self._gated: dict[int, threading.Thread] = {}  # threads that hold the world while they run
+        self._waiting: dict[int, int] = {}  # thread id -> depth of the waits it is in (see "The host gate")
+        self._ready: dict[int, list[Callable[[], bool]]] = {}  # thread id -> its waits' "about to end" tests
 
     # --- the Clock protocol (rig/clock.py) ---
     def now_ns(self) -> int:
@@ -51,6 +56,7 @@ class SimulatedClock:
         me = threading.get_ident()
         with self._condition:
             self._waiters[me] = int(target_ns)
+            self._waiting[me] = self._waiting.get(me, 0) + 1
             try:
                 while self._now_ns < target_ns and not self._closed:
                     remaining = None if deadline is None else deadline - time.monotonic()
@@ -60,6 +66,59 @@ class SimulatedClock:
                 return self._now_ns >= target_ns
             finally:
                 del self._waiters[me]
+                self._leave_wait(me)
+
+    # --- the host gate (see the module docstring) ---
+    def gate(self, thread: threading.Thread | None = None) -> None:
+        """Hold the world while ``thread`` (default: the calling thread) runs outside a wait."""
+        thread = thread or threading.current_thread()
+        assert thread.ident is not None, "gate a started thread"
+        with self._condition:
+            self._gated[thread.ident] = thread
+
+    def ungate(self, thread: threading.Thread | None = None) -> None:
+        thread = thread or threading.current_thread()
+        with self._condition:
+            self._gated.pop(thread.ident or 0, None)
+
+    @contextmanager
+    def waiting(self, ready: Callable[[], bool] | None = None) -> Iterator[None]:
+        """The calling thread waits for a device: simulated time may pass meanwhile (a gated thread's world
+        holds otherwise). ``ready()`` True says the wait is about to end (its descriptor is readable, its answer
+        queued): the thread then counts as running, so that the world does not step between the data's arrival
+        and the thread's wake-up. Re-entrant; free for threads that are not gated."""
+        me = threading.get_ident()
+        with self._condition:
+            self._waiting[me] = self._waiting.get(me, 0) + 1
+            if ready is not None:
+                self._ready.setdefault(me, []).append(ready)
+        try:
+            yield
+        finally:
+            with self._condition:
+                self._leave_wait(me)
+                if ready is not None:
+                    stack = self._ready[me]
+                    stack.pop()
+                    if not stack:
+                        del self._ready[me]
+
+    def _leave_wait(self, me: int) -> None:
+        depth = self._waiting[me] - 1
+        if depth:
+            self._waiting[me] = depth
+        else:
+            del self._waiting[me]
+
+    def host_running(self) -> bool:
+        """A gated thread is running (not in a wait): the world holds (World: a hold from the start)."""
+        with self._condition:
+            for ident, thread in self._gated.items():
+                if not thread.is_alive():
+                    continue
+                if ident not in self._waiting or any(ready() for ready in self._ready.get(ident, ())):
+                    return True
+            return False
 
     def waiter_overdue(self) -> bool:
         """A thread's wait has ended in simulated time but the thread has not resumed yet (it waits for a CPU or

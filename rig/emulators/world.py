@@ -34,6 +34,9 @@ endpoint has not answered yet") says busy. A device answers its host in the simu
 arrived, however little CPU the endpoint threads get on a loaded machine; a host's deadline in run time is then
 never used up by the emulator's own scheduling delays. A hold that stays busy (a wedged endpoint) only slows the
 world down, to one step per ``MAX_HOLD_S``.
+
+Nor while the host computes: a thread the clock gates (the procedures' thread on the emulated station) holds the
+world while it runs outside a wait (SimulatedClock, "The host gate"), for at most ``MAX_HOST_HOLD_S`` per step.
 """
 
 from __future__ import annotations
@@ -49,7 +52,9 @@ DEFAULT_STEP_NS = 50_000_000
 QUIET_STEP_NS = 1_000_000_000  # the emulated station's long step (see "Longer steps")
 STREAM_STEP_NS = 250_000_000  # the longest step while the table moves or the IMU streams
 MAX_HOLD_S = 2.0  # wall time one step waits at most for the holds
+MAX_HOST_HOLD_S = 10.0  # wall time one step waits at most for a gated host to wait (see "The host gate")
 _HOLD_POLL_S = 0.0005
+QUIET_POLLS = 2  # the world steps once its holds and the host gate are quiet on this many polls in a row
 
 
 class Component(Protocol):
@@ -77,6 +82,7 @@ class World:
         self._holds: list[Callable[[], bool]] = []
         self._holds.append(clock.waiter_overdue)  # a sleeper wakes at its time (SimulatedClock.waiter_overdue)
         self.held_s = 0.0  # wall time spent waiting for holds (diagnostics)
+        self.host_lapses = 0  # steps taken while a gated host ran for MAX_HOST_HOLD_S without a wait (diagnostics)
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._error: BaseException | None = None
@@ -147,15 +153,32 @@ class World:
         return allowed - t_ns % allowed
 
     def _wait_for_holds(self) -> None:
+        """Wait (wall time) until no hold is busy and no gated host runs, both checked together: a host that
+        stops running because it has just sent a request has put the request on a line by then."""
         with self.lock:
             holds = tuple(self._holds)
-        if not holds:
-            return
         start = time.monotonic()
-        while any(busy() for busy in holds):
-            now = time.monotonic()
-            if now - start >= MAX_HOLD_S or self._stop.is_set():
-                break
+        quiet = 0  # consecutive polls that found nothing busy
+        while not self._stop.is_set():
+            waited = time.monotonic() - start
+            # the holds lapse after MAX_HOLD_S; the host gate after MAX_HOST_HOLD_S only: a host may compute for
+            # seconds (a fit), and a step taken meanwhile is what the gate prevents. A host lapse means a driver
+            # waits outside Clock.waiting() (a bug: counted; the world goes on at one step per MAX_HOST_HOLD_S)
+            if waited < MAX_HOLD_S and any(busy() for busy in holds):
+                quiet = 0
+            elif self.clock.host_running():
+                quiet = 0
+                if waited >= MAX_HOST_HOLD_S:
+                    self.host_lapses += 1
+                    break
+            elif waited < MAX_HOLD_S and any(busy() for busy in holds):  # a request the host has just sent
+                quiet = 0
+            else:
+                # Quiet twice, a poll apart: a thread between two of the states the checks see (bytes just
+                # taken off a line by a receiving thread, not yet handed to the waiting one) shows the second time
+                quiet += 1
+                if quiet >= QUIET_POLLS:
+                    break
             time.sleep(_HOLD_POLL_S)
         self.held_s += time.monotonic() - start
 

@@ -42,6 +42,7 @@ class EmulatedBench:
         return self.bench.backdoor.truth()
 
     def __enter__(self) -> EmulatedBench:
+        self.clock.gate()  # the world waits for this thread (SimulatedClock, "The host gate")
         self.bench.start()
         ports = self.bench.endpoints()
         # Reply deadlines are run time; at a finite speed factor a starved host turns 1 s of run time into 10 ms
@@ -74,3 +75,4 @@ class EmulatedBench:
                 if device is not None:
                     device.close()
             self.bench.stop()
+            self.clock.ungate()

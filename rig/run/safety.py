@@ -17,7 +17,7 @@ import os
 import signal
 import threading
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -95,8 +95,9 @@ class TeardownOutcome:
         return "teardown failed: " + "; ".join(failed) if failed else "teardown ok"
 
 
-def bounded(call: Callable[[], Any], timeout_s: float) -> tuple[bool, Any, BaseException | None]:
-    """Run ``call`` in a daemon thread; (finished, result, exception)."""
+def bounded(call: Callable[[], Any], timeout_s: float, clock: Any = None) -> tuple[bool, Any, BaseException | None]:
+    """Run ``call`` in a daemon thread; (finished, result, exception). With the station's ``clock`` the wait is
+    a wait for the devices (``Clock.waiting``): the emulated world runs on for the worker meanwhile."""
     box: dict[str, Any] = {}
 
     def worker() -> None:
@@ -107,7 +108,8 @@ def bounded(call: Callable[[], Any], timeout_s: float) -> tuple[bool, Any, BaseE
 
     thread = threading.Thread(target=worker, name="tiptrack-teardown", daemon=True)
     thread.start()
-    thread.join(timeout_s)
+    with clock.waiting() if clock is not None else nullcontext():
+        thread.join(timeout_s)
     if thread.is_alive():
         return False, None, None
     return True, box.get("result"), box.get("error")
@@ -134,7 +136,7 @@ def teardown(station: Any, timeout_s: float = TEARDOWN_TIMEOUT_S) -> TeardownOut
                     results.append({"device": r.device, "ok": False, "error": f"on close: {r.error}"})
         return results
 
-    finished, results, error = bounded(both, timeout_s)
+    finished, results, error = bounded(both, timeout_s, getattr(station, "clock", None))
     if not finished:
         return TeardownOutcome(False, [], timed_out=True)
     if error is not None:

@@ -9,6 +9,7 @@ closes the drivers and stops the world.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -189,6 +190,7 @@ class Station:
         self.safe_report: SafeReport | None = None
         self._opened: list[str] = []  # device names in the order they were set up
         self._closed = False
+        self._host: threading.Thread | None = None  # the thread the emulated world waits for (open_station)
 
     # ------------------------------------------------------------------------------------------- properties
     @property
@@ -348,6 +350,7 @@ class Station:
             self._opened.clear()
             if self.emulator is not None:
                 self.emulator.stop()
+                self.emulator.clock.ungate(self._host)
         return report
 
     def __enter__(self) -> Station:
@@ -397,6 +400,10 @@ def open_station(config: StationConfig | str | Path = "emulated", *, seed: int =
     station = Station(config, clock, emulator)
     try:
         if emulator is not None:
+            # the world waits for this thread, the one that runs the procedures: it computes in no simulated time
+            # (SimulatedClock, "The host gate")
+            station._host = threading.current_thread()  # noqa: SLF001 - the factory's own step
+            emulator.clock.gate(station._host)  # noqa: SLF001
             emulator.start()
         station._open_devices()  # noqa: SLF001 - the factory's own step
         report = station.self_check()

@@ -188,6 +188,53 @@ def test_the_world_holds_while_a_request_is_in_flight() -> None:
     assert world.held_s >= 0.15
 
 
+def test_a_gated_host_computes_in_no_simulated_time_and_time_passes_only_while_it_waits() -> None:
+    """The host gate: while the gated thread runs outside a wait the world (unpaced, speed None) does not step;
+    a sleep passes exactly its time; inside waiting() time passes, unless ready() says the wait is ending."""
+    clock = SimulatedClock(speed=None)
+    world = World(clock, step_ns=1_000_000)
+    counter = world.add(Counter())
+    clock.gate()
+    world.start()
+    try:
+        start = clock.now_ns()
+        end = time.monotonic() + 0.2
+        while time.monotonic() < end:  # computing: an ungated world would run ~10^5 steps meanwhile
+            pass
+        assert clock.now_ns() - start <= world.step_ns  # at most the step that had begun before the gate shut
+        before = clock.now_ns()
+        clock.sleep(0.25)
+        assert clock.now_ns() == before + 250_000_000  # woke at its time, and the world waited for it since
+        held = clock.now_ns()
+        end = time.monotonic() + 0.1
+        while time.monotonic() < end:
+            pass
+        assert clock.now_ns() == held
+        with clock.waiting():  # a driver blocked on a device: the world runs
+            assert clock.wait_until_ns(held + 50 * world.step_ns, wall_timeout_s=30.0)
+        data_there = threading.Event()
+        data_there.set()
+        with clock.waiting(ready=data_there.is_set):  # the device's answer is there: the wait is ending
+            at = clock.now_ns()
+            time.sleep(0.1)
+            assert clock.now_ns() - at <= world.step_ns
+    finally:
+        clock.ungate()
+        world.stop()
+    assert world.host_lapses == 0 and len(counter.steps) > 50
+
+
+def test_an_ungated_thread_does_not_hold_the_world() -> None:
+    clock = SimulatedClock(speed=None)
+    world = World(clock, step_ns=1_000_000)
+    world.start()
+    try:  # nobody is gated: the world runs as fast as it can while this thread computes
+        assert clock.wait_until_ns(100 * world.step_ns, wall_timeout_s=30.0)
+        assert not clock.host_running()
+    finally:
+        world.stop()
+
+
 def test_a_world_behind_its_speed_does_not_race_to_catch_up() -> None:
     clock = SimulatedClock(speed=10.0)
     world = World(clock, step_ns=10_000_000)
