@@ -25,6 +25,7 @@ class SimulatedClock:
             raise ValueError(f"speed factor must be positive or None, got {speed!r}")
         self.speed = speed
         self._now_ns = int(start_ns)
+        self._delivered_ns = self._now_ns  # the end of the last step the world has settled (``deliver``)
         self._condition = threading.Condition()
         self._wall_origin = time.monotonic()
         self._sim_origin_ns = self._now_ns
@@ -57,13 +58,14 @@ class SimulatedClock:
         with self._condition:
             self._waiters[me] = int(target_ns)
             self._waiting[me] = self._waiting.get(me, 0) + 1
+            gated = me in self._gated  # wakes once the step's output is delivered (see "The host gate")
             try:
-                while self._now_ns < target_ns and not self._closed:
+                while (self._delivered_ns if gated else self._now_ns) < target_ns and not self._closed:
                     remaining = None if deadline is None else deadline - time.monotonic()
                     if remaining is not None and remaining <= 0:
                         return False
                     self._condition.wait(timeout=remaining if remaining is not None else 0.5)
-                return self._now_ns >= target_ns
+                return (self._delivered_ns if gated else self._now_ns) >= target_ns
             finally:
                 del self._waiters[me]
                 self._leave_wait(me)
@@ -125,8 +127,25 @@ class SimulatedClock:
         the interpreter). The world holds on this (World: a hold from the start), so that a host that sleeps
         wakes at its time, not after the world has run on while it was starved."""
         with self._condition:
-            now = self._now_ns
-            return any(target <= now for target in self._waiters.values())
+            return any(target <= (self._delivered_ns if ident in self._gated else self._now_ns)
+                       for ident, target in self._waiters.items())
+
+    def host_attentive(self) -> bool:
+        """A gated thread would notice what a step delivers: it waits for a device, or its sleep has ended.
+        (A gated thread asleep until later sees nothing before then: the world need not settle its steps.)"""
+        with self._condition:
+            for ident in self._gated:
+                if ident in self._waiting and (ident not in self._waiters or self._waiters[ident] <= self._now_ns):
+                    return True
+            return False
+
+    def deliver(self, now_ns: int) -> None:
+        """The world has settled the step that ended at ``now_ns`` (its output is on the lines and taken by the
+        host's receiving threads): gated sleepers due by then may wake."""
+        with self._condition:
+            if now_ns > self._delivered_ns:
+                self._delivered_ns = now_ns
+                self._condition.notify_all()
 
     def advance(self, step_ns: int) -> int:
         """Move simulated time forward by one physics step and wake the waiters. Returns the new time."""

@@ -79,8 +79,7 @@ class World:
         self.lock = threading.RLock()
         self._components: list[Component] = []
         self._listeners: list[Callable[[int], None]] = []
-        self._holds: list[Callable[[], bool]] = []
-        self._holds.append(clock.waiter_overdue)  # a sleeper wakes at its time (SimulatedClock.waiter_overdue)
+        self._holds: list[Callable[[], bool]] = []  # the devices' holds (add_hold); the clock's are checked apart
         self.held_s = 0.0  # wall time spent waiting for holds (diagnostics)
         self.host_lapses = 0  # steps taken while a gated host ran for MAX_HOST_HOLD_S without a wait (diagnostics)
         self._thread: threading.Thread | None = None
@@ -153,31 +152,41 @@ class World:
         return allowed - t_ns % allowed
 
     def _wait_for_holds(self) -> None:
-        """Wait (wall time) until no hold is busy and no gated host runs, both checked together: a host that
-        stops running because it has just sent a request has put the request on a line by then."""
+        """Wait (wall time) until no gated host runs and no hold is busy. The host is checked first, the holds
+        after it: a host that stops running because it has just sent a request has put it on a line by then.
+        The holds lapse after MAX_HOLD_S of their own (the clock restarts whenever the host runs: a host that
+        spent seconds on exchanges that needed no step must not use up the next request's hold); the gate
+        after MAX_HOST_HOLD_S of the host running without a wait (a host may compute for seconds, a fit; a lapse
+        means a driver waits outside Clock.waiting(), a bug: counted, and the world goes on one step)."""
         with self.lock:
-            holds = tuple(self._holds)
-        start = time.monotonic()
+            holds = (self.clock.waiter_overdue, *self._holds)  # a sleeper wakes at its time (waiter_overdue)
+        start = hold_since = time.monotonic()
+        host_since: float | None = None
         quiet = 0  # consecutive polls that found nothing busy
         while not self._stop.is_set():
-            waited = time.monotonic() - start
-            # the holds lapse after MAX_HOLD_S; the host gate after MAX_HOST_HOLD_S only: a host may compute for
-            # seconds (a fit), and a step taken meanwhile is what the gate prevents. A host lapse means a driver
-            # waits outside Clock.waiting() (a bug: counted; the world goes on at one step per MAX_HOST_HOLD_S)
-            if waited < MAX_HOLD_S and any(busy() for busy in holds):
-                quiet = 0
-            elif self.clock.host_running():
-                quiet = 0
-                if waited >= MAX_HOST_HOLD_S:
+            now = time.monotonic()
+            running = self.clock.host_running()
+            if running:
+                hold_since = now
+                host_since = now if host_since is None else host_since
+                if now - host_since >= MAX_HOST_HOLD_S:
                     self.host_lapses += 1
                     break
-            elif waited < MAX_HOLD_S and any(busy() for busy in holds):  # a request the host has just sent
-                quiet = 0
             else:
-                # Quiet twice, a poll apart: a thread between two of the states the checks see (bytes just
-                # taken off a line by a receiving thread, not yet handed to the waiting one) shows the second time
+                host_since = None
+            # every hold is polled every time, also while the host runs: they track their lines between polls
+            # (how long an answer has been unread, a request seen on the line)
+            held = now - hold_since < MAX_HOLD_S and any([busy() for busy in holds])  # each, not the first busy
+            if running or held:
+                quiet = 0
+            elif self.clock.host_running() or (now - hold_since < MAX_HOLD_S and any([busy() for busy in holds])):
+                quiet = 0  # it ran meanwhile, and stopped because it has just sent a request
+            else:
+                # Quiet twice, a poll apart, while the host waits for a device: a thread between two of the
+                # states the checks see (bytes just taken off a line by a receiving thread, not yet handed to the
+                # waiting one) shows the second time
                 quiet += 1
-                if quiet >= QUIET_POLLS:
+                if quiet >= QUIET_POLLS or not self.clock.host_attentive():
                     break
             time.sleep(_HOLD_POLL_S)
         self.held_s += time.monotonic() - start
@@ -194,7 +203,29 @@ class World:
         now = self.clock.advance(dt)
         for listener in listeners:
             listener(now)
+        self._settle()
+        self.clock.deliver(now)
         return now
+
+    def _settle(self) -> None:
+        """Before a gated host may see the step (SimulatedClock.deliver): wait (wall time, at most MAX_HOLD_S)
+        until the devices' holds are quiet on QUIET_POLLS polls in a row (the step's output written to the lines
+        and taken by the host's receiving threads). Nothing to wait for while no gated thread would notice."""
+        if not self._holds or not self.clock.host_attentive():
+            return
+        with self.lock:
+            holds = tuple(self._holds)
+        start = time.monotonic()
+        quiet = 0
+        while not self._stop.is_set() and time.monotonic() - start < MAX_HOLD_S:
+            if any([busy() for busy in holds]):
+                quiet = 0
+            else:
+                quiet += 1
+                if quiet >= QUIET_POLLS:
+                    break
+            time.sleep(_HOLD_POLL_S)
+        self.held_s += time.monotonic() - start
 
     def run_for(self, seconds: float) -> None:
         """Step synchronously (no thread) for a span of simulated time; for tests and batch runs."""

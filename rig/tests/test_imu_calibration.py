@@ -1,15 +1,17 @@
 """IMU calibration on the two-axis table (issue 6, acceptance 2): the calibrated model against the core's, the
 estimator on exact synthetic windows, static detection, and one full run against the emulated IMU's truth.
 
-The full run: the emulated serial bench (rate table, chamber, IMU; rig/procedures/emulated_bench.py) at a speed
-factor of 100 (a finite factor bounds how far the emulated world can run ahead of a starved host between two
-windows: at speed None a host stall of 1 s lets the bias wander for ~750 s unobserved). Tolerances are the
-acceptance limits. The five-seed run is hil_tests/test_imu_calibration_procedure.py (slow).
+The full run: the emulated serial bench (rate table, chamber, IMU; rig/procedures/emulated_bench.py) at speed
+None; the world waits while the procedure computes (the host gate), so the run gives the same numbers every
+time, on a loaded machine too (checked on a short plan below). Tolerances are the acceptance limits. The five-seed run is hil_tests/test_imu_calibration_procedure.py (slow).
 """
 
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -21,7 +23,8 @@ from tiptrack.procedures.imu_bias_process import BiasProcess
 from tiptrack.procedures.imu_calibration import ImuCalibrationConfig, run_imu_calibration
 from tiptrack.procedures.imu_calibration_estimation import UnobservableError, Window, fit_imu
 from tiptrack.procedures.imu_calibration_model import ImuCalibration
-from tiptrack.procedures.imu_calibration_sequence import MOUNT_X, MOUNT_Y, MOUNT_Z, platform_gravity, platform_spin
+from tiptrack.procedures.imu_calibration_sequence import (MOUNT_X, MOUNT_Y, MOUNT_Z, CalibrationRig, SequenceConfig,
+                                                          platform_gravity, platform_spin, run_sequence)
 from tiptrack.procedures.imu_calibration_truth import TruthRecorder, compare
 from tiptrack.procedures.static_detection import StaticDetectionError, require_steady
 
@@ -251,3 +254,32 @@ def test_calibration_recovers_the_test_averaged_biases_of_the_emulated_unit(emul
     worst = errors.worst()
     failures = {k: worst[k] for k in ("accel_bias_mg", "gyro_bias_dps") if worst[k] > LIMITS[k]}
     assert not failures, (failures, worst)
+
+
+def _short_sequence_windows(seed: int) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
+    """A short plan on the emulated bench (one mounting: two statics and one spin set), through the real drivers:
+    each window's label, start time and mean readings."""
+    config = SequenceConfig(mounts=(MOUNT_Z,), static_tilts_deg=(-90.0, 45.0), static_repeats=1,
+                            holdout_tilts_deg=(), spin_rates_dps=(90.0,), holdout_rates_dps=(), spin_cycles=1)
+    with EmulatedBench(seed, speed=None) as station:
+        recorded = run_sequence(CalibrationRig.from_station(station), config)
+        assert station.world.host_lapses == 0
+    return [(r.window.label, r.window.t_start_ns, r.window.gyro, r.window.accel) for r in recorded]
+
+
+@pytest.mark.timeout(300)
+def test_the_same_seed_gives_the_same_windows_under_load() -> None:
+    """Seeded emulation is deterministic through the drivers and the pseudo-terminals: the world waits while the
+    procedure's thread computes (SimulatedClock's host gate), so two runs of one seed, the second with both
+    cores kept busy by other processes, start every window at the same simulated time and read the same bits."""
+    quiet = _short_sequence_windows(21)
+    hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(os.cpu_count() or 2)]
+    try:
+        loaded = _short_sequence_windows(21)
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+    assert [w[:2] for w in loaded] == [w[:2] for w in quiet]
+    for a, b in zip(quiet, loaded):
+        assert np.array_equal(a[2], b[2]) and np.array_equal(a[3], b[3]), a[0]
