@@ -36,7 +36,10 @@ never used up by the emulator's own scheduling delays. A hold that stays busy (a
 world down, to one step per ``MAX_HOLD_S``.
 
 Nor while the host computes: a thread the clock gates (the procedures' thread on the emulated station) holds the
-world while it runs outside a wait (SimulatedClock, "The host gate"), for at most ``MAX_HOST_HOLD_S`` per step.
+world while it runs outside a wait (SimulatedClock, "The host gate"), for at most ``MAX_HOST_HOLD_S`` per step;
+the holds' ``MAX_HOLD_S`` then counts from the last time the host ran. While the gated host waits for a device,
+the world steps only after two quiet polls, and after a step it settles (``_settle``: the holds quiet again, the
+step's output taken) before the clock lets a gated sleeper wake (``SimulatedClock.deliver``).
 """
 
 from __future__ import annotations
