@@ -19,19 +19,28 @@ from tiptrack.devices.deadline import Deadline
 from tiptrack.devices.errors import DeviceDisconnected, DeviceTimeout
 
 
-def _readable(fd: int) -> bool:
-    """The line has bytes for us now (a wait on it is about to end: Clock.waiting's ``ready``)."""
+def _ready(fd: int, for_write: bool, timeout_s: float) -> bool:
+    """``select`` on one descriptor: readable (or writable) within ``timeout_s``."""
+    if for_write:
+        return bool(select.select([], [fd], [], timeout_s)[1])
+    return bool(select.select([fd], [], [], timeout_s)[0])
+
+
+def _ready_now(fd: int, for_write: bool) -> bool:
+    """Clock.waiting's ``ready``, asked from the emulated world's thread: the wait is about to end."""
     try:
-        return bool(select.select([fd], [], [], 0.0)[0])
+        return _ready(fd, for_write, 0.0)
     except (OSError, ValueError):
         return True  # closed: the wait ends with an error
 
 
-def _writable(fd: int) -> bool:
-    try:
-        return bool(select.select([], [fd], [], 0.0)[1])
-    except (OSError, ValueError):
+def _wait_ready(fd: int, deadline: Deadline, for_write: bool = False) -> bool:
+    """Readable (or writable) now, or else within the deadline's ``remaining()``. Only a wait that blocks is a
+    wait for the device (Clock.waiting: on the emulated station the run's time passes there and nowhere else)."""
+    if _ready(fd, for_write, 0.0):
         return True
+    with deadline.waiting(lambda: _ready_now(fd, for_write)):
+        return _ready(fd, for_write, deadline.remaining())
 
 
 @dataclass(frozen=True)
@@ -95,11 +104,7 @@ class SerialPort:
         view = memoryview(data)
         while view:
             try:
-                _, writable, _ = select.select([], [self._fd], [], 0.0)
-                if not writable:  # only a wait that blocks is one (Clock.waiting: the run's time passes there)
-                    with deadline.waiting(lambda: _writable(self._fd)):
-                        _, writable, _ = select.select([], [self._fd], [], deadline.remaining())
-                if not writable:
+                if not _wait_ready(self._fd, deadline, for_write=True):
                     raise DeviceTimeout(self.device, f"could not send {len(view)} bytes within {deadline.seconds:g} s")
                 written = os.write(self._fd, view)
             except BlockingIOError:
@@ -111,10 +116,7 @@ class SerialPort:
     def _fill(self, deadline: Deadline | None) -> bool:
         """Wait (up to the deadline; not at all without one) for bytes and append them to the buffer."""
         try:
-            readable, _, _ = select.select([self._fd], [], [], 0.0)
-            if not readable and deadline is not None:
-                with deadline.waiting(lambda: _readable(self._fd)):
-                    readable, _, _ = select.select([self._fd], [], [], deadline.remaining())
+            readable = _ready(self._fd, False, 0.0) if deadline is None else _wait_ready(self._fd, deadline)
             if not readable:
                 return False
             chunk = os.read(self._fd, 65536)
@@ -197,11 +199,7 @@ class ClockedSerial(serial.Serial):
         view = memoryview(bytes(data))
         total = len(view)
         while view:
-            _, writable, _ = select.select([], [self.fileno()], [], 0.0)
-            if not writable:
-                with deadline.waiting(lambda: _writable(self.fileno())):
-                    _, writable, _ = select.select([], [self.fileno()], [], deadline.remaining())
-            if writable:
+            if _wait_ready(self.fileno(), deadline, for_write=True):
                 try:
                     written = os.write(self.fileno(), view)
                 except BlockingIOError:
@@ -216,11 +214,7 @@ class ClockedSerial(serial.Serial):
         deadline = Deadline(self.clock, self.budget_s)
         out = bytearray()
         while len(out) < size:
-            readable, _, _ = select.select([self.fileno()], [], [], 0.0)
-            if not readable:
-                with deadline.waiting(lambda: _readable(self.fileno())):
-                    readable, _, _ = select.select([self.fileno()], [], [], deadline.remaining())
-            if readable:
+            if _wait_ready(self.fileno(), deadline):
                 out += super().read(size - len(out))
             elif deadline.expired:
                 break

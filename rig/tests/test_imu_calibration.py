@@ -3,7 +3,8 @@ estimator on exact synthetic windows, static detection, and one full run against
 
 The full run: the emulated serial bench (rate table, chamber, IMU; rig/procedures/emulated_bench.py) at speed
 None; the world waits while the procedure computes (the host gate), so the run gives the same numbers every
-time, on a loaded machine too (checked on a short plan below). Tolerances are the acceptance limits. The five-seed run is hil_tests/test_imu_calibration_procedure.py (slow).
+time, on a loaded machine too (checked on a short plan below). Tolerances are the acceptance limits. The
+five-seed run is hil_tests/test_imu_calibration_procedure.py (slow).
 """
 
 from __future__ import annotations
