@@ -27,10 +27,8 @@ if(TIPTRACK_BUILD_TESTS)
 endif()
 add_subdirectory(core)
 if(TIPTRACK_BUILD_PYTHON)
+  # tiptrack._core; the Python harness (rig/tiptrack) is packaged by scikit-build-core (pyproject.toml)
   add_subdirectory(bindings)
-  # The Python harness (rig/) is installed as the package `tiptrack`, beside the compiled module.
-  install(DIRECTORY rig/ DESTINATION tiptrack
-          PATTERN "__pycache__" EXCLUDE PATTERN "tests" EXCLUDE PATTERN "*.pyc" EXCLUDE)
 endif()
 if(TIPTRACK_BUILD_BENCH)
   add_subdirectory(tools/bench)

@@ -1,4 +1,4 @@
-"""The end-to-end accuracy trial on the station (rig/procedures/accuracy_trial.py): the tool on the stage, IMU
+"""The end-to-end accuracy trial on the station (rig/tiptrack/procedures/accuracy_trial.py): the tool on the stage, IMU
 through the MIP driver, cameras at 20 and 5 fps, ESKF against the stage truth; the coast test; and the
 deliberately corrupted calibration (issue 6, acceptance 4). The full 2 paths x 2 rates x 60 s trial is slow."""
 

@@ -1,5 +1,5 @@
 """Camera-rig calibration with the board carried by the stage and registration to the navigation frame through
-the reference holder (rig/procedures/camera_registration.py; thesis §1.3, §3.1.5), against the emulated rig."""
+the reference holder (rig/tiptrack/procedures/camera_registration.py; thesis §1.3, §3.1.5), against the emulated rig."""
 
 from __future__ import annotations
 

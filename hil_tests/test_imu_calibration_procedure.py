@@ -21,7 +21,7 @@ from __future__ import annotations
 import pytest
 
 from tiptrack.procedures.imu_calibration import ImuCalibrationConfig, run_imu_calibration
-from tiptrack.procedures.imu_calibration_truth import TruthRecorder, compare, thermal_bias_check
+from tiptrack_testing.imu_calibration_truth import TruthRecorder, compare, thermal_bias_check
 from tiptrack.procedures.thermal import RampConfig, SoakConfig, compare_soak_ramp, run_ramp, run_soak
 
 LIMITS = {"accel_scale_ppm": 100.0, "gyro_scale_ppm": 100.0, "accel_misalignment_deg": 0.01,

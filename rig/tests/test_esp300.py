@@ -1,4 +1,4 @@
-"""The ESP300 rate-table driver (rig/devices/esp300.py) against the emulated controller and table
+"""The ESP300 rate-table driver (rig/tiptrack/devices/esp300.py) against the emulated controller and table
 (esp300_server.py, turntable_physics.py): limits on the host, the error queue, moves with settling, rate mode,
 stop, home and safe()."""
 

@@ -1,6 +1,6 @@
-"""The emulated GigE cameras (rig/emulators/gige_cameras.py) through Aravis: discovery by arv-tool-0.8, the
+"""The emulated GigE cameras (rig/tiptrack/emulators/gige_cameras.py) through Aravis: discovery by arv-tool-0.8, the
 acquired frames against the simulation's truth, and the dropped-frame and lost-packet faults through the
-driver (rig/devices/cameras_aravis.py)."""
+driver (rig/tiptrack/devices/cameras_aravis.py)."""
 
 from __future__ import annotations
 

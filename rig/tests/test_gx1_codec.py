@@ -1,4 +1,4 @@
-"""3DM-GX1 protocol (rig/devices/gx1_codec.py) byte sequences worked by hand, and the driver (imu_gx1.py)
+"""3DM-GX1 protocol (rig/tiptrack/devices/gx1_codec.py) byte sequences worked by hand, and the driver (imu_gx1.py)
 against the emulated unit: EEPROM gain scales, temperature, continuous mode."""
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """IMU calibration on the two-axis table (issue 6, acceptance 2): the calibrated model against the core's, the
 estimator on exact synthetic windows, static detection, and one full run against the emulated IMU's truth.
 
-The full run: the emulated serial bench (rate table, chamber, IMU; rig/procedures/emulated_bench.py) at speed
+The full run: the emulated serial bench (rate table, chamber, IMU; rig/tiptrack_testing/emulated_bench.py) at speed
 None; the world waits while the procedure computes (the host gate), so the run gives the same numbers every
 time, on a loaded machine too (checked on a short plan below). Tolerances are the acceptance limits. The
 five-seed run is hil_tests/test_imu_calibration_procedure.py (slow).
@@ -19,14 +19,14 @@ import pytest
 
 from tiptrack import _core
 from tiptrack.imu_specs import load_spec
-from tiptrack.procedures.emulated_bench import EmulatedBench
+from tiptrack_testing.emulated_bench import EmulatedBench
 from tiptrack.procedures.imu_bias_process import BiasProcess
 from tiptrack.procedures.imu_calibration import ImuCalibrationConfig, run_imu_calibration
 from tiptrack.procedures.imu_calibration_estimation import UnobservableError, Window, fit_imu
 from tiptrack.procedures.imu_calibration_model import ImuCalibration
 from tiptrack.procedures.imu_calibration_sequence import (MOUNT_X, MOUNT_Y, MOUNT_Z, CalibrationRig, SequenceConfig,
                                                           platform_gravity, platform_spin, run_sequence)
-from tiptrack.procedures.imu_calibration_truth import TruthRecorder, compare
+from tiptrack_testing.imu_calibration_truth import TruthRecorder, compare
 from tiptrack.procedures.static_detection import StaticDetectionError, require_steady
 
 G = 9.80665

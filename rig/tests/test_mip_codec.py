@@ -1,4 +1,4 @@
-"""MIP codec (rig/devices/mip_codec.py): the documented checksum examples, framing, the stream parser's
+"""MIP codec (rig/tiptrack/devices/mip_codec.py): the documented checksum examples, framing, the stream parser's
 handling of corrupt and short packets, the emulator's vectorised IMU packet encoder and the driver's bulk
 decoder, and the MIP driver against the emulated IMU."""
 

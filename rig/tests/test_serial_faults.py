@@ -1,5 +1,5 @@
 """Every injected fault gives the typed error it should, within its deadline, or is recovered from where that is
-right (a resend after a garbled frame). Faults go in through the backdoor (rig/emulators/backdoor.py), in
+right (a resend after a garbled frame). Faults go in through the backdoor (rig/tiptrack/emulators/backdoor.py), in
 process and over its JSON socket. pytest-timeout bounds every test, so a hang fails instead of blocking."""
 
 from __future__ import annotations
@@ -214,7 +214,7 @@ def test_f4_disconnect(bench: SerialBench, chamber: WatlowF4Chamber) -> None:
 @pytest.fixture
 def fast_bench():
     # minutes of chamber time in about a second; steps well under the 1 s Modbus deadline, so that a step the
-    # world takes while the emulator's thread waits for the CPU costs a fraction of it (rig/emulators/line_hold.py)
+    # world takes while the emulator's thread waits for the CPU costs a fraction of it (rig/tiptrack/emulators/line_hold.py)
     with SerialBench(SerialBenchConfig(speed=250.0, step_ns=250_000_000, serve_gx1=False)) as running:
         yield running
 

@@ -1,4 +1,4 @@
-"""Simulated clock and world stepping (rig/emulators/sim_clock.py, world.py) and the wall clock."""
+"""Simulated clock and world stepping (rig/tiptrack/emulators/sim_clock.py, world.py) and the wall clock."""
 
 from __future__ import annotations
 
@@ -118,7 +118,7 @@ def test_wall_clock_is_monotonic() -> None:
     assert clock.now_ns() > first
 
 
-# ----------------------------------------------------------------------------- deadlines (rig/devices/deadline.py)
+# ----------------------------------------------------------------------------- deadlines (rig/tiptrack/devices/deadline.py)
 def test_a_deadline_never_passes_before_its_run_time() -> None:
     from tiptrack.devices.deadline import Deadline
 

@@ -2,7 +2,7 @@
 the refusal of a too-narrow span), the soak's resume, and one soak and one ramp against the emulated unit's
 truth: after compensation the bias residual over -20..60 degC is at most 10 % of the uncompensated spread.
 
-Emulated runs: the serial bench alone (rig/procedures/emulated_bench.py). The soak runs at speed None (it is
+Emulated runs: the serial bench alone (rig/tiptrack_testing/emulated_bench.py). The soak runs at speed None (it is
 mostly chamber dwell; the stream is off while dwelling); the ramp at a speed factor of 100, since at speed None
 a starved host lets the chamber run on between two slices and the slices become few and coarse.
 """
@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tiptrack.procedures.emulated_bench import EmulatedBench
+from tiptrack_testing.emulated_bench import EmulatedBench
 from tiptrack.procedures.imu_calibration_model import ImuCalibration
-from tiptrack.procedures.imu_calibration_truth import thermal_bias_check, true_calibration
+from tiptrack_testing.imu_calibration_truth import thermal_bias_check, true_calibration
 from tiptrack.procedures.thermal import RampConfig, SoakConfig, StepResult, run_ramp, run_soak
 from tiptrack.procedures.thermal_model import ThermalModelConfig, ThermalModelError, fit_axis
 

@@ -1,4 +1,4 @@
-"""Tip calibration (rig/procedures/tip_calibration.py, tip_estimation.py): acceptance 3 of issue 6 on the
+"""Tip calibration (rig/tiptrack/procedures/tip_calibration.py, tip_estimation.py): acceptance 3 of issue 6 on the
 emulated station (the lever arm within 1 mm by the IMU, the tip within 0.2 mm by vision, against the truth),
 and the estimators on synthetic data with known answers."""
 

@@ -1,4 +1,4 @@
-"""The tool in the emulated world (rig/emulators/tool_motion.py): exact pose derivatives against finite
+"""The tool in the emulated world (rig/tiptrack/emulators/tool_motion.py): exact pose derivatives against finite
 differences of the pose, the stage track against the stage's own truth, the IMU's true increments against the
 pose, and switching between the table, the stage and the pivot."""
 

@@ -1,4 +1,4 @@
-"""Modbus RTU CRC and framing (rig/devices/modbus_rtu.py), the emulated Watlow F4 seen by a third-party master
+"""Modbus RTU CRC and framing (rig/tiptrack/devices/modbus_rtu.py), the emulated Watlow F4 seen by a third-party master
 (minimalmodbus), the F4 driver (watlow_f4.py) with its host-side limits and profile ramps, and the chamber's
 lag and overshoot (chamber_physics.py)."""
 

@@ -68,7 +68,7 @@ Data make_data(double duration_s) {
       std::shared_ptr<const sim::Trajectory>(sim::make_trajectory("hand-3d", trajectory_options));
   sim::SynthesisConfig config;
   const sim::ImuSynthesizer synthesizer(trajectory, config);
-  // The spec beside this source (tools/bench/ → rig/data/imu_specs/).
+  // The spec beside this source (tools/bench/ → rig/tiptrack/data/imu_specs/).
   const std::string source = __FILE__;
   const std::string root = source.substr(0, source.rfind("/tools/bench/"));
   const imu::ImuSpec spec = imu::load_imu_spec(root + "/rig/data/imu_specs/3dm-gx1.yaml");

@@ -115,7 +115,7 @@ void write_images(const std::string& directory, const CameraRig& truth, const tv
                           (truth.camera(static_cast<std::size_t>(image.camera)).name + "_" + view_id(image.view) + ".png");
     cv::imwrite(path.string(), image.image);
   }
-  // The truth in the layout of rig/vision_calibration/opencv_yaml.py (load_rig_yaml reads it), plus the board
+  // The truth in the layout of rig/tiptrack/vision_calibration/opencv_yaml.py (load_rig_yaml reads it), plus the board
   // poses of the views.
   cv::FileStorage out((fs::path(directory) / "truth.yaml").string(), cv::FileStorage::WRITE);
   out << "format" << "tiptrack-cameras";

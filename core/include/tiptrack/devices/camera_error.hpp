@@ -1,5 +1,5 @@
 #pragma once
-// The acquisition layer's exception: a kind the Python drivers map onto rig/devices/errors.py, and the
+// The acquisition layer's exception: a kind the Python drivers map onto rig/tiptrack/devices/errors.py, and the
 // device's message (Aravis' GError text, errno for V4L2).
 #include <stdexcept>
 #include <string>

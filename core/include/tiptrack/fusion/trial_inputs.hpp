@@ -79,7 +79,7 @@ TrialInputs make_trial_inputs(const SimTrialOptions& options, const TrialProgres
 /// (fusion/pcrb.hpp assigns each fix to its nearest epoch, i.e. bounds an estimator without latency).
 void set_camera_latency(TrialInputs& inputs, double latency_s);
 
-/// The default IMU spec file (rig/data/imu_specs/3dm-gx1.yaml).
+/// The default IMU spec file (rig/tiptrack/data/imu_specs/3dm-gx1.yaml).
 std::string default_imu_spec_path();
 
 }  // namespace tiptrack::trial

@@ -1,5 +1,5 @@
 #pragma once
-// ImuSpec: what an IMU parameter set (YAML, rig/data/imu_specs/*.yaml) says, converted once to SI at load.
+// ImuSpec: what an IMU parameter set (YAML, rig/tiptrack/data/imu_specs/*.yaml) says, converted once to SI at load.
 //
 // The model it parameterises is the thesis' eq. 2.1-2.4 (measured = M·true + bias + noise, with a bias random
 // walk, scale factors on the diagonal of M/N and misalignments off it), extended with the MEMS error terms

@@ -1,7 +1,7 @@
 #pragma once
 // Multi-camera rig calibration from board observations, end to end: single-camera Zhang per camera
 // (calib_single.hpp; on a subset of the views when there are many) → the world frame from one board pose seen
-// by every camera (thesis §3.1.5) → initial rig → joint bundle adjustment (calib_bundle.hpp). The C++ counterpart of rig/vision_calibration/pipeline.py
+// by every camera (thesis §3.1.5) → initial rig → joint bundle adjustment (calib_bundle.hpp). The C++ counterpart of rig/tiptrack/vision_calibration/pipeline.py
 // without the pairwise stereo report.
 //
 // Registration to the navigation frame (thesis §3.1.5 aligns the world frame with the SDINS navigation frame):

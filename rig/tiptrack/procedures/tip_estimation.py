@@ -1,4 +1,4 @@
-"""The two estimators of the tip calibration, as pure functions of recorded data (rig/procedures/tip_calibration.py
+"""The two estimators of the tip calibration, as pure functions of recorded data (rig/tiptrack/procedures/tip_calibration.py
 runs the station; docs/procedures-trial.md has the derivations in full).
 
 **From the IMU** (thesis §2.2.3, eq. 2.23-2.27). With the tip P fixed in the divot, a_P = 0, and eq. 2.23 solved

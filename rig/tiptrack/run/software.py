@@ -28,7 +28,7 @@ def software_info() -> dict[str, Any]:
     if not commit:
         for folder in (Path(__file__).resolve().parent, Path.cwd()):
             top = _git(folder, "rev-parse", "--show-toplevel")
-            if top and (Path(top) / "rig" / "cli.py").is_file():
+            if top and (Path(top) / "rig" / "tiptrack" / "cli.py").is_file():
                 commit = _git(folder, "rev-parse", "HEAD")
                 status = _git(folder, "status", "--porcelain", "--untracked-files=no")
                 dirty = bool(status) if status is not None else None

@@ -7,7 +7,7 @@ cameras, all stepped on one simulated clock, with one backdoor.
     station.backdoor.truth()      # the table, the chamber, the IMU's true errors, the stage, the endpoints
     station.stop()
 
-The station factory (rig/station/factory.py) and ``tiptrack emulate`` build on this; drivers never import it.
+The station factory (rig/tiptrack/station/factory.py) and ``tiptrack emulate`` build on this; drivers never import it.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ class EmulatedStationSpec:
 
 def camera_support() -> bool:
     """Whether the installed core has the emulated GigE cameras and the acquisition layer (the cameras work,
-    rig/emulators/gige_cameras.py + core/.../emulated_gige_camera.hpp)."""
+    rig/tiptrack/emulators/gige_cameras.py + core/.../emulated_gige_camera.hpp)."""
     try:
         from tiptrack import _core
     except ImportError:
@@ -81,7 +81,7 @@ class EmulatedStation:
         return self.endpoints()
 
     def _start_cameras(self) -> dict[str, Any]:
-        # ---- CAMERA HOOK: the emulated GigE cameras (rig/emulators/gige_cameras.py) join the world here. They
+        # ---- CAMERA HOOK: the emulated GigE cameras (rig/tiptrack/emulators/gige_cameras.py) join the world here. They
         # render once something gives them the tool's pose (``station.cameras.pose_source``, e.g. the tool-on-
         # stage motion). Without the camera core, or without a rig, the station serves no cameras.
         if not self.spec.cameras or self.spec.geometry is None or not camera_support():

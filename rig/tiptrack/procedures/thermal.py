@@ -63,7 +63,7 @@ def slice_sequence() -> SequenceConfig:
 @dataclass(frozen=True)
 class ThermalLimits:
     """The compensated bias' residual RMS over the steps: twice the unit class' bias instability B (3DM-GX1:
-    0.030 deg/s, 0.30 mg; rig/data/imu_specs/3dm-gx1.yaml). After compensation only the in-run wander should be
+    0.030 deg/s, 0.30 mg; rig/tiptrack/data/imu_specs/3dm-gx1.yaml). After compensation only the in-run wander should be
     left, and its scatter between steps hours apart is about B."""
 
     gyro_bias_residual_rms_dps: float = 0.06

@@ -35,7 +35,7 @@ class SimulatedClock:
         self._waiting: dict[int, int] = {}  # thread id -> depth of the waits it is in (see "The host gate")
         self._ready: dict[int, list[Callable[[], bool]]] = {}  # thread id -> its waits' "about to end" tests
 
-    # --- the Clock protocol (rig/clock.py) ---
+    # --- the Clock protocol (rig/tiptrack/clock.py) ---
     def now_ns(self) -> int:
         with self._condition:
             return self._now_ns

@@ -1,10 +1,10 @@
 """A station file: which driver talks to each device, on which port, with which settings, and the rig geometry.
 
 A station is a YAML file validated here with pydantic. ``emulated: true`` (the built-in ``emulated`` station,
-rig/data/stations/emulated.yaml) leaves the ports out: the emulated world assigns them when it starts. A hardware
+rig/tiptrack/data/stations/emulated.yaml) leaves the ports out: the emulated world assigns them when it starts. A hardware
 station names a real port for every device it has. Any device section may be left out (a station without a
 stage has ``Station.stage`` None). This module imports neither drivers nor emulators; the station factory
-(rig/station/factory.py) turns the validated settings into both.
+(rig/tiptrack/station/factory.py) turns the validated settings into both.
 
 Errors: a file that cannot be read, is not YAML, or fails validation raises tiptrack.errors.InputError naming
 the file, the field (dotted path, e.g. ``chamber.limits.max_c``) and the offending value.
@@ -176,7 +176,7 @@ class CanopenStageSection(_Section):
 # ------------------------------------------------------------------------------------------------- cameras
 class AravisCamerasSection(_Section):
     """GigE Vision / USB3 Vision cameras through Aravis, by address or serial (the cameras driver,
-    rig/devices/cameras_aravis.py, reads these; emulated stations get their addresses from the emulator)."""
+    rig/tiptrack/devices/cameras_aravis.py, reads these; emulated stations get their addresses from the emulator)."""
 
     driver: Literal["aravis"]
     addresses: list[str] = Field(default_factory=list)

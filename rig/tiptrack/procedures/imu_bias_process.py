@@ -1,6 +1,6 @@
 """The bias wander of one triad as the unit class' spec models it, for the calibration fit.
 
-The emulator and the spec (rig/data/imu_specs/*.yaml, loaded by the core) describe a triad's in-run bias as a
+The emulator and the spec (rig/tiptrack/data/imu_specs/*.yaml, loaded by the core) describe a triad's in-run bias as a
 bank of first-order Gauss-Markov processes, equal sigma s and correlation times tau_j, plus a rate random walk
 of density q ([u]/sqrt(s)). Per axis, independent of the others, with t, t' in seconds from the test's start:
 

@@ -64,7 +64,7 @@ class ImuCalibrationConfig:
     reference_temperature_c: float = 25.0
     g_sensitivity: bool = True
     # The bias wander the fit carries as correlated noise: the unit class' spec (its Gauss-Markov bank and rate
-    # random walk, rig/data/imu_specs/<spec>.yaml; imu_bias_process.py). The fit is then generalised least
+    # random walk, rig/tiptrack/data/imu_specs/<spec>.yaml; imu_bias_process.py). The fit is then generalised least
     # squares with honest sigmas (reduced chi-square 0.8-1.0 on the emulated 3DM-GX1) and the reported bias is
     # the best estimate of the bias' mean over the test. None: a random walk of the rates below instead (0 = a
     # constant bias; the 3DM-GX1 wander's random-walk equivalent at the test's time scale, which understates the

@@ -153,7 +153,7 @@ def _stage_settings(section: CanopenStageSection, port: str) -> CanopenStageSett
 
 
 def _open_cameras(config: StationConfig, endpoint: dict[str, Any] | None, clock: Clock) -> Any:
-    # ---- CAMERA HOOK: the camera driver (rig/devices/cameras_aravis.py, a CameraSet) opens the station's
+    # ---- CAMERA HOOK: the camera driver (rig/tiptrack/devices/cameras_aravis.py, a CameraSet) opens the station's
     # cameras: on hardware the file's addresses (or serials), emulated the emulated cameras' endpoint
     # {"addresses", "netns"}. None (Station.cameras is None) when there are none or the core lacks the camera
     # layer.
