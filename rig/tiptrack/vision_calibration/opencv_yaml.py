@@ -8,8 +8,12 @@ Layout (units in the field ``units``)::
     format: tiptrack-cameras
     version: 1
     units: "..."
-    world_frame: "..."
+    world_frame: "..."                    # the world frame in words
+    world_frame_view: "07"                # the NN of the world board's images (only with extrinsics)
+    world_frame_chosen_by: "--world-view" # or "best fit" (only with extrinsics)
     T_nav_world: !!opencv-matrix 4x4      # x_nav = T_nav_world · x_world, m
+    T_nav_world_source: "..."             # where T_nav_world comes from (a survey file, or identity)
+    sigma_T_nav_world: !!opencv-matrix 1x6  # σ rotation vector x y z (rad), translation x y z (m) (optional)
     cameras:
        - name: left
          image_width: 640
@@ -58,6 +62,22 @@ class RigFile:
     cameras: list[CameraFileEntry]
     T_nav_world: np.ndarray
     world_frame: str = ""
+    world_view: str | None = None  # the NN of the world board's images
+    world_view_chosen_by: str | None = None  # "--world-view" or "best fit"
+    sigma_T_nav_world: np.ndarray | None = None  # rotation vector x y z (rad), translation x y z (m)
+    T_nav_world_source: str = ""
+
+    def to_camera_rig(self):  # -> tiptrack._core.CameraRig
+        """The core's CameraRig of this file (cameras, T_world_cam, T_nav_world), for code that projects or
+        triangulates; needs extrinsics (a file written with --stereo)."""
+        from tiptrack import _core
+
+        missing = [c.name for c in self.cameras if c.T_world_cam is None]
+        if missing:
+            raise InputError("has no T_world_cam (calibrate with --stereo)", where="cameras", value=missing)
+        models = [_core.CameraModel.from_opencv(c.K, np.ravel(c.D), c.width, c.height) for c in self.cameras]
+        return _core.CameraRig(models, [c.T_world_cam for c in self.cameras], self.T_nav_world,
+                               [c.name for c in self.cameras])
 
 
 def _matrix(name: str, m: np.ndarray, indent: str) -> str:
@@ -67,11 +87,24 @@ def _matrix(name: str, m: np.ndarray, indent: str) -> str:
             f"{indent}   dt: d\n{indent}   data: [ {data} ]\n")
 
 
+def _quoted(text: str) -> str:
+    """A double-quoted scalar that YAML and cv::FileStorage read back as written."""
+    return '"' + str(text).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
 def write_rig_yaml(path: Path, rig: RigFile) -> None:
     text = "%YAML:1.0\n---\n"
     text += f"format: {FORMAT}\nversion: {VERSION}\nunits: \"{UNITS}\"\n"
-    text += f"world_frame: \"{rig.world_frame}\"\n"
+    text += f"world_frame: {_quoted(rig.world_frame)}\n"
+    if rig.world_view is not None:
+        text += f"world_frame_view: {_quoted(rig.world_view)}\n"
+    if rig.world_view_chosen_by is not None:
+        text += f"world_frame_chosen_by: {_quoted(rig.world_view_chosen_by)}\n"
     text += _matrix("T_nav_world", rig.T_nav_world, "")
+    if rig.T_nav_world_source:
+        text += f"T_nav_world_source: {_quoted(rig.T_nav_world_source)}\n"
+    if rig.sigma_T_nav_world is not None:
+        text += _matrix("sigma_T_nav_world", np.reshape(rig.sigma_T_nav_world, (1, 6)), "")
     text += "cameras:\n"
     for cam in rig.cameras:
         text += f"   - name: \"{cam.name}\"\n"
@@ -184,4 +217,17 @@ def load_rig_yaml(path: Path) -> RigFile:
     names = [c.name for c in cameras]
     if len(set(names)) != len(names):
         raise InputError("camera names must be unique", where=f"{path}: cameras", value=names)
-    return RigFile(cameras, T_nav_world, str(doc.get("world_frame", "")))
+    rig = RigFile(cameras, T_nav_world, str(doc.get("world_frame", "")))
+    for key, attribute in (("world_frame_view", "world_view"), ("world_frame_chosen_by", "world_view_chosen_by"),
+                           ("T_nav_world_source", "T_nav_world_source")):
+        if key in doc:
+            if not isinstance(doc[key], str):
+                raise InputError("must be a string", where=f"{path}: {key}", value=doc[key])
+            setattr(rig, attribute, doc[key])
+    if "sigma_T_nav_world" in doc:
+        sigma = _as_matrix(f"{path}: sigma_T_nav_world", doc["sigma_T_nav_world"], (1, 6)).ravel()
+        if np.any(sigma < 0):
+            raise InputError("standard deviations must be >= 0", where=f"{path}: sigma_T_nav_world",
+                             value=sigma.tolist())
+        rig.sigma_T_nav_world = sigma
+    return rig

@@ -1,6 +1,7 @@
 """The calibration pipeline: detect corners → single-camera Zhang per camera → pairwise stereo of neighbours
 (thesis §3.1.4) → joint bundle adjustment (all intrinsics, camera poses and board poses; world = a board pose
-seen by every camera, thesis §3.1.5)."""
+seen by every camera, thesis §3.1.5: the one given as ``world_view``, else the best-fitting one). The frame
+conventions are in :mod:`tiptrack.vision_calibration.world_frame`."""
 
 from __future__ import annotations
 
@@ -57,10 +58,15 @@ class CalibrationOutcome:
     rejected: list[Rejection]
     stereo: list[StereoResult] = field(default_factory=list)  # pairwise, initial (thesis Table 5)
     bundle_stereo: list[StereoResult] = field(default_factory=list)  # neighbours after the joint adjustment
-    world_view: str | None = None
+    world_view: str | None = None  # view id (NN) whose board frame is the world frame
+    world_view_chosen_by: str | None = None  # "--world-view" or "best fit"
     bundle_rms_px: float | None = None
     bundle_report: str | None = None
     view_residuals: list[dict] = field(default_factory=list)
+    # Registration of the world frame to the navigation frame: x_nav = T_nav_world · x_world.
+    T_nav_world: np.ndarray = field(default_factory=lambda: np.eye(4))
+    sigma_T_nav_world: np.ndarray | None = None  # rotation vector x y z (rad), translation x y z (m)
+    T_nav_world_source: str = "identity: no survey of the world board given"
 
 
 Detections = dict[str, dict[str, np.ndarray]]  # camera -> view id -> N×2 corners
@@ -104,8 +110,12 @@ def calibrate(
     stereo: bool,
     fix_k3: bool = False,
     huber_px: float = 0.0,
+    world_view: str | None = None,
 ) -> CalibrationOutcome:
+    """``world_view``: view id (the NN of the file names) whose board frame becomes the world frame; it must be
+    detected by every camera. None: the best-fitting view seen by every camera (the core's choice)."""
     from tiptrack import _core
+    from tiptrack.vision_calibration.world_frame import board_is_symmetric, check_world_view_detected
 
     core_board = board.to_core()
     names = list(detections)
@@ -127,6 +137,9 @@ def calibrate(
     ]
     outcome = CalibrationOutcome(board, cameras, rejected)
     if not stereo:
+        if world_view is not None:
+            raise InputError("a world view needs --stereo (without it no camera poses are estimated)",
+                             where="--world-view", value=world_view)
         return outcome
     if len(names) < 2:
         raise InputError("--stereo needs images of at least two cameras", value=names)
@@ -147,9 +160,16 @@ def calibrate(
     view_index = {v: i for i, v in enumerate(view_ids)}
     view_of = [[view_index[v] for v in sorted(detections[name])] for name in names]
     single_list = [singles[name] for name in names]
-    reference = _core.choose_reference_view(single_list, view_of, len(view_ids))
-    if reference < 0:
-        raise InputError("no board image was detected by every camera; the world frame needs one (thesis 3.1.5)")
+    if world_view is not None:
+        if board_is_symmetric(board):
+            raise InputError("a board that looks the same turned by 180 degrees cannot define a world frame",
+                             where="--board", value=f"{board.inner_cols}x{board.inner_rows}")
+        check_world_view_detected(world_view, world_view, detections)
+        reference = view_index[world_view]
+    else:
+        reference = _core.choose_reference_view(single_list, view_of, len(view_ids))
+        if reference < 0:
+            raise InputError("no board image was detected by every camera; the world frame needs one (thesis 3.1.5)")
     guess = _core.initial_rig_from_single(single_list, view_of, reference, len(view_ids))
     observations = [
         _core.BoardObservation(c, view_index[v], detections[name][v])
@@ -158,6 +178,7 @@ def calibrate(
     options = _core.BundleOptions(huber_px=huber_px, fix_k3=fix_k3)
     result = _core.bundle_adjust_rig(core_board, guess, observations, reference, options)
     outcome.world_view = view_ids[reference]
+    outcome.world_view_chosen_by = "--world-view" if world_view is not None else "best fit"
     outcome.bundle_rms_px = result.rms_px
     outcome.bundle_report = result.report
     for c, camera in enumerate(outcome.cameras):

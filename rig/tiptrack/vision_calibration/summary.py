@@ -1,5 +1,7 @@
 """Summary JSON of a calibration run. Keys that scripts rely on: ``cameras`` (name, rms_px, image_size, K, D),
-``stereo`` (for a pair: baseline_m, rotation_deg, rms_px), ``rejected`` (image, reason)."""
+``stereo`` (for a pair: baseline_m, rotation_deg, rms_px), ``rejected`` (image, reason); with extrinsics
+``world_frame_view`` (the NN of the world board's images), ``world_frame_chosen_by`` and always ``T_nav_world``
+(4x4, m), ``sigma_T_nav_world`` (rotation vector rad, translation m; null if unknown), ``T_nav_world_source``."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import numpy as np
 
 from tiptrack.vision_calibration.opencv_yaml import CameraFileEntry, RigFile
 from tiptrack.vision_calibration.pipeline import CalibrationOutcome, StereoResult
+from tiptrack.vision_calibration.world_frame import BOARD_FRAME
 
 
 def _stereo_dict(pair: StereoResult) -> dict:
@@ -30,6 +33,10 @@ def summary_dict(outcome: CalibrationOutcome) -> dict:
             for c in outcome.cameras
         ],
         "rejected": [{"image": r.image, "reason": r.reason} for r in outcome.rejected],
+        "T_nav_world": np.asarray(outcome.T_nav_world).tolist(),
+        "sigma_T_nav_world": (np.ravel(outcome.sigma_T_nav_world).tolist()
+                              if outcome.sigma_T_nav_world is not None else None),
+        "T_nav_world_source": outcome.T_nav_world_source,
     }
     if outcome.bundle_stereo:
         # After the joint adjustment; the pairwise (thesis) figures are in stereo_pairwise.
@@ -39,6 +46,8 @@ def summary_dict(outcome: CalibrationOutcome) -> dict:
         if len(pairs) == 1:
             summary["stereo"] = pairs[0]
         summary["world_frame_view"] = outcome.world_view
+        summary["world_frame_chosen_by"] = outcome.world_view_chosen_by
+        summary["world_frame"] = world_frame_text(outcome)
         summary["bundle_rms_px"] = outcome.bundle_rms_px
         summary["view_residuals"] = outcome.view_residuals
     return summary
@@ -54,8 +63,16 @@ def rig_file(outcome: CalibrationOutcome) -> RigFile:
                         np.ravel(c.sigma_intrinsics)[4:9], c.rms_px_joint if c.rms_px_joint is not None else c.rms_px, c.T_world_cam, c.sigma_pose)
         for c in outcome.cameras
     ]
-    world = (f"board pose of image set {outcome.world_view!r}, seen by all cameras (thesis 3.1.5): origin at its "
-             f"first inner corner, x along a row, y along a column, z into the board"
-             if outcome.world_view is not None else "none: intrinsics only (run with --stereo for extrinsics)")
-    # T_nav_world: identity until the SDINS registration is measured (thesis §3.1.5 aligns the two frames).
-    return RigFile(entries, np.eye(4), world)
+    # T_nav_world: the surveyed pose of the world board (--T-nav-board), else the identity until the registration
+    # is measured (thesis §3.1.5 aligns the two frames).
+    return RigFile(entries, np.asarray(outcome.T_nav_world, dtype=float), world_frame_text(outcome),
+                   world_view=outcome.world_view, world_view_chosen_by=outcome.world_view_chosen_by,
+                   sigma_T_nav_world=outcome.sigma_T_nav_world, T_nav_world_source=outcome.T_nav_world_source)
+
+
+def world_frame_text(outcome: CalibrationOutcome) -> str:
+    if outcome.world_view is None:
+        return "none: intrinsics only (run with --stereo for extrinsics)"
+    chosen = ("chosen with --world-view" if outcome.world_view_chosen_by == "--world-view"
+              else "the best-fitting view seen by all cameras (thesis 3.1.5)")
+    return f"board pose of image set {outcome.world_view!r}, {chosen}: {BOARD_FRAME}"

@@ -78,11 +78,16 @@ def load_truth(path: Path) -> SyntheticTruth:
     return SyntheticTruth(rig, poses)
 
 
-def compare_with_truth(calibrated: RigFile, world_view: str, truth: SyntheticTruth) -> CalibrationVersusTruth:
-    """Focal-length and camera-centre errors of `calibrated` (world = board pose of view `world_view`)."""
+def compare_with_truth(calibrated: RigFile, world_view: str, truth: SyntheticTruth, *,
+                       use_rig_registration: bool = False) -> CalibrationVersusTruth:
+    """Focal-length and camera-centre errors of `calibrated` (world = board pose of view `world_view`).
+
+    The calibrated world is registered to nav with the truth's pose of that board, or, with
+    `use_rig_registration`, with the calibrated rig's own T_nav_world (written from ``--T-nav-board``)."""
     if world_view not in truth.T_world_board:
         raise InputError("world frame view has no true board pose", where="truth: views", value=world_view)
-    T_nav_calibrated = truth.rig.T_nav_world @ truth.T_world_board[world_view]
+    T_nav_calibrated = (np.asarray(calibrated.T_nav_world) if use_rig_registration
+                        else truth.rig.T_nav_world @ truth.T_world_board[world_view])
     by_name = {c.name: c for c in truth.rig.cameras}
     cameras = []
     for camera in calibrated.cameras:
