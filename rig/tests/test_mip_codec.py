@@ -147,6 +147,90 @@ def test_ack_and_device_info_fields() -> None:
     assert (info.firmware_version, info.model_name, info.options) == (1108, "A", "E")
 
 
+# Field 0x14, temperature statistics: min 24.5, max 25.5, mean 25.0 degC, three big-endian f32 (all exact in f32:
+# 24.5 = 1.53125 * 2^4 -> 41 C4 00 00, 25.5 = 1.59375 * 2^4 -> 41 CC 00 00, 25.0 = 1.5625 * 2^4 -> 41 C8 00 00).
+# A packet with that field alone, 75 65 80 0E | 0E 14 41 C4 00 00 41 CC 00 00 41 C8 00 00: the byte sum is 1189,
+# the sum of the running sums 12281, so the checksum is 1189 % 256 = 0xA5, 12281 % 256 = 0xF9.
+TEMPERATURE_PACKET = "75 65 80 0E 0E 14 41 C4 00 00 41 CC 00 00 41 C8 00 00 A5 F9"
+# Poll IMU message for 0x14: 75 65 0C 07 | 07 01, option 00, count 01, descriptor 14, reserved 00 00. Byte sum
+# 266 -> 0x0A, sum of the running sums 2580 -> 0x14.
+POLL_TEMPERATURE = "75 65 0C 07 07 01 00 01 14 00 00 0A 14"
+# Its ACK in set 0x0C, 75 65 0C 04 | 04 F1 01 00: byte sum 480 -> 0xE0, sum of the running sums 2476 -> 0xAC.
+POLL_ACK = "75 65 0C 04 04 F1 01 00 E0 AC"
+
+
+def test_temperature_statistics_field_encodes_and_decodes_to_the_bytes_worked_by_hand() -> None:
+    frame = bytes.fromhex(TEMPERATURE_PACKET)
+    fields = [(mip.FIELD_TEMPERATURE_STATISTICS, struct.pack(">3f", 24.5, 25.5, 25.0))]
+    assert mip.encode_packet(mip.IMU_DATA_SET, fields) == frame
+    zero = np.zeros((1, 3))
+    stream = mip.encode_imu_data_packets([mip.FIELD_TEMPERATURE_STATISTICS], np.zeros(1, dtype=np.uint64), zero, zero,
+                                         zero, zero, np.array([[24.5, 25.5, 25.0]]))
+    assert stream == frame
+    record = mip.decode_imu_data(mip.decode_frame(frame))
+    assert (record.temperature_min_c, record.temperature_max_c, record.temperature_c) == (24.5, 25.5, 25.0)
+    assert record.dtheta is None and record.t_ns is None
+    layout = mip.ImuPacketLayout((mip.FIELD_TEMPERATURE_STATISTICS,))
+    assert layout.size == len(frame) == 20  # 14 bytes like the vector fields
+    block = mip.decode_imu_block(layout, np.frombuffer(frame, dtype=np.uint8))
+    assert block.temperature_c.tolist() == [25.0] and block.dtheta is None and len(block) == 1
+    # one value per packet (N,) is sent as minimum = maximum = mean
+    single = mip.encode_imu_data_packets([mip.FIELD_TEMPERATURE_STATISTICS], np.zeros(1, dtype=np.uint64), zero, zero,
+                                         zero, zero, np.array([25.0]))
+    assert single[4:18] == bytes.fromhex("0E 14 41 C8 00 00 41 C8 00 00 41 C8 00 00")
+    with pytest.raises(ValueError, match="0x14"):
+        mip.encode_imu_data_packets([mip.FIELD_TEMPERATURE_STATISTICS], np.zeros(1, dtype=np.uint64), zero, zero,
+                                    zero, zero)
+
+
+def test_poll_imu_message_and_its_ack_match_the_bytes_worked_by_hand() -> None:
+    assert mip.poll_imu_message([mip.FIELD_TEMPERATURE_STATISTICS]).encode() == bytes.fromhex(POLL_TEMPERATURE)
+    ack = mip.MipPacket(mip.THREEDM_SET, (mip.ack_field(mip.CMD_POLL_IMU_MESSAGE, mip.ACK_OK),))
+    assert ack.encode() == bytes.fromhex(POLL_ACK)
+    assert mip.ack_code(mip.decode_frame(bytes.fromhex(POLL_ACK)), mip.CMD_POLL_IMU_MESSAGE) == mip.ACK_OK
+    poll = mip.decode_frame(mip.poll_imu_message([mip.FIELD_DELTA_THETA, mip.FIELD_TEMPERATURE_STATISTICS]).encode())
+    data = poll.field(mip.CMD_POLL_IMU_MESSAGE).data
+    assert data[0] == mip.POLL_WITH_ACK
+    entries = mip.parse_message_format_entries(data[1:])
+    assert entries == [(mip.FIELD_DELTA_THETA, 0), (mip.FIELD_TEMPERATURE_STATISTICS, 0)]
+
+
+def test_vectorised_encoder_with_temperature_matches_the_packet_encoder_and_the_bulk_decoder() -> None:
+    rng = np.random.default_rng(5)
+    n = 6
+    t_ns = np.arange(1, n + 1, dtype=np.uint64) * 10_000_000
+    dtheta, dvel = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    statistics = 20.0 + rng.uniform(0.0, 5.0, size=(n, 3))
+    descriptors = [mip.FIELD_DELTA_THETA, mip.FIELD_DELTA_VELOCITY, mip.FIELD_TEMPERATURE_STATISTICS,
+                   mip.FIELD_REFERENCE_TIME]
+    stream = mip.encode_imu_data_packets(descriptors, t_ns, dvel, dtheta, dtheta, dvel, statistics)
+    expected = b"".join(
+        mip.encode_packet(mip.IMU_DATA_SET, [
+            (mip.FIELD_DELTA_THETA, struct.pack(">3f", *dtheta[i])),
+            (mip.FIELD_DELTA_VELOCITY, struct.pack(">3f", *(dvel[i] / mip.STANDARD_GRAVITY))),
+            (mip.FIELD_TEMPERATURE_STATISTICS, struct.pack(">3f", *statistics[i])),
+            (mip.FIELD_REFERENCE_TIME, struct.pack(">Q", int(t_ns[i]))),
+        ])
+        for i in range(n)
+    )
+    assert stream == expected
+    parser = mip.MipStreamParser()
+    parser.expect_imu_layout(mip.ImuPacketLayout(tuple(descriptors)))
+    (block,) = parser.feed(stream)
+    assert block.temperature_c.tolist() == statistics[:, 2].astype(np.float32).tolist()  # the mean, exact in f32
+    records = [mip.decode_imu_data(p) for p in mip.MipStreamParser().feed(stream)]
+    assert [r.temperature_min_c for r in records] == statistics[:, 0].astype(np.float32).tolist()
+    assert [r.temperature_max_c for r in records] == statistics[:, 1].astype(np.float32).tolist()
+    assert block.select(slice(2, 4)).temperature_c.tolist() == block.temperature_c[2:4].tolist()
+
+
+def test_malformed_temperature_field_is_refused() -> None:
+    packet = mip.MipPacket(mip.IMU_DATA_SET, (mip.MipField(mip.FIELD_TEMPERATURE_STATISTICS, b"\x00" * 8),))
+    with pytest.raises(mip.MipFrameError) as malformed:
+        mip.decode_imu_data(packet)
+    assert malformed.value.reason == "malformed"
+
+
 # ------------------------------------------------------------------------------- driver against the emulator
 @pytest.mark.timeout(60)
 def test_driver_identity_base_rate_and_a_decimated_stream_with_every_field() -> None:

@@ -9,16 +9,21 @@ The checksum is Fletcher-16 over the header and the payload: ``a += byte; b += a
 Commands used here, per descriptor set:
 
 * base 0x01: ping 0x01, set to idle 0x02, get device information 0x03 (reply field 0x81), resume 0x06;
-* 3DM 0x0C: get IMU base rate 0x06 (reply 0x83, u16 Hz; the GX3/GX4 form), get base rate of a data set 0x0E
-  (reply 0x8E: set, u16 Hz), message format 0x0F (function, data set, count, count x (descriptor, u16
-  decimation); read reply 0x8F), control data stream 0x11 (function, device selector 1 = IMU or data set 0x80,
-  enable).
+* 3DM 0x0C: poll IMU message 0x01 (option selector u8, 0 = reply with the ACK and the data packet; count u8;
+  count x (descriptor u8, reserved u16 = 0)): the device ACKs (``04 F1 01 00`` in set 0x0C), then sends one
+  IMU data packet (set 0x80) with the requested fields, in that order, for the current instant; get IMU base
+  rate 0x06 (reply 0x83, u16 Hz; the GX3/GX4 form), get base rate of a data set 0x0E (reply 0x8E: set, u16
+  Hz), message format 0x0F (function, data set, count, count x (descriptor, u16 decimation); read reply
+  0x8F), control data stream 0x11 (function, device selector 1 = IMU or data set 0x80, enable).
 
 Every command is answered in its own descriptor set by an ACK/NACK field ``04 F1 <command> <code>`` (0 ok,
 1 unknown command, 2 bad checksum, 3 bad parameter, 4 failed, 5 timeout), followed by any reply fields.
 
 IMU data set 0x80: 0x04 scaled accelerometer (3 x f32, g), 0x05 scaled gyro (3 x f32, rad/s), 0x07 delta theta
-(3 x f32, rad), 0x08 delta velocity (3 x f32, g*s), and the shared field 0xD5 reference time (u64, ns).
+(3 x f32, rad), 0x08 delta velocity (3 x f32, g*s), 0x14 temperature statistics (3 x f32: minimum, maximum and
+mean sensor temperature, degC; the span they cover depends on the device's firmware, see docs/serial-devices.md),
+and the shared field 0xD5 reference time (u64, ns). Decoded, 0x14 gives ``temperature_c``, its mean. Every
+field but 0xD5 is 3 x f32 (14 bytes with its length and descriptor), 0xD5 is 10.
 
 The stream parser never decodes a packet whose checksum or field structure is wrong: it counts it, drops its
 sync bytes and hunts for the next sync, so a short (truncated) packet costs that packet and nothing else.
@@ -51,6 +56,8 @@ CMD_RESUME = 0x06
 REPLY_DEVICE_INFO = 0x81
 
 # 3DM commands (set 0x0C)
+CMD_POLL_IMU_MESSAGE = 0x01
+POLL_WITH_ACK = 0x00  # option selector of a poll: reply with the ACK and the data packet
 CMD_IMU_BASE_RATE = 0x06
 REPLY_IMU_BASE_RATE = 0x83
 CMD_BASE_RATE = 0x0E
@@ -90,9 +97,10 @@ FIELD_SCALED_ACCEL = 0x04
 FIELD_SCALED_GYRO = 0x05
 FIELD_DELTA_THETA = 0x07
 FIELD_DELTA_VELOCITY = 0x08
+FIELD_TEMPERATURE_STATISTICS = 0x14
 FIELD_REFERENCE_TIME = 0xD5
 VECTOR_FIELDS = (FIELD_SCALED_ACCEL, FIELD_SCALED_GYRO, FIELD_DELTA_THETA, FIELD_DELTA_VELOCITY)
-IMU_DATA_FIELDS = VECTOR_FIELDS + (FIELD_REFERENCE_TIME,)
+IMU_DATA_FIELDS = VECTOR_FIELDS + (FIELD_TEMPERATURE_STATISTICS, FIELD_REFERENCE_TIME)
 
 STANDARD_GRAVITY = 9.80665  # m/s^2 per g: MIP's accelerometer unit
 
@@ -212,6 +220,11 @@ class MipStreamParser:
         self._header = layout.header() if layout is not None else None
 
     @property
+    def layout(self) -> ImuPacketLayout | None:
+        """The layout decoded in bulk (``expect_imu_layout``), or None."""
+        return self._layout
+
+    @property
     def pending(self) -> int:
         """Bytes held back (an incomplete packet at the end of the stream so far)."""
         return len(self._buffer)
@@ -293,6 +306,13 @@ def get_base_rate(descriptor_set: int = IMU_DATA_SET) -> MipPacket:
     return MipPacket(THREEDM_SET, (MipField(CMD_BASE_RATE, bytes((descriptor_set,))),))
 
 
+def poll_imu_message(descriptors: Sequence[int], option: int = POLL_WITH_ACK) -> MipPacket:
+    """Ask for one IMU data packet with ``descriptors`` (in that order) now; answered by the ACK in set 0x0C,
+    then the data packet in set 0x80. Each descriptor goes with a reserved u16, sent as 0."""
+    data = bytes((option, len(descriptors))) + b"".join(struct.pack(">BH", d, 0) for d in descriptors)
+    return MipPacket(THREEDM_SET, (MipField(CMD_POLL_IMU_MESSAGE, data),))
+
+
 def message_format(
     entries: Sequence[tuple[int, int]], function: int = FUNCTION_APPLY, descriptor_set: int = IMU_DATA_SET
 ) -> MipPacket:
@@ -320,7 +340,8 @@ def ack_code(packet: MipPacket, command: int) -> int | None:
 
 
 def parse_message_format_entries(data: bytes) -> list[tuple[int, int]]:
-    """The (descriptor, decimation) list after the count byte of a message-format payload or reply."""
+    """The (descriptor, decimation) list after the count byte of a message-format payload or reply (from the
+    count byte on; a poll's (descriptor, reserved) list has the same layout)."""
     count = data[0]
     if len(data) != 1 + 3 * count:
         raise MipFrameError("malformed", f"message format: {count} entries need {1 + 3 * count} bytes, got {len(data)}")
@@ -365,13 +386,17 @@ class MipDeviceInfo:
 @dataclass(frozen=True)
 class ImuDataRecord:
     """One decoded 0x80 packet; a field the message did not carry is None. SI units except where MIP's own
-    (g, g*s) are converted here once: accel and dvel come out in m/s^2 and m/s."""
+    (g, g*s) are converted here once: accel and dvel come out in m/s^2 and m/s. From 0x14: ``temperature_c``
+    (the mean), ``temperature_min_c`` and ``temperature_max_c``, degC."""
 
     accel: tuple[float, float, float] | None = None
     gyro: tuple[float, float, float] | None = None
     dtheta: tuple[float, float, float] | None = None
     dvel: tuple[float, float, float] | None = None
     t_ns: int | None = None
+    temperature_c: float | None = None
+    temperature_min_c: float | None = None
+    temperature_max_c: float | None = None
 
 
 def decode_imu_data(packet: MipPacket) -> ImuDataRecord:
@@ -392,6 +417,11 @@ def decode_imu_data(packet: MipPacket) -> ImuDataRecord:
                 values["dtheta"] = (x, y, z)
             else:
                 values["dvel"] = (x * STANDARD_GRAVITY, y * STANDARD_GRAVITY, z * STANDARD_GRAVITY)
+        elif d == FIELD_TEMPERATURE_STATISTICS:
+            if len(f.data) != 12:
+                raise MipFrameError("malformed", f"temperature statistics field has {len(f.data)} bytes, expected 12")
+            low, high, mean = _VECTOR.unpack(f.data)
+            values.update(temperature_c=mean, temperature_min_c=low, temperature_max_c=high)
         elif d == FIELD_REFERENCE_TIME:
             if len(f.data) != 8:
                 raise MipFrameError("malformed", f"reference time field has {len(f.data)} bytes, expected 8")
@@ -465,18 +495,29 @@ def encode_imu_data_packets(
     gyro: np.ndarray,
     dtheta: np.ndarray,
     dvel: np.ndarray,
+    temperature_c: np.ndarray | None = None,
 ) -> bytes:
     """Encode N IMU data packets at once (the emulator's hot path), fields in the order of ``descriptors``.
-    Inputs are SI (m/s^2, rad/s, rad, m/s, ns); accel and dvel are sent in g and g*s as MIP does."""
+    Inputs are SI (m/s^2, rad/s, rad, m/s, ns); accel and dvel are sent in g and g*s as MIP does.
+    ``temperature_c`` (degC) is needed when the descriptors include 0x14: (N, 3) minimum, maximum and mean, or
+    (N,) one value that is all three."""
     n = int(t_ns.shape[0])
     if n == 0:
         return b""
     layout = ImuPacketLayout(tuple(descriptors))
+    if FIELD_TEMPERATURE_STATISTICS in layout.descriptors:
+        if temperature_c is None:
+            raise ValueError("IMU data packets with field 0x14 need temperature_c")
+        temperature_c = np.asarray(temperature_c)
+        if temperature_c.shape not in ((n,), (n, 3)):
+            raise ValueError(f"temperature_c must be ({n},) or ({n}, 3), got {temperature_c.shape}")
     sources = {
         FIELD_SCALED_ACCEL: accel / STANDARD_GRAVITY,
         FIELD_SCALED_GYRO: gyro,
         FIELD_DELTA_THETA: dtheta,
         FIELD_DELTA_VELOCITY: dvel / STANDARD_GRAVITY,
+        FIELD_TEMPERATURE_STATISTICS: temperature_c if temperature_c is None or temperature_c.ndim == 2
+        else temperature_c[:, None],  # (N, 1) fills the three columns
         FIELD_REFERENCE_TIME: t_ns,
     }
     packets = np.zeros(n, dtype=layout.dtype)
@@ -491,19 +532,26 @@ def encode_imu_data_packets(
 @dataclass(frozen=True)
 class ImuDataBlock:
     """A run of consecutive, checksum-verified IMU data packets of one layout, decoded at once (SI units as in
-    ImuDataRecord; a field the layout lacks is None)."""
+    ImuDataRecord; a field the layout lacks is None). ``temperature_c`` (N,) is the mean of each packet's 0x14
+    field, degC."""
 
     t_ns: np.ndarray | None
     accel: np.ndarray | None
     gyro: np.ndarray | None
     dtheta: np.ndarray | None
     dvel: np.ndarray | None
+    temperature_c: np.ndarray | None = None
 
     def __len__(self) -> int:
-        for value in (self.t_ns, self.dtheta, self.dvel, self.gyro, self.accel):
+        for value in (self.t_ns, self.dtheta, self.dvel, self.gyro, self.accel, self.temperature_c):
             if value is not None:
                 return int(value.shape[0])
         return 0
+
+    def select(self, index: slice | np.ndarray) -> ImuDataBlock:
+        """The packets at ``index`` (a slice or a boolean mask), every column alike."""
+        return ImuDataBlock(*(None if v is None else v[index] for v in
+                              (self.t_ns, self.accel, self.gyro, self.dtheta, self.dvel, self.temperature_c)))
 
 
 def decode_imu_block(layout: ImuPacketLayout, raw: np.ndarray) -> ImuDataBlock:
@@ -518,6 +566,8 @@ def decode_imu_block(layout: ImuPacketLayout, raw: np.ndarray) -> ImuDataBlock:
         gyro=vector(FIELD_SCALED_GYRO),
         dtheta=vector(FIELD_DELTA_THETA),
         dvel=vector(FIELD_DELTA_VELOCITY, STANDARD_GRAVITY),
+        temperature_c=packets[f"v{FIELD_TEMPERATURE_STATISTICS}"][:, 2].astype(np.float64)
+        if FIELD_TEMPERATURE_STATISTICS in layout.descriptors else None,
     )
 
 
