@@ -1,12 +1,29 @@
 """An IMU that speaks MIP on a pseudo-terminal, fed by the world's IMU physics.
 
 It answers the commands of :mod:`tiptrack.devices.mip_codec` (ping, idle, device information, resume, base
-rate, message format, stream control) with ACK/NACK fields, and streams IMU data packets (set 0x80) when the
-stream is enabled, the device is not idle and a message format is set. A message may carry any of the fields
-0x04, 0x05, 0x07, 0x08 and 0xD5, all with one decimation d of the base rate: each packet then covers d base
-samples (the increments summed, the scaled values their interval averages, the reference time the last
-sample's stamp). A packet with a bad checksum that still shows its descriptor set is answered with NACK 2
-(bad checksum) for the command descriptor it carries, so the host can resend.
+rate, message format, stream control, poll IMU message) with ACK/NACK fields, and streams IMU data packets (set
+0x80) when the stream is enabled, the device is not idle and a message format is set. A message may carry any
+of the fields 0x04, 0x05, 0x07, 0x08, 0x14 and 0xD5, all with one decimation d of the base rate: each packet
+then covers d base samples (the increments summed, the scaled values their interval averages, the reference
+time the last sample's stamp). A packet with a bad checksum that still shows its descriptor set is answered
+with NACK 2 (bad checksum) for the command descriptor it carries, so the host can resend.
+
+**Temperature (0x14).** The emulated unit reports the statistics over each packet's own interval: the minimum,
+maximum and mean of the sensor temperature of the d samples the packet covers (``ImuSampleBatch.temperature_c``,
+the model's die temperature at each sample), so with d = 1 all three are that sample's temperature. Statistics
+since power-on or reset, as the MIP SDK describes the field, are not emulated (docs/serial-devices.md: the
+bench engineer checks what their unit reports).
+
+**Poll IMU message (0x0C/0x01).** Option 0 only (ACK, then the data packet; any other option NACK 3), at
+least one descriptor, each one of the fields above and none twice (else NACK 3; the reserved u16 is not
+looked at). The ACK goes out, then one data packet with the requested fields in the requested order, for the
+current simulated instant: the unit's latest sample at or before it (the increments over one base period,
+the scaled values that period's averages, its stamp), and for 0x14 minimum = maximum = mean = that sample's
+sensor temperature, which is the model's current ``sensor_temperature_c``. Before the unit's first sample
+(simulated time 0, the world not stepped yet) 0x14 is the model's ``sensor_temperature_c`` as it stands, its
+initial value (the spec's reference temperature; the first sample sets it to the case's), 0xD5 the clock's
+time, and a poll that asks for 0x04, 0x05, 0x07 or 0x08 is NACKed 4 (failed). The poll is answered whether or
+not the stream runs.
 
 Faults: ``ErrorReply(code, command)`` answers the next (matching) command with NACK ``code`` and does not
 execute it. Byte faults and disconnects act in the endpoint.
@@ -24,6 +41,7 @@ from tiptrack.emulators.imu_physics import ImuPhysics, ImuSampleBatch
 from tiptrack.emulators.pty_endpoint import PtyEndpoint
 
 _SUPPORTED_FIELDS = set(mip.IMU_DATA_FIELDS)
+_WITH_SAMPLE = set(mip.VECTOR_FIELDS)  # a poll for these needs a sample
 
 
 @dataclass(frozen=True)
@@ -44,6 +62,18 @@ class _Accumulator:
     t_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     dtheta: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     dvel: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    temperature_c: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+@dataclass(frozen=True)
+class _Sample:
+    """The unit's latest sample (what a poll reports)."""
+
+    t_ns: int
+    dt_s: float
+    dtheta: np.ndarray
+    dvel: np.ndarray
+    temperature_c: float
 
 
 class MipImuServer:
@@ -59,6 +89,8 @@ class MipImuServer:
         self.format: list[tuple[int, int]] = []
         self._pending_errors: list[ErrorReply] = []
         self._acc = _Accumulator()
+        self._latest: _Sample | None = None
+        self._polled: list[bytes] = []  # data packets that answer a poll, sent after its reply
         self.packets_sent = 0
         self.commands_seen = 0
         self.base_rate_hz = int(round(physics.rate_hz))
@@ -85,7 +117,12 @@ class MipImuServer:
     # ---------------------------------------------------------------------------------------------- handler
     def on_bytes(self, data: bytes, endpoint: PtyEndpoint) -> None:
         for packet in self._parser.feed(data):
-            endpoint.send(self._answer(packet))
+            if packet.descriptor_set == mip.THREEDM_SET and packet.field(mip.CMD_POLL_IMU_MESSAGE) is not None:
+                self._take_samples(endpoint)  # a poll answers for now (and the stream's packets up to now go first)
+            endpoint.send(self._answer(packet, endpoint.clock.now_ns()))
+            for polled in self._polled:
+                endpoint.send(polled)
+            self._polled.clear()
         while self._parser.corrupt_frames:
             endpoint.send(self._nack_corrupt(self._parser.corrupt_frames.pop(0)))
 
@@ -98,16 +135,23 @@ class MipImuServer:
         return mip.MipPacket(descriptor_set, (mip.ack_field(command, mip.NACK_BAD_CHECKSUM),)).encode()
 
     def on_tick(self, endpoint: PtyEndpoint) -> None:
+        self._take_samples(endpoint)
+
+    def _take_samples(self, endpoint: PtyEndpoint) -> None:
+        """The samples up to the clock's time: the latest one kept for a poll, all of them streamed (or dropped)."""
         batches = self._queue.take_until(endpoint.clock.now_ns())
         if not batches:
             return
-        if self.idle or not self.stream_enabled or not self.format:
+        last = batches[-1]
+        self._latest = _Sample(int(last.t_ns[-1]), last.dt_s, last.dtheta[-1].copy(), last.dvel[-1].copy(),
+                               float(last.temperature_c[-1]))
+        if not self.streaming:
             self._acc = _Accumulator()
             return
         endpoint.send(self._encode(batches))
 
     # ---------------------------------------------------------------------------------------------- commands
-    def _answer(self, packet: mip.MipPacket) -> bytes:
+    def _answer(self, packet: mip.MipPacket, now_ns: int) -> bytes:
         fields: list[mip.MipField] = []
         for command in packet.fields:
             self.commands_seen += 1
@@ -116,7 +160,7 @@ class MipImuServer:
                 fields.append(mip.ack_field(command.descriptor, code))
                 continue
             try:
-                replies = self._execute(packet.descriptor_set, command)
+                replies = self._execute(packet.descriptor_set, command, now_ns)
             except _Nack as nack:
                 fields.append(mip.ack_field(command.descriptor, nack.code))
                 continue
@@ -124,7 +168,7 @@ class MipImuServer:
             fields.extend(replies)
         return mip.MipPacket(packet.descriptor_set, tuple(fields)).encode()
 
-    def _execute(self, descriptor_set: int, command: mip.MipField) -> list[mip.MipField]:
+    def _execute(self, descriptor_set: int, command: mip.MipField, now_ns: int) -> list[mip.MipField]:
         d, data = command.descriptor, command.data
         if descriptor_set == mip.BASE_SET:
             if d == mip.CMD_PING:
@@ -143,6 +187,9 @@ class MipImuServer:
                 return [info.encode_field()]
             raise _Nack(mip.NACK_UNKNOWN_COMMAND)
         if descriptor_set == mip.THREEDM_SET:
+            if d == mip.CMD_POLL_IMU_MESSAGE:
+                self._polled.append(self._poll(data, now_ns))
+                return []
             if d == mip.CMD_IMU_BASE_RATE:
                 return [mip.MipField(mip.REPLY_IMU_BASE_RATE, self.base_rate_hz.to_bytes(2, "big"))]
             if d == mip.CMD_BASE_RATE:
@@ -186,25 +233,59 @@ class MipImuServer:
         self._acc = _Accumulator()
         return []
 
+    def _poll(self, data: bytes, now_ns: int) -> bytes:
+        """The data packet that answers a poll (see the module docstring); _Nack if the poll is refused."""
+        if len(data) < 2 or data[0] != mip.POLL_WITH_ACK:
+            raise _Nack(mip.NACK_BAD_PARAMETER)
+        try:
+            entries = mip.parse_message_format_entries(data[1:])
+        except mip.MipFrameError:
+            raise _Nack(mip.NACK_BAD_PARAMETER) from None
+        descriptors = [desc for desc, _ in entries]
+        distinct = len(set(descriptors)) == len(descriptors)
+        if not descriptors or not distinct or not _SUPPORTED_FIELDS.issuperset(descriptors):
+            raise _Nack(mip.NACK_BAD_PARAMETER)
+        sample = self._latest
+        if sample is None:
+            if _WITH_SAMPLE.intersection(descriptors):
+                raise _Nack(mip.NACK_FAILED)
+            zero = np.zeros((1, 3))
+            t_ns = np.array([now_ns], dtype=np.uint64)
+            temperature = np.array([float(self.physics.model.sensor_temperature_c)])
+            return mip.encode_imu_data_packets(descriptors, t_ns, zero, zero, zero, zero, temperature)
+        dtheta, dvel = sample.dtheta[None, :], sample.dvel[None, :]
+        return mip.encode_imu_data_packets(descriptors, np.array([sample.t_ns], dtype=np.uint64), dvel / sample.dt_s,
+                                           dtheta / sample.dt_s, dtheta, dvel, np.array([sample.temperature_c]))
+
     # ------------------------------------------------------------------------------------------------ stream
     def _encode(self, batches: list[ImuSampleBatch]) -> bytes:
         decimation = self.format[0][1]
+        descriptors = [desc for desc, _ in self.format]
+        with_temperature = mip.FIELD_TEMPERATURE_STATISTICS in descriptors
         carry = self._acc
         t_ns = np.concatenate([carry.t_ns] + [b.t_ns for b in batches])
         dtheta = np.concatenate([carry.dtheta] + [b.dtheta for b in batches])
         dvel = np.concatenate([carry.dvel] + [b.dvel for b in batches])
+        temperature = (np.concatenate([carry.temperature_c] + [b.temperature_c for b in batches])
+                       if with_temperature else carry.temperature_c)
         dt = batches[0].dt_s * decimation
         used = (len(t_ns) // decimation) * decimation
-        self._acc = _Accumulator(t_ns[used:], dtheta[used:], dvel[used:])
+        self._acc = _Accumulator(t_ns[used:], dtheta[used:], dvel[used:], temperature[used:])
         if used == 0:
             return b""
+        statistics = None
+        if with_temperature:  # over each packet's own d samples: (N,) min = max = mean when d = 1
+            statistics = temperature[:used]
         if decimation > 1:
             t_ns = t_ns[decimation - 1 : used : decimation]
             dtheta = dtheta[:used].reshape(-1, decimation, 3).sum(axis=1)
             dvel = dvel[:used].reshape(-1, decimation, 3).sum(axis=1)
-        descriptors = [desc for desc, _ in self.format]
+            if statistics is not None:
+                per_packet = statistics.reshape(-1, decimation)
+                statistics = np.stack([per_packet.min(axis=1), per_packet.max(axis=1), per_packet.mean(axis=1)], axis=1)
         self.packets_sent += len(t_ns)
-        return mip.encode_imu_data_packets(descriptors, t_ns.astype(np.uint64), dvel / dt, dtheta / dt, dtheta, dvel)
+        return mip.encode_imu_data_packets(descriptors, t_ns.astype(np.uint64), dvel / dt, dtheta / dt, dtheta, dvel,
+                                           statistics)
 
 
 class _Nack(Exception):
