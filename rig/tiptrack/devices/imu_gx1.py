@@ -11,6 +11,10 @@ ticks (6.5536 ms, wrapping at 65536), unwrapped here into device time. The tick 
 sample period (ticks advance by 1 or 2 per sample), so missing samples are estimated from the time gap
 (round(gap / period) - 1) rather than counted exactly. The increments are rate x period (the 3DM-GX1 gives
 rates, not increments).
+
+``temperature_c`` is the temperature command (0x07), a polled exchange: the unit answers single commands only
+while it is not in continuous mode, so during a stream it raises DeviceRejected (stop the stream first). The
+continuous-mode 0x03 frames carry no temperature: ``ImuBatch.temperature_c`` is None.
 """
 
 from __future__ import annotations
@@ -23,7 +27,7 @@ import numpy as np
 from tiptrack.clock import Clock
 from tiptrack.devices import gx1_codec as gx1
 from tiptrack.devices.deadline import Deadline
-from tiptrack.devices.errors import DeviceError, DeviceLimitError, DeviceProtocolError, DeviceTimeout
+from tiptrack.devices.errors import DeviceError, DeviceLimitError, DeviceProtocolError, DeviceRejected, DeviceTimeout
 from tiptrack.devices.interfaces import DeviceIdentity, ImuBatch, SafeOnExit, StreamStatistics
 from tiptrack.devices.serial_port import SerialPort, SerialSettings
 
@@ -88,10 +92,10 @@ class Gx1Imu(SafeOnExit):
         return self._gains
 
     # ------------------------------------------------------------------------------------------- exchanges
-    def _exchange(self, command: bytes, header: int) -> list[int]:
+    def _exchange(self, command: bytes, header: int, timeout_s: float | None = None) -> list[int]:
         length = gx1.REPLY_LENGTH[header]
         for attempt in range(self.config.retries + 1):
-            deadline = Deadline(self.clock, self.config.timeout_s)
+            deadline = Deadline(self.clock, timeout_s or self.config.timeout_s)
             self._port.discard_input()
             self._port.write(command, deadline)
             frame = self._port.read_exact(length, deadline)
@@ -106,8 +110,13 @@ class Gx1Imu(SafeOnExit):
     def read_eeprom(self, address: int) -> int:
         return self._exchange(gx1.read_eeprom(address), gx1.CMD_READ_EEPROM)[0]
 
-    def temperature_c(self) -> float:
-        return gx1.temperature_c_from_raw(self._exchange(gx1.command(gx1.CMD_TEMPERATURE), gx1.CMD_TEMPERATURE)[0])
+    def temperature_c(self, timeout_s: float | None = None) -> float:
+        """The sensor temperature (degC) by the temperature command; DeviceRejected in continuous mode."""
+        if self._streaming:
+            raise DeviceRejected(self.device, "the 3DM-GX1 answers the temperature command only when not in "
+                                              "continuous mode: stop the stream first")
+        words = self._exchange(gx1.command(gx1.CMD_TEMPERATURE), gx1.CMD_TEMPERATURE, timeout_s)
+        return gx1.temperature_c_from_raw(words[0])
 
     def instant_vectors(self) -> gx1.InstantVectors:
         words = self._exchange(gx1.command(gx1.CMD_INSTANT_VECTORS), gx1.CMD_INSTANT_VECTORS)

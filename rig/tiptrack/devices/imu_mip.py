@@ -8,11 +8,20 @@ Data packets that arrive while a command waits for its reply are kept for ``read
 ``read`` returns the next samples of the stream in device time (the 0xD5 reference time, when the message
 carries it): a gap in that time counts as missing samples, a time that does not increase as out of order
 (the sample is dropped); corrupt or malformed packets are counted and skipped by the parser, never decoded.
+The default message is delta theta, delta velocity, temperature statistics and reference time (0x07, 0x08,
+0x14, 0xD5); each sample's ``temperature_c`` is the mean its packet's 0x14 field reported.
+
+``temperature_c`` is the sensor's temperature through the unit's own field 0x14 (its mean, degC). While
+streaming it is the one the last packet received carried (what has arrived is taken in first; DeviceRejected
+if the configured fields lack 0x14). Idle, it is asked for by Poll IMU Message (0x0C/0x01) with field 0x14:
+the ACK and then the data packet, both within the call's deadline; the polled packet is returned, not stored
+as a stream sample. What span the mean covers depends on the unit's firmware (docs/serial-devices.md).
 """
 
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,7 +33,8 @@ from tiptrack.devices.errors import DeviceError, DeviceLimitError, DeviceProtoco
 from tiptrack.devices.interfaces import DeviceIdentity, ImuBatch, SafeOnExit, StreamStatistics
 from tiptrack.devices.serial_port import SerialPort, SerialSettings
 
-DEFAULT_FIELDS = (mip.FIELD_DELTA_THETA, mip.FIELD_DELTA_VELOCITY, mip.FIELD_REFERENCE_TIME)
+DEFAULT_FIELDS = (mip.FIELD_DELTA_THETA, mip.FIELD_DELTA_VELOCITY, mip.FIELD_TEMPERATURE_STATISTICS,
+                  mip.FIELD_REFERENCE_TIME)
 
 
 @dataclass(frozen=True)
@@ -60,6 +70,10 @@ class MipImu(SafeOnExit):
         self._base_rate_hz = 0
         self._rate_hz = 0.0
         self._last_t_ns: int | None = None
+        self._streaming = False
+        self._last_temperature_c: float | None = None  # the stream's latest 0x14 mean
+        self._poll_fields: tuple[int, ...] | None = None  # a poll waits for a data packet with these fields
+        self._polled: list[mip.MipPacket] = []
         self._info: mip.MipDeviceInfo | None = None
         self.resends = 0
 
@@ -77,7 +91,10 @@ class MipImu(SafeOnExit):
         self._port.close()
 
     # --------------------------------------------------------------------------------------------- commands
-    def _receive(self, deadline: Deadline) -> list[mip.MipPacket]:
+    def _receive(self, deadline: Deadline | None) -> list[mip.MipPacket]:
+        """Take in what arrives (waiting up to the deadline; without one, only what is there): data packets are
+        stored for ``read`` (or, while a poll waits, the one with its fields is kept for the poll); the other
+        packets are returned."""
         chunk = self._port.read_available(deadline)
         if not chunk:
             return []
@@ -86,13 +103,20 @@ class MipImu(SafeOnExit):
             if isinstance(packet, mip.ImuDataBlock):
                 self._keep(packet)
             elif packet.descriptor_set == mip.IMU_DATA_SET:
-                self._keep_record(packet)
+                if self._poll_fields is not None and tuple(f.descriptor for f in packet.fields) == self._poll_fields:
+                    self._polled.append(packet)
+                else:
+                    self._keep_record(packet)
             else:
                 replies.append(packet)
         return replies
 
     def transact(self, packet: mip.MipPacket, timeout_s: float | None = None) -> mip.MipPacket:
         """Send a one-command packet and return the reply that ACKs it."""
+        return self._transact(packet, timeout_s)[0]
+
+    def _transact(self, packet: mip.MipPacket, timeout_s: float | None) -> tuple[mip.MipPacket, Deadline]:
+        """``transact``, and the deadline of the attempt that was ACKed (a poll waits for its data on it)."""
         command = packet.fields[0].descriptor
         encoded = packet.encode()
         for attempt in range(self.config.retries + 1):
@@ -108,7 +132,7 @@ class MipImu(SafeOnExit):
                     if code is None:
                         continue
                     if code == mip.ACK_OK:
-                        return reply
+                        return reply, deadline
                     if code == mip.NACK_BAD_CHECKSUM and attempt < self.config.retries:
                         resend = True
                         break
@@ -141,6 +165,7 @@ class MipImu(SafeOnExit):
 
     def idle(self, timeout_s: float | None = None) -> None:
         self.transact(mip.set_idle(), timeout_s)
+        self._streaming = False
 
     def resume(self, timeout_s: float | None = None) -> None:
         self.transact(mip.resume(), timeout_s)
@@ -166,6 +191,65 @@ class MipImu(SafeOnExit):
             raise DeviceProtocolError(self.device, f"base rate {self._base_rate_hz} Hz")
         return self._base_rate_hz
 
+    def poll(self, descriptors: Sequence[int], timeout_s: float | None = None) -> mip.ImuDataRecord:
+        """One IMU data packet with ``descriptors`` for the present instant (Poll IMU Message, 0x0C/0x01): the ACK,
+        then the data packet, both within one deadline; a corrupt data packet is answered by polling again, up
+        to ``retries`` times. A NACK raises DeviceRejected with the device's code (3: a descriptor it does not
+        know). The packet is returned, not stored for ``read``. Meant for an idle unit: while the stream runs,
+        a stream packet that has exactly the polled fields would be taken for the answer."""
+        fields = tuple(descriptors)
+        command = mip.poll_imu_message(fields)
+        name = f"poll 0x0C/0x01 of {', '.join(f'0x{f:02X}' for f in fields)}"
+        layout = self._parser.layout
+        self._parser.expect_imu_layout(None)  # the bulk path would take a packet of the stream's layout for a sample
+        self._poll_fields = fields
+        try:
+            for attempt in range(self.config.retries + 1):
+                self._polled.clear()
+                _, deadline = self._transact(command, timeout_s)
+                while not self._polled:
+                    if any(len(f) > 2 and f[2] == mip.IMU_DATA_SET for f in self._parser.corrupt_frames):
+                        break
+                    if deadline.expired:
+                        raise DeviceTimeout(self.device, f"{name}: ACKed, no data packet within {deadline.seconds:g} s")
+                    self._receive(deadline)
+                if self._polled:
+                    try:
+                        return mip.decode_imu_data(self._polled[0])
+                    except mip.MipFrameError as error:
+                        raise DeviceProtocolError(self.device, f"{name}: {error}") from None
+                if attempt == self.config.retries:
+                    raise DeviceProtocolError(self.device, f"{name}: corrupt data packet")
+                self.resends += 1
+        finally:
+            self._poll_fields = None
+            self._polled.clear()
+            self._parser.expect_imu_layout(layout)
+        raise AssertionError("unreachable")  # pragma: no cover
+
+    def temperature_c(self, timeout_s: float | None = None) -> float:
+        """The sensor temperature the unit reports in its field 0x14 (the mean, degC): streaming, the last one
+        the stream carried; idle, by one poll (see the module docstring)."""
+        if not self._streaming:
+            record = self.poll((mip.FIELD_TEMPERATURE_STATISTICS,), timeout_s)
+            if record.temperature_c is None:
+                raise DeviceProtocolError(self.device, "polled data packet without its 0x14 field")
+            return float(record.temperature_c)
+        if mip.FIELD_TEMPERATURE_STATISTICS not in self.config.fields:
+            raise DeviceRejected(
+                self.device,
+                "the stream's message has no temperature field 0x14 (configured fields "
+                f"{', '.join(f'0x{f:02X}' for f in self.config.fields)}): add 0x14, or stop the stream to poll it",
+            )
+        self._receive(None)  # what has arrived so far
+        if self._last_temperature_c is None:
+            deadline = Deadline(self.clock, timeout_s or self.config.timeout_s)
+            while self._last_temperature_c is None:
+                if deadline.expired:
+                    raise DeviceTimeout(self.device, f"no streamed temperature within {deadline.seconds:g} s")
+                self._receive(deadline)
+        return self._last_temperature_c
+
     def identity(self) -> DeviceIdentity:
         info = self._info or self.device_info()
         version = f"{info.firmware_version // 1000}.{(info.firmware_version // 100) % 10}.{info.firmware_version % 100:02d}"
@@ -186,9 +270,12 @@ class MipImu(SafeOnExit):
         self.transact(mip.stream_enable(True), timeout_s)
         self.transact(mip.resume(), timeout_s)
         self._last_t_ns = None
+        self._last_temperature_c = None
+        self._streaming = True
 
     def stop_stream(self, timeout_s: float | None = None) -> None:
         self.transact(mip.stream_enable(False), timeout_s)
+        self._streaming = False
         self._clear_samples()
 
     @property
@@ -201,6 +288,7 @@ class MipImu(SafeOnExit):
     def _clear_samples(self) -> None:
         self._blocks.clear()
         self._stored = 0
+        self._last_temperature_c = None
 
     def _keep_record(self, packet: mip.MipPacket) -> None:
         try:
@@ -213,7 +301,9 @@ class MipImu(SafeOnExit):
             return None if value is None else np.asarray([value], dtype=float)
 
         t_ns = None if record.t_ns is None else np.asarray([record.t_ns], dtype=np.int64)
-        self._keep(mip.ImuDataBlock(t_ns, one(record.accel), one(record.gyro), one(record.dtheta), one(record.dvel)))
+        temperature = None if record.temperature_c is None else np.asarray([record.temperature_c], dtype=float)
+        self._keep(mip.ImuDataBlock(t_ns, one(record.accel), one(record.gyro), one(record.dtheta), one(record.dvel),
+                                    temperature))
 
     def _keep(self, block: mip.ImuDataBlock) -> None:
         """Check the device times of new samples (drop those out of order, count gaps) and store them."""
@@ -224,8 +314,7 @@ class MipImu(SafeOnExit):
             keep = t > running[:-1]
             if not keep.all():
                 self._statistics.out_of_order += int((~keep).sum())
-                block = mip.ImuDataBlock(*(None if v is None else v[keep] for v in
-                                           (block.t_ns, block.accel, block.gyro, block.dtheta, block.dvel)))
+                block = block.select(keep)
                 t = block.t_ns
             if len(t) == 0:  # type: ignore[arg-type]
                 return
@@ -234,6 +323,8 @@ class MipImu(SafeOnExit):
             missing = np.rint(np.diff(stamps) / step) - 1
             self._statistics.missing_samples += int(missing[missing > 0].sum())
             self._last_t_ns = int(t[-1])  # type: ignore[index]
+        if block.temperature_c is not None and len(block.temperature_c):
+            self._last_temperature_c = float(block.temperature_c[-1])
         self._blocks.append(block)
         self._stored += len(block)
 
@@ -254,12 +345,8 @@ class MipImu(SafeOnExit):
         while needed:
             block = self._blocks.popleft()
             if len(block) > needed:
-                head = mip.ImuDataBlock(*(None if v is None else v[:needed] for v in
-                                          (block.t_ns, block.accel, block.gyro, block.dtheta, block.dvel)))
-                rest = mip.ImuDataBlock(*(None if v is None else v[needed:] for v in
-                                          (block.t_ns, block.accel, block.gyro, block.dtheta, block.dvel)))
-                self._blocks.appendleft(rest)
-                block = head
+                self._blocks.appendleft(block.select(slice(needed, None)))
+                block = block.select(slice(None, needed))
             taken.append(block)
             needed -= len(block)
         self._stored -= count
@@ -277,7 +364,7 @@ class MipImu(SafeOnExit):
         if t_ns is None:
             t_ns = np.full(sum(len(b) for b in blocks), self.clock.now_ns(), dtype=np.int64)
         return ImuBatch(t_ns=t_ns.astype(np.int64), dtheta=column("dtheta"), dvel=column("dvel"), gyro=column("gyro"),
-                        accel=column("accel"))
+                        accel=column("accel"), temperature_c=column("temperature_c"))
 
     # ------------------------------------------------------------------------------------------------- safe
     def safe(self) -> None:
@@ -288,6 +375,7 @@ class MipImu(SafeOnExit):
                 step()
             except DeviceError as error:
                 failures.append(error)
+        self._streaming = False
         self._clear_samples()
         if failures:
             raise failures[0]
