@@ -29,10 +29,10 @@ foreach(dir IN LISTS TIPTRACK_GLIB_INCLUDE_DIRS)
 endforeach()
 set_source_files_properties(${devices_sources} PROPERTIES COMPILE_OPTIONS "${aravis_compile_options}")
 target_link_libraries(tiptrack_core PRIVATE "${ARAVIS_LIBRARY}" ${TIPTRACK_GLIB_LINK_LIBRARIES})
-# The shipped parameter sets (rig/data, installed with the Python package); C++ tests read them here.
+# The shipped parameter sets (rig/tiptrack/data, installed with the Python package); C++ tests read them here.
 target_compile_definitions(tiptrack_core PRIVATE TIPTRACK_VERSION_STRING="${PROJECT_VERSION}")
 target_compile_definitions(tiptrack_core PUBLIC
-  TIPTRACK_DATA_DIR="${PROJECT_SOURCE_DIR}/rig/data")
+  TIPTRACK_DATA_DIR="${PROJECT_SOURCE_DIR}/rig/tiptrack/data")
 
 if(TIPTRACK_BUILD_TESTS)
   find_package(GTest REQUIRED)

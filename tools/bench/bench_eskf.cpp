@@ -71,7 +71,7 @@ Data make_data(double duration_s) {
   // The spec beside this source (tools/bench/ → rig/tiptrack/data/imu_specs/).
   const std::string source = __FILE__;
   const std::string root = source.substr(0, source.rfind("/tools/bench/"));
-  const imu::ImuSpec spec = imu::load_imu_spec(root + "/rig/data/imu_specs/3dm-gx1.yaml");
+  const imu::ImuSpec spec = imu::load_imu_spec(root + "/rig/tiptrack/data/imu_specs/3dm-gx1.yaml");
   imu::ErrorSwitches switches;
   switches.deterministic = switches.thermal = switches.bandwidth = switches.saturation = false;
   imu::ImuErrorModel model(spec, imu::ImuParameters::ideal(), switches, 7);
