@@ -38,3 +38,20 @@ class DeviceLimitError(DeviceError):
 
 class DeviceFault(DeviceError):
     """The device reports a fault state (drive fault, stuck chamber, overshoot alarm)."""
+
+
+class OperatorStop(TipTrackError):
+    """The operator did not carry out a prompt: the run ends ABORTED, with the phase named, through the bounded
+    teardown. ``action`` is the prompt's action."""
+
+    def __init__(self, action: str, message: str) -> None:
+        self.action = action
+        super().__init__(message)
+
+
+class OperatorTimeout(OperatorStop):
+    """No answer to a prompt within its timeout."""
+
+
+class OperatorAborted(OperatorStop):
+    """The operator answered a prompt with abort."""

@@ -1,6 +1,10 @@
-"""The small interfaces the harness programs against; each driver implements one.
+"""The contract between the procedures and the station: the small interfaces every driver and every emulated
+stand-in implements, one per device (docs/architecture.md).
 
-Procedures see an ``ImuSource``, a ``RateTable``, a ``Chamber`` and a ``Stage``, never a protocol. Every method
+Procedures see an ``ImuSource``, a ``RateTable``, a ``Chamber``, a ``Stage``, a ``CameraSet``, an ``Operator`` and
+a ``Fixture``, never a protocol or an emulator; the station that holds them is ``tiptrack.station.protocol.Station``.
+Each protocol has a conformance test (rig/tests/conformance/) that its driver, on the emulator's real transport,
+and every stand-in pass. Every method
 that talks to the device takes its deadline from the station's clock (an optional ``timeout_s`` in run time
 overrides the driver's default) and raises the typed errors of :mod:`tiptrack.devices.errors`. ``safe()`` puts
 the device in its safe state and is meant for teardown: it tries every step even when one fails, then raises
@@ -12,7 +16,7 @@ table works in degrees (its controller is set to degrees), the chamber in degC (
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
@@ -58,14 +62,16 @@ class DeviceIdentity:
 @dataclass(frozen=True)
 class ImuBatch:
     """Consecutive IMU samples, arrays of equal length N: ``t_ns`` (device time of each sample, int64 ns),
-    ``dtheta`` (N x 3, rad) and ``dvel`` (N x 3, m/s) over the interval ending at t_ns, ``gyro`` (N x 3, rad/s)
-    and ``accel`` (N x 3, m/s^2). A field the device was not asked for is None."""
+    ``dtheta`` (N x 3, rad) and ``dvel`` (N x 3, m/s) over the interval ending at t_ns, ``gyro`` (N x 3, rad/s),
+    ``accel`` (N x 3, m/s^2) and ``temperature_c`` (N, the sensor temperature the device reported with the
+    sample, degC). A field the device was not asked for, or does not stream, is None."""
 
     t_ns: np.ndarray
     dtheta: np.ndarray | None = None
     dvel: np.ndarray | None = None
     gyro: np.ndarray | None = None
     accel: np.ndarray | None = None
+    temperature_c: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.t_ns.shape[0])
@@ -94,6 +100,11 @@ class ImuSource(Protocol):
         """The next ``count`` samples of the stream; DeviceTimeout if they do not all arrive in time."""
 
     def stop_stream(self, timeout_s: float | None = None) -> None: ...
+
+    def temperature_c(self, timeout_s: float | None = None) -> float:
+        """The sensor's own temperature (degC), through the IMU's own protocol on its own port: while streaming,
+        the last reading the stream carried; idle, asked for by command. DeviceRejected where the device cannot
+        tell it in its present state (a 3DM-GX1 in continuous mode)."""
 
     @property
     def statistics(self) -> StreamStatistics: ...
@@ -124,6 +135,9 @@ class RateTable(Protocol):
         """Rate mode: turn at ``rate_dps`` (sign = direction) until ``stop``."""
 
     def stop(self, axis: int) -> None: ...
+
+    def set_acceleration(self, axis: int, acceleration_dps2: float) -> None:
+        """The axis' acceleration and deceleration for moves, spins and stops (limits checked first)."""
 
     def home(self, axis: int) -> None: ...
 
@@ -253,3 +267,95 @@ class CameraSet(Protocol):
 
     def safe(self) -> None:
         """Stop acquisition."""
+
+
+# --------------------------------------------------------------------------------------------- the operator
+PROMPT_ACTIONS = ("mount_imu", "move_tool", "seat_tool", "scan_serial", "confirm")
+TOOL_PLACES = ("table", "pivot", "stage")
+
+
+@dataclass(frozen=True)
+class Prompt:
+    """What the station asks of the person (or robot cell) at the bench.
+
+    ``action`` is machine-readable (``PROMPT_ACTIONS``): ``mount_imu`` (``parameters``: ``mounting``, its name, and
+    ``platform_from_imu``, the 3 x 3 rotation of IMU axes into the table platform's), ``move_tool`` and
+    ``seat_tool`` (``place``: one of ``TOOL_PLACES``), ``scan_serial`` (the answer is the scanned text) and
+    ``confirm``. ``text`` says it for a person, ``picture`` draws it where that helps (monospace text art; the
+    fixture orientation), ``timeout_s`` is how long the run waits for the answer, in the station's run time.
+    ``parameters`` are JSON-able."""
+
+    action: str
+    text: str
+    parameters: dict[str, Any] = field(default_factory=dict)
+    picture: str | None = None
+    timeout_s: float = 600.0
+
+    def __post_init__(self) -> None:
+        if self.action not in PROMPT_ACTIONS:
+            raise ValueError(f"unknown prompt action {self.action!r}; the actions are {', '.join(PROMPT_ACTIONS)}")
+        if not self.timeout_s > 0:
+            raise ValueError(f"a prompt's timeout must be positive, got {self.timeout_s!r}")
+
+    @property
+    def expects_text(self) -> bool:
+        """The answer is a value (a scanned serial), not a confirmation."""
+        return self.action == "scan_serial"
+
+
+@dataclass(frozen=True)
+class Answer:
+    """The operator's answer: ``value`` is ``done`` for a confirmed action or the text entered (``scan_serial``);
+    ``by`` says who answered (the operator implementation, or a person's name)."""
+
+    value: str
+    by: str
+
+
+@runtime_checkable
+class TipReference(Protocol):
+    """The accuracy trial's reference: where the tool's tip was and how the tool was turned, at given times
+    (navigation frame). ``source`` says what the reference is, for the record."""
+
+    @property
+    def source(self) -> str: ...
+
+    def tip_pose(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(tip position (n, 3) m, attitude C_nb (n, 3, 3)) at the run times ``t_s`` (n,)."""
+
+
+@runtime_checkable
+class Operator(Protocol):
+    """The person or robot cell at the bench. ``prompt`` shows the prompt and waits for the answer: it raises
+    ``OperatorTimeout`` when none comes within the prompt's timeout and ``OperatorAborted`` when the operator
+    aborts (tiptrack.devices.errors); the run then ends ABORTED through the bounded teardown."""
+
+    @property
+    def name(self) -> str: ...
+
+    def prompt(self, prompt: Prompt) -> Answer: ...
+
+    def close(self) -> None: ...
+
+
+@runtime_checkable
+class Fixture(Protocol):
+    """What moves the tool between the test positions: the operator (prompts with pictures) or a motorized
+    fixture implementing the same calls. Each call returns once the tool is there. ``mounting`` is the IMU
+    fixture's orientation as last turned (None until then: a new run does not know it)."""
+
+    @property
+    def mounting(self) -> str | None: ...
+
+    def mount_imu(self, mounting: str, platform_from_imu: np.ndarray) -> None:
+        """The tool's IMU in its fixture on the rate table's inner platform, turned to the named orientation
+        (``platform_from_imu``: IMU axes to platform axes, a rotation). The table is at rest, tilt 0."""
+
+    def move_tool(self, place: str) -> None:
+        """The tool to ``place`` (``TOOL_PLACES``): ``table`` (in the IMU fixture on the rate table), ``pivot`` (the
+        tip in the divot on the stage carriage, the tool upright and still), ``stage`` (in the stage's tool holder,
+        with its hand-like motion)."""
+
+    def seat_tool(self, place: str) -> None:
+        """At ``pivot``: the tip seated in the divot; from the answer on the tool is held still for 2 s and then
+        pivoted about its tip until the phase ends."""
