@@ -1,4 +1,5 @@
-"""The emulated station's backdoor: read the truth, inject faults.
+"""The emulated station's backdoor: read the truth, inject faults, carry out an operator's action, and serve the
+world's clock to a host in another process.
 
 In process, :class:`Backdoor` is handed the world's parts. :class:`BackdoorSocket` serves the same calls as
 JSON lines on a Unix socket (one request per line, one reply per line) for tools outside the process:
@@ -8,6 +9,20 @@ JSON lines on a Unix socket (one request per line, one reply per line) for tools
     {"op": "inject", "endpoint": "chamber", "fault": {"type": "ChamberStuck"}}
     {"op": "clear", "endpoint": "imu"}
     {"op": "stage", "call": "inject_drive_fault", "axis": "y", "code": 8976}   (see _STAGE_CALLS)
+    {"op": "operator", "action": "move_tool", "parameters": {"place": "pivot"}}  -> {"ok": true, "answer": "done"}
+    {"op": "operator_behaviour", "action": "move_tool", "behaviour": "ignore", "count": 1}
+    {"op": "block_truth", "blocked": true}          (tests: every truth read raises from now on)
+    {"op": "clock", "call": "info" | "now" | "gate" | "enter_wait" | "leave_wait" | "sleep_until", "t_ns": ...}
+
+The operator ops are the emulated operator's hands (bench_hands.BenchHands): the action is carried out in the
+world and the answer returned (``abort``, or null when a test told the hands to ignore the action).
+
+**The clock ops** give a host in another process the in-process host gate (sim_clock, "The host gate"): after
+``gate`` the connection's server thread stands for the remote host, so the world holds while that host runs
+(between its requests) and steps only while it is inside a device wait (``enter_wait`` ... ``leave_wait``) or
+asleep (``sleep_until``, answered once the world has delivered that instant). Every clock reply carries ``t_ns``,
+the simulated time, which a gated host's time cannot pass before its next wait. A connection that closes leaves
+its waits and its gate (tiptrack.station.remote_clock is the client).
 
 The stage's serial line is the endpoint ``"stage"`` (byte faults, Disconnect); its drive faults are the
 ``"stage"`` op's calls on the EmulatedStage.
@@ -63,9 +78,17 @@ class Backdoor:
     chamber: ChamberPhysics | None = None
     stage: Any = None  # an EmulatedStage (tiptrack.emulators.emulated_stage), when the world has one
     cameras: Any = None  # an EmulatedCameraSet (tiptrack.emulators.gige_cameras), when the world has one
+    tool: Any = None  # the tool in the world (tool_motion.ToolMotion)
+    hands: Any = None  # the emulated operator's hands (bench_hands.BenchHands)
+    truth_blocked: bool = False  # a test switch: every truth read raises TruthBlocked
 
     # ------------------------------------------------------------------------------------------------ truth
+    def _check_truth(self) -> None:
+        if self.truth_blocked:
+            raise TruthBlocked("the emulator's truth is blocked (a test switch): a verdict must not read it")
+
     def truth(self) -> dict[str, Any]:
+        self._check_truth()
         with self.world.lock:
             now = self.world.clock.now_ns()
             out: dict[str, Any] = {"t_ns": now}
@@ -108,6 +131,10 @@ class Backdoor:
                 }
             if self.cameras is not None:
                 out["cameras"] = self.cameras.truth()
+            if self.tool is not None:
+                out["tool"] = self.tool.truth_now(now * 1e-9)
+            if self.hands is not None:
+                out["operator"] = {"tool_serial": self.hands.tool_serial, "actions": len(self.hands.log)}
             out["endpoints"] = {
                 name: {
                     "path": e.path,
@@ -119,6 +146,26 @@ class Backdoor:
                 for name, e in self.endpoints.items()
             }
             return out
+
+    def tool_truth(self, t_s: np.ndarray) -> dict[str, Any]:
+        """The tool's exact pose at the times ``t_s`` (tool_motion.ToolMotion.truth), for tests and the
+        emulated station's stand-in accuracy reference."""
+        self._check_truth()
+        if self.tool is None:
+            raise KeyError("no tool in this world")
+        return self.tool.truth(t_s)
+
+    # ------------------------------------------------------------------------------------------- operator
+    def operator(self, action: str, parameters: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Carry out an operator prompt's action in the world (bench_hands.BenchHands.act)."""
+        if self.hands is None:
+            raise KeyError("no operator's hands in this world (a station without the tool)")
+        return self.hands.act(action, parameters)
+
+    def operator_behaviour(self, action: str, behaviour: str, count: int = 1) -> None:
+        if self.hands is None:
+            raise KeyError("no operator's hands in this world (a station without the tool)")
+        self.hands.behave(action, behaviour, count)
 
     # --------------------------------------------------------------------------------------------- faults
     def inject(self, endpoint: str, fault: fault_types.Fault) -> None:
@@ -168,6 +215,10 @@ class Backdoor:
         getattr(self.stage, call)(**arguments)
 
 
+class TruthBlocked(RuntimeError):
+    """The truth was read while a test had blocked it."""
+
+
 _CAMERA_FAULTS = ("DropFrames", "LosePackets", "ClearCameraFaults")
 
 
@@ -185,6 +236,94 @@ def fault_from_json(spec: dict[str, Any]) -> fault_types.Fault:
     return _FAULTS[kind](**arguments)
 
 
+class _RemoteHost:
+    """The clock ops of one backdoor connection, served on its own thread (see the module text)."""
+
+    def __init__(self, clock: Any) -> None:
+        self.clock = clock
+        self.gated = False
+        self.waits = 0
+
+    def call(self, name: str, request: dict[str, Any]) -> dict[str, Any]:
+        clock = self.clock
+        if name == "info":
+            return {"t_ns": clock.now_ns(), "speed": clock.speed, "closed": clock.closed}
+        if name == "now":
+            return {"t_ns": clock.now_ns(), "closed": clock.closed}
+        if name == "gate":
+            clock.gate(threading.current_thread())
+            self.gated = True
+        elif name == "enter_wait":
+            clock.enter_wait()
+            self.waits += 1
+        elif name == "leave_wait":
+            if self.waits:
+                clock.leave_wait()
+                self.waits -= 1
+        elif name == "sleep_until":
+            clock.wait_until_ns(int(request["t_ns"]))
+        else:
+            raise ValueError(f"unknown clock call {name!r}; known: info, now, gate, enter_wait, leave_wait, "
+                             "sleep_until")
+        return {"t_ns": clock.now_ns(), "closed": clock.closed}
+
+    def leave(self) -> None:
+        if self.waits:
+            self.clock.leave_all_waits()
+            self.waits = 0
+        if self.gated:
+            self.clock.ungate(threading.current_thread())
+            self.gated = False
+
+
+def dispatch(backdoor: Backdoor, request: dict[str, Any], host: _RemoteHost | None = None) -> dict[str, Any]:
+    """One backdoor request (the module text lists them) -> its reply; clock ops need a ``host``."""
+    op = request.get("op")
+    if op == "truth":
+        return {"ok": True, "truth": backdoor.truth()}
+    if op == "inject":
+        backdoor.inject(str(request.get("endpoint", "")), fault_from_json(dict(request["fault"])))
+        return {"ok": True}
+    if op == "clear":
+        backdoor.clear(str(request["endpoint"]))
+        return {"ok": True}
+    if op == "stage":
+        arguments = {k: v for k, v in request.items() if k not in ("op", "call")}
+        backdoor.stage_call(str(request.get("call", "")), **arguments)
+        return {"ok": True}
+    if op == "operator":
+        return {"ok": True, **backdoor.operator(str(request.get("action", "")), dict(request.get("parameters") or {}))}
+    if op == "operator_behaviour":
+        backdoor.operator_behaviour(str(request.get("action", "")), str(request.get("behaviour", "")),
+                                    int(request.get("count", 1)))
+        return {"ok": True}
+    if op == "block_truth":
+        backdoor.truth_blocked = bool(request.get("blocked", True))
+        return {"ok": True}
+    if op == "clock":
+        if host is None:
+            raise ValueError("clock ops are served on the backdoor socket only")
+        return {"ok": True, **host.call(str(request.get("call", "")), request)}
+    raise ValueError(f"unknown op {op!r}")
+
+
+class InProcessChannel:
+    """The backdoor's requests in process (the same dispatch as the socket's, without the clock ops): what the
+    emulated operator talks to on the in-process emulated station."""
+
+    def __init__(self, backdoor: Backdoor) -> None:
+        self.backdoor = backdoor
+
+    def request(self, request: dict[str, Any]) -> dict[str, Any]:
+        try:
+            return dispatch(self.backdoor, request)
+        except (ValueError, KeyError, TypeError, TruthBlocked) as error:
+            return {"ok": False, "error": f"{type(error).__name__}: {error}"}
+
+    def close(self) -> None:
+        return None
+
+
 class BackdoorSocket:
     """JSON-lines server for a Backdoor on a Unix socket path (one thread per client)."""
 
@@ -195,7 +334,7 @@ class BackdoorSocket:
             os.unlink(path)
         self._server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         self._server.bind(path)
-        self._server.listen(4)
+        self._server.listen(16)
         self._server.settimeout(0.2)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._serve, name="tiptrack-backdoor", daemon=True)
@@ -209,31 +348,21 @@ class BackdoorSocket:
                 continue
             threading.Thread(target=self._client, args=(client,), daemon=True).start()
 
-    def _handle(self, request: dict[str, Any]) -> dict[str, Any]:
-        op = request.get("op")
-        if op == "truth":
-            return {"ok": True, "truth": self.backdoor.truth()}
-        if op == "inject":
-            self.backdoor.inject(str(request.get("endpoint", "")), fault_from_json(dict(request["fault"])))
-            return {"ok": True}
-        if op == "clear":
-            self.backdoor.clear(str(request["endpoint"]))
-            return {"ok": True}
-        if op == "stage":
-            arguments = {k: v for k, v in request.items() if k not in ("op", "call")}
-            self.backdoor.stage_call(str(request.get("call", "")), **arguments)
-            return {"ok": True}
-        raise ValueError(f"unknown op {op!r}")
-
     def _client(self, client: socket.socket) -> None:
-        with client, client.makefile("rwb") as stream:
-            for line in stream:
-                try:
-                    reply = self._handle(json.loads(line))
-                except (ValueError, KeyError, TypeError) as error:
-                    reply = {"ok": False, "error": str(error)}
-                stream.write((json.dumps(reply) + "\n").encode())
-                stream.flush()
+        host = _RemoteHost(self.backdoor.world.clock)
+        try:
+            with client, client.makefile("rwb") as stream:
+                for line in stream:
+                    try:
+                        reply = dispatch(self.backdoor, json.loads(line), host)
+                    except (ValueError, KeyError, TypeError, TruthBlocked) as error:
+                        reply = {"ok": False, "error": f"{type(error).__name__}: {error}"}
+                    stream.write((json.dumps(reply) + "\n").encode())
+                    stream.flush()
+        except OSError:
+            pass  # the client went away
+        finally:
+            host.leave()
 
     def close(self) -> None:
         self._stop.set()

@@ -1,6 +1,8 @@
 """The whole emulated station on one world: the serial bench (IMU on the rate table inside the chamber, each on
-its pseudo-terminal), the XYZ stage (CiA 402 drives behind an slcan adapter) and, once they exist, the emulated
-cameras, all stepped on one simulated clock, with one backdoor.
+its pseudo-terminal), the XYZ stage (CiA 402 drives behind an slcan adapter), the emulated cameras, and the tool
+itself (tool_motion.ToolMotion: its IMU is the bench's, mounted on the table, at the pivot or on the stage), all
+stepped on one simulated clock, with one backdoor. The operator's hands (bench_hands.BenchHands) move the tool
+and turn the IMU on its fixture when an operator prompt asks for it (the backdoor's ``operator`` op).
 
     station = EmulatedStation(EmulatedStationSpec(bench=SerialBenchConfig(speed=None)))
     endpoints = station.start()   # {"imu": "/dev/pts/4", ..., "stage": {"port": ..., "nodes": {...}}, "cameras": ...}
@@ -15,11 +17,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from tiptrack.emulators.backdoor import Backdoor, BackdoorSocket
+from tiptrack.emulators.bench_hands import BenchHands
 from tiptrack.emulators.emulated_stage import EmulatedStage, StageEmulatorConfig
 from tiptrack.emulators.serial_bench import SerialBench, SerialBenchConfig
 from tiptrack.emulators.sim_clock import SimulatedClock
+from tiptrack.emulators.tool_motion import ToolGeometry, ToolMotion, ToolMotionConfig
 from tiptrack.emulators.world import World
+from tiptrack.frames import StagePlacement
 
 
 @dataclass(frozen=True)
@@ -30,6 +37,17 @@ class EmulatedStationSpec:
     geometry: Any = None  # the camera rig the cameras render (a _core.CameraRig); None: no cameras
     camera_interface: str = "auto"  # tiptrack.emulators.gige_cameras: "auto" | "gige" | "fake"
     camera_fps: float = 20.0
+    tool_serial: str = ""  # the label on the tool in the world (what the operator scans); "" = TT-<seed>
+    placement: StagePlacement = field(default_factory=StagePlacement)  # the stage in the navigation frame
+    divot_offset_stage_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the divot block on the carriage
+
+    @property
+    def seed(self) -> int:
+        return int(self.bench.imu.seed)
+
+    @property
+    def label(self) -> str:
+        return self.tool_serial or f"TT-{self.seed:06d}"
 
 
 def camera_support() -> bool:
@@ -54,13 +72,30 @@ class EmulatedStation:
         self.world: World = self.bench.world
         self.clock: SimulatedClock = self.bench.clock
         self.stage = EmulatedStage(self.world, self.spec.stage) if self.spec.stage is not None else None
+        self.tool = self._tool()
         self.backdoor: Backdoor = self.bench.backdoor
         self.backdoor.stage = self.stage
+        self.backdoor.tool = self.tool
+        self.hands = BenchHands(self.world, self.bench.imu, self.tool, tool_serial=self.spec.label, seed=self.spec.seed)
+        self.backdoor.hands = self.hands
         self.cameras: Any = None  # the emulated camera set, once the camera hook starts one
         self._camera_endpoint: dict[str, Any] = _no_cameras()
         self._stage_endpoint: dict[str, Any] | None = None
         self._socket: BackdoorSocket | None = None
         self._started = False
+
+    def _tool(self) -> ToolMotion:
+        """The tool in the world, built as drawn plus its own offsets (seeded), its IMU the bench's, on the table."""
+        mount = self.bench.imu.config.mount
+        tool = ToolMotion(
+            ToolMotionConfig(geometry=ToolGeometry.drawn(self.spec.seed), placement=self.spec.placement,
+                             divot_offset_stage_m=self.spec.divot_offset_stage_m),
+            table=self.bench.table, stage=self.stage.physics if self.stage is not None else None,
+            platform_from_imu=np.asarray(mount.platform_from_imu, dtype=float),
+            lever_arm_platform_m=np.asarray(mount.lever_arm_m, dtype=float), lock=self.world.lock)
+        with self.world.lock:
+            self.bench.imu.attach_tool(tool)
+        return tool
 
     # ------------------------------------------------------------------------------------------ life cycle
     def start(self) -> dict[str, Any]:
@@ -92,6 +127,7 @@ class EmulatedStation:
                                          interface=self.spec.camera_interface)
         served = self.cameras.start()
         self.backdoor.cameras = self.cameras
+        self.hands.cameras = self.cameras  # they render the tool once it is moved into their view
         return {"addresses": list(served["addresses"]), "netns": served["netns"],
                 "interface": served["interface"], "serial_numbers": list(served["serial_numbers"])}
 
@@ -103,6 +139,7 @@ class EmulatedStation:
             self.cameras.stop()
             self.cameras = None
             self.backdoor.cameras = None
+            self.hands.cameras = None
         self.bench.stop()
         if self.stage is not None:
             self.stage.stop()

@@ -178,6 +178,14 @@ class ImuPhysics:
         self.tool: Any = None  # a tool_motion.ToolMotion once attached
         self._next_sample: int | None = None  # index k of the next sample to generate (stamp k * period)
 
+    def remount(self, platform_from_imu: np.ndarray) -> None:
+        """Turn the IMU on its fixture: from the next sample on, its axes relate to the table's inner platform by
+        ``platform_from_imu`` (a rotation). Call between world steps (under the world's lock)."""
+        matrix = np.asarray(platform_from_imu, dtype=float)
+        if matrix.shape != (3, 3) or not np.allclose(matrix @ matrix.T, np.eye(3), atol=1e-9):
+            raise ValueError("IMU mount: platform_from_imu must be a 3x3 rotation matrix")
+        self._imu_from_platform = matrix.T.copy()
+
     def attach_tool(self, tool: Any) -> None:
         """Take the kinematics from ``tool`` (a tool_motion.ToolMotion) whenever it is not on the table."""
         self.tool = tool

@@ -90,20 +90,40 @@ class SimulatedClock:
         queued): the thread then counts as running, so that the world does not step between the data's arrival
         and the thread's wake-up. Re-entrant; free for threads that are not gated."""
         me = threading.get_ident()
+        self.enter_wait(ready)
+        try:
+            yield
+        finally:
+            self.leave_wait(ready is not None)
+            assert threading.get_ident() == me
+
+    def enter_wait(self, ready: Callable[[], bool] | None = None) -> None:
+        """``waiting()`` entered by hand, for a thread that waits on behalf of a host in another process (the
+        backdoor's clock ops): pair it with ``leave_wait``."""
+        me = threading.get_ident()
         with self._condition:
             self._waiting[me] = self._waiting.get(me, 0) + 1
             if ready is not None:
                 self._ready.setdefault(me, []).append(ready)
-        try:
-            yield
-        finally:
-            with self._condition:
-                self._leave_wait(me)
-                if ready is not None:
-                    stack = self._ready[me]
-                    stack.pop()
-                    if not stack:
-                        del self._ready[me]
+
+    def leave_wait(self, had_ready: bool = False) -> None:
+        me = threading.get_ident()
+        with self._condition:
+            if me not in self._waiting:
+                return
+            self._leave_wait(me)
+            if had_ready:
+                stack = self._ready[me]
+                stack.pop()
+                if not stack:
+                    del self._ready[me]
+
+    def leave_all_waits(self) -> None:
+        """The calling thread is in no wait any more (its remote host has gone)."""
+        me = threading.get_ident()
+        with self._condition:
+            self._waiting.pop(me, None)
+            self._ready.pop(me, None)
 
     def _leave_wait(self, me: int) -> None:
         depth = self._waiting[me] - 1

@@ -58,6 +58,8 @@ from typing import Any
 import numpy as np
 
 from tiptrack.emulators.stage_physics import StagePhysics
+from tiptrack.frames import StagePlacement, euler_zyx_matrix, matrix_to_quaternion
+from tiptrack.tool_drawing import DRAWING
 
 MOUNTS = ("table", "stage", "pivot")
 
@@ -66,13 +68,11 @@ MOUNTS = ("table", "stage", "pivot")
 @dataclass(frozen=True)
 class ToolGeometry:
     """The truth of one tool: the lever arm IMU origin -> tip in body axes, and the tip -> shaft-marker
-    distance along the tool axis (the rendered pen's, 0.12 m)."""
+    distance along the tool axis (the rendered pen's, 0.12 m); the drawing (tiptrack.tool_drawing) as built."""
 
-    tip_offset_b: tuple[float, float, float] = (0.0, 0.0, 0.15)
-    shaft_marker_distance_m: float = 0.12
-
-    #: IMU origin -> shaft marker along the tool axis on the drawing: the shaft marker sits on the IMU housing
-    imu_to_shaft_marker_m: float = 0.030
+    tip_offset_b: tuple[float, float, float] = DRAWING.tip_offset_b
+    shaft_marker_distance_m: float = DRAWING.shaft_marker_distance_m
+    imu_to_shaft_marker_m: float = DRAWING.imu_to_shaft_marker_m
 
     @classmethod
     def drawn(cls, seed: int, lateral_sigma_m: float = 0.5e-3) -> ToolGeometry:
@@ -81,7 +81,7 @@ class ToolGeometry:
         0.12 m, and the shaft marker sits on the housing 0.030 m from the IMU origin)."""
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7001]))
         dx, dy = rng.normal(0.0, lateral_sigma_m, 2)
-        return cls(tip_offset_b=(float(dx), float(dy), 0.15))
+        return cls(tip_offset_b=(float(dx), float(dy), DRAWING.tip_offset_b[2]))
 
     @property
     def r_b(self) -> np.ndarray:
@@ -197,23 +197,6 @@ class WristProgram:
 
 
 # ------------------------------------------------------------------------------------------- rotations
-def euler_zyx_matrix(euler: np.ndarray) -> np.ndarray:
-    """C = Rz(psi) Ry(theta) Rx(phi) for rows (phi, theta, psi); (n, 3) -> (n, 3, 3)."""
-    phi, theta, psi = euler[:, 0], euler[:, 1], euler[:, 2]
-    sf, cf, st, ct, sp, cp = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta), np.sin(psi), np.cos(psi)
-    out = np.empty((euler.shape[0], 3, 3))
-    out[:, 0, 0] = cp * ct
-    out[:, 0, 1] = cp * st * sf - sp * cf
-    out[:, 0, 2] = cp * st * cf + sp * sf
-    out[:, 1, 0] = sp * ct
-    out[:, 1, 1] = sp * st * sf + cp * cf
-    out[:, 1, 2] = sp * st * cf - cp * sf
-    out[:, 2, 0] = -st
-    out[:, 2, 1] = ct * sf
-    out[:, 2, 2] = ct * cf
-    return out
-
-
 def _omega(e: np.ndarray, ed: np.ndarray) -> np.ndarray:
     phi, theta = e[:, 0], e[:, 1]
     fd, td, pd = ed[:, 0], ed[:, 1], ed[:, 2]
@@ -230,39 +213,6 @@ def _omega_dot(e: np.ndarray, ed: np.ndarray, edd: np.ndarray) -> np.ndarray:
     y = tdd * cf - td * fd * sf + pdd * sf * ct + pd * fd * cf * ct - pd * td * sf * st
     z = -tdd * sf - td * fd * cf + pdd * cf * ct - pd * fd * sf * ct - pd * td * cf * st
     return np.stack([x, y, z], axis=1)
-
-
-def matrix_to_quaternion(c: np.ndarray) -> np.ndarray:
-    """(n, 3, 3) rotation matrices -> (n, 4) quaternions [w, x, y, z] with w >= 0."""
-    m = np.asarray(c, dtype=float).reshape(-1, 3, 3)
-    trace = np.einsum("nii->n", m)
-    q = np.empty((m.shape[0], 4))
-    # Shepperd: the largest of 4w^2, 4x^2, 4y^2, 4z^2 gives the best-conditioned branch.
-    branch = np.argmax(np.stack([trace, 2 * m[:, 0, 0] - trace, 2 * m[:, 1, 1] - trace, 2 * m[:, 2, 2] - trace],
-                                axis=1), axis=1)
-    for b in range(4):
-        sel = branch == b
-        if not sel.any():
-            continue
-        r = m[sel]
-        if b == 0:
-            s = np.sqrt(1.0 + np.einsum("nii->n", r)) * 2.0
-            q[sel] = np.stack([0.25 * s, (r[:, 2, 1] - r[:, 1, 2]) / s, (r[:, 0, 2] - r[:, 2, 0]) / s,
-                               (r[:, 1, 0] - r[:, 0, 1]) / s], axis=1)
-        elif b == 1:
-            s = np.sqrt(1.0 + r[:, 0, 0] - r[:, 1, 1] - r[:, 2, 2]) * 2.0
-            q[sel] = np.stack([(r[:, 2, 1] - r[:, 1, 2]) / s, 0.25 * s, (r[:, 0, 1] + r[:, 1, 0]) / s,
-                               (r[:, 0, 2] + r[:, 2, 0]) / s], axis=1)
-        elif b == 2:
-            s = np.sqrt(1.0 + r[:, 1, 1] - r[:, 0, 0] - r[:, 2, 2]) * 2.0
-            q[sel] = np.stack([(r[:, 0, 2] - r[:, 2, 0]) / s, (r[:, 0, 1] + r[:, 1, 0]) / s, 0.25 * s,
-                               (r[:, 1, 2] + r[:, 2, 1]) / s], axis=1)
-        else:
-            s = np.sqrt(1.0 + r[:, 2, 2] - r[:, 0, 0] - r[:, 1, 1]) * 2.0
-            q[sel] = np.stack([(r[:, 1, 0] - r[:, 0, 1]) / s, (r[:, 0, 2] + r[:, 2, 0]) / s,
-                               (r[:, 1, 2] + r[:, 2, 1]) / s, 0.25 * s], axis=1)
-    q *= np.where(q[:, :1] < 0, -1.0, 1.0)
-    return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
 # --------------------------------------------------------------------------------------------- the pose
@@ -288,26 +238,6 @@ class ToolPose:
         v = self.tip_velocity_n - np.einsum("nij,nj->ni", self.c_nb, wr)
         a = self.tip_acceleration_n - np.einsum("nij,nj->ni", self.c_nb, np.cross(wd, r) + np.cross(w, wr))
         return p, v, a
-
-
-@dataclass(frozen=True)
-class StagePlacement:
-    """Where the stage sits in the navigation frame: nav = origin_n + R_nav_stage * carriage. The default
-    stage frame has the rig world's axes (x, y on the board, z up towards the cameras: R = diag(1, -1, -1) from
-    NED nav) and puts the travel's centre (0.15, 0.15, 0.15) m on the thesis rig's workspace centre
-    (0.136, 0.600, -0.239) m in nav (thesis_rig.hpp)."""
-
-    origin_n: tuple[float, float, float] = (-0.014, 0.750, -0.089)
-    r_nav_stage: tuple[tuple[float, float, float], ...] = ((1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, -1.0))
-
-    def to_nav(self, carriage: np.ndarray) -> np.ndarray:
-        return np.asarray(self.origin_n) + carriage @ np.asarray(self.r_nav_stage).T
-
-    def vector_to_nav(self, carriage: np.ndarray) -> np.ndarray:
-        return carriage @ np.asarray(self.r_nav_stage).T
-
-    def to_stage(self, nav: np.ndarray) -> np.ndarray:
-        return (np.asarray(nav) - np.asarray(self.origin_n)) @ np.asarray(self.r_nav_stage)
 
 
 @dataclass(frozen=True)
@@ -355,6 +285,11 @@ class ToolMotion:
     @property
     def geometry(self) -> ToolGeometry:
         return self.config.geometry
+
+    def remount_on_table(self, platform_from_imu: np.ndarray) -> None:
+        """The IMU turned on its table fixture (the truth of the table mount follows ImuPhysics.remount)."""
+        with self._lock:
+            self._platform_from_imu = np.asarray(platform_from_imu, dtype=float).copy()
 
     def set_geometry(self, geometry: ToolGeometry) -> None:
         """Put another tool in the world (its lever arm is the truth from now on)."""
