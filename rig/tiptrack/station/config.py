@@ -1,10 +1,14 @@
 """A station file: which driver talks to each device, on which port, with which settings, and the rig geometry.
 
 A station is a YAML file validated here with pydantic. ``emulated: true`` (the built-in ``emulated`` station,
-rig/tiptrack/data/stations/emulated.yaml) leaves the ports out: the emulated world assigns them when it starts. A hardware
-station names a real port for every device it has. Any device section may be left out (a station without a
-stage has ``Station.stage`` None). This module imports neither drivers nor emulators; the station factory
-(rig/tiptrack/station/factory.py) turns the validated settings into both.
+rig/tiptrack/data/stations/emulated.yaml) leaves the ports out: the emulated world assigns them when it starts. A
+hardware station names a real port for every device it has. Any device section may be left out (a station
+without a stage has ``Station.stage`` None). ``geometry`` says where things are, as a bench has them from its
+drawings or a survey, each with its standard uncertainty: the camera rig, the stage in the navigation frame and
+the pivot divot on the stage carriage. ``clock`` says where the station's time comes from: the wall clock (a
+bench), or an emulated world in another process (a file written by ``tiptrack emulate --write-station``). This
+module imports neither drivers nor the emulated world; the station factory (rig/tiptrack/station/factory.py)
+turns the validated settings into both.
 
 Errors: a file that cannot be read, is not YAML, or fails validation raises tiptrack.errors.InputError naming
 the file, the field (dotted path, e.g. ``chamber.limits.max_c``) and the offending value.
@@ -181,22 +185,75 @@ class AravisCamerasSection(_Section):
     driver: Literal["aravis"]
     addresses: list[str] = Field(default_factory=list)
     serials: list[str] = Field(default_factory=list)
+    netns: str | None = None  # a network namespace the cameras are reached in (`nsenter --net=` path)
     trigger: Literal["software", "hardware"] = "software"
     max_skew_s: float = Field(0.002, gt=0)
 
 
 # ------------------------------------------------------------------------------------------------ geometry
+def _rotation(value: list[list[float]], name: str) -> list[list[float]]:
+    import numpy as np
+
+    m = np.asarray(value, dtype=float)
+    if m.shape != (3, 3) or not np.allclose(m @ m.T, np.eye(3), atol=1e-6) or np.linalg.det(m) < 0:
+        raise ValueError(f"{name} must be a 3 x 3 rotation (orthonormal, determinant +1)")
+    return value
+
+
+class StagePlacementSection(_Section):
+    """Where the reference stage sits in the navigation frame (nav = origin_m + rotation * stage), from the
+    bench's drawings or a survey, with the standard uncertainty of each. The defaults put the stage's travel
+    centre (0.15, 0.15, 0.15) m on the thesis rig's workspace centre, axes as the rig world's (tiptrack.frames)."""
+
+    origin_m: tuple[float, float, float] = (-0.014, 0.750, -0.089)
+    rotation: list[list[float]] = Field(default_factory=lambda: [[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+    sigma_m: float = Field(0.5e-3, ge=0)  # per axis, of the origin
+    sigma_deg: float = Field(0.05, ge=0)  # per axis, of the rotation
+
+    @field_validator("rotation")
+    @classmethod
+    def _orthonormal(cls, value: list[list[float]]) -> list[list[float]]:
+        return _rotation(value, "rotation")
+
+
+class DivotSection(_Section):
+    """The pivot divot (the conical seat the tip calibration pivots in) on the stage carriage: its offset from
+    the carriage's reference point in stage axes, and its standard uncertainty per axis."""
+
+    offset_stage_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    sigma_m: float = Field(0.1e-3, ge=0)
+
+
 class GeometrySection(_Section):
     """The camera rig: a preset name (tiptrack.vision.rig_presets, e.g. ``thesis``) or a calibration file
-    (tiptrack.rig.v1 YAML, relative to the station file). Exactly one."""
+    (tiptrack.rig.v1 YAML, relative to the station file), exactly one; the stage's placement in the navigation
+    frame and the divot on its carriage."""
 
     rig: str | None = None
     calibration: Path | None = None
+    stage_placement: StagePlacementSection = Field(default_factory=StagePlacementSection)
+    divot: DivotSection = Field(default_factory=DivotSection)
 
     @model_validator(mode="after")
     def _one(self) -> GeometrySection:
         if (self.rig is None) == (self.calibration is None):
             raise ValueError("give exactly one of rig (a preset name) or calibration (a file)")
+        return self
+
+
+# --------------------------------------------------------------------------------------------------- clock
+class ClockSection(_Section):
+    """Where the station's time comes from: ``wall`` (a bench), or ``emulator``: an emulated world in another
+    process, through its backdoor ``socket`` (tiptrack.station.remote_clock; written by ``tiptrack emulate
+    --write-station``). An emulated station (``emulated: true``) runs on its own world's clock and leaves this out."""
+
+    source: Literal["wall", "emulator"] = "wall"
+    socket: str | None = None
+
+    @model_validator(mode="after")
+    def _socket(self) -> ClockSection:
+        if (self.source == "emulator") != (self.socket is not None):
+            raise ValueError("source: emulator needs the emulator's backdoor socket (and wall none)")
         return self
 
 
@@ -222,6 +279,7 @@ class StationConfig(_Section):
     stage: CanopenStageSection | None = None
     cameras: AravisCamerasSection | None = None
     geometry: GeometrySection = Field(default_factory=lambda: GeometrySection(rig="thesis"))
+    clock: ClockSection = Field(default_factory=ClockSection)
     emulator: EmulatorSection = Field(default_factory=EmulatorSection)
     source: Path | None = None  # the file it was read from (set by load_station)
 
@@ -297,9 +355,12 @@ def parse_station(document: object, where: str, source: Path | None = None) -> S
             if getattr(section, "port", None) in (None, ""):
                 raise InputError("a hardware station needs a port for every device it has (or set emulated: true)",
                                  where=f"{where}: {name}.port", value=getattr(section, "port", None))
+    if config.emulated and config.clock.source != "wall":
+        raise InputError("an emulated station runs on its own world's clock; leave clock out", where=f"{where}: clock",
+                         value=config.clock.source)
     if config.geometry.calibration is not None and source is not None and not config.geometry.calibration.is_absolute():
-        config = config.model_copy(update={"geometry": GeometrySection(
-            calibration=(source.parent / config.geometry.calibration).resolve())})
+        config = config.model_copy(update={"geometry": config.geometry.model_copy(update={
+            "calibration": (source.parent / config.geometry.calibration).resolve()})})
     if config.geometry.calibration is not None and not config.geometry.calibration.exists():
         raise InputError("calibration file not found", where=f"{where}: geometry.calibration",
                          value=str(config.geometry.calibration))

@@ -14,14 +14,17 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from tiptrack.clock import Clock, WallClock
 from tiptrack.devices.errors import DeviceError
 from tiptrack.devices.esp300 import AxisLimits, Esp300Config, Esp300Table, error_message
 from tiptrack.devices.imu_gx1 import Gx1Imu, Gx1ImuConfig
 from tiptrack.devices.imu_mip import MipImu, MipImuConfig
-from tiptrack.devices.interfaces import DeviceIdentity
+from tiptrack.devices.interfaces import CameraSet, DeviceIdentity, Fixture, Operator
 from tiptrack.devices.stage_canopen import CanopenStage, CanopenStageSettings, StageAxisSettings, state_of
 from tiptrack.devices.watlow_f4 import ChamberLimits, WatlowF4Chamber, WatlowF4Config
+from tiptrack.emulators.backdoor import InProcessChannel
 from tiptrack.emulators.canopen_node402 import DriveSettings
 from tiptrack.emulators.chamber_physics import ChamberSpec
 from tiptrack.emulators.emulated_stage import StageEmulatorConfig
@@ -34,6 +37,10 @@ from tiptrack.emulators.stage_physics import AxisSpec, StageSpec
 from tiptrack.emulators.turntable_physics import TableAxisSpec
 from tiptrack.emulators.world import World
 from tiptrack.errors import InputError, TipTrackError
+from tiptrack.frames import StagePlacement
+from tiptrack.operators import EmulatedOperator, OperatorChoice, OperatorFixture, TerminalOperator, parse_operator
+from tiptrack.operators.recording import PromptLog, RecordingOperator
+from tiptrack.station.backdoor_client import BackdoorClient
 from tiptrack.station.config import (
     CanopenStageSection,
     Esp300Section,
@@ -43,6 +50,7 @@ from tiptrack.station.config import (
     WatlowF4Section,
     load_station,
 )
+from tiptrack.station.remote_clock import RemoteClock
 from tiptrack.station.report import DeviceCheck, SafeReport, SafeResult, SelfCheckReport
 
 
@@ -84,9 +92,17 @@ def _quiet_step_ns(config: StationConfig, overrides: EmulatorOverrides) -> int |
     return quiet_ns
 
 
+def stage_placement(config: StationConfig) -> StagePlacement:
+    """The stage's placement in the navigation frame as the station file gives it (its nominal value)."""
+    section = config.geometry.stage_placement
+    return StagePlacement(origin_n=tuple(section.origin_m),
+                          r_nav_stage=tuple(tuple(float(v) for v in row) for row in section.rotation))
+
+
 def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = None,
-                  overrides: EmulatorOverrides | None = None) -> EmulatedStationSpec:
-    """The emulated world a station file describes (its devices' addresses, node ids, the rig)."""
+                  overrides: EmulatorOverrides | None = None, tool_serial: str = "") -> EmulatedStationSpec:
+    """The emulated world a station file describes (its devices' addresses, node ids, the rig, where the stage
+    and the divot are; the tool's label ``tool_serial``, default TT-<seed>)."""
     o = overrides or EmulatorOverrides()
     imu = replace(o.imu or ImuPhysicsConfig(), seed=seed)
     bench = SerialBenchConfig(
@@ -117,7 +133,9 @@ def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = No
 
         geometry = rig_preset(config.geometry.rig)
     return EmulatedStationSpec(bench=bench, stage=stage, cameras=serve_cameras, geometry=geometry,
-                               camera_interface=config.emulator.camera_interface)
+                               camera_interface=config.emulator.camera_interface, tool_serial=tool_serial,
+                               placement=stage_placement(config),
+                               divot_offset_stage_m=tuple(config.geometry.divot.offset_stage_m))
 
 
 # -------------------------------------------------------------------------------------------- drivers
@@ -164,7 +182,7 @@ def _open_cameras(config: StationConfig, endpoint: dict[str, Any] | None, clock:
         ids = list((endpoint or {}).get("addresses") or [])
         netns = (endpoint or {}).get("netns")
     else:
-        ids, netns = list(section.addresses or section.serials), None
+        ids, netns = list(section.addresses or section.serials), section.netns
     if not ids:
         return None
     from tiptrack.devices.cameras_aravis import AravisCameraSet, CameraSettings
@@ -174,8 +192,25 @@ def _open_cameras(config: StationConfig, endpoint: dict[str, Any] | None, clock:
 
 
 # -------------------------------------------------------------------------------------------- the station
+class EmulatorTruthReference:
+    """The accuracy reference of the emulated station until the stage's encoders serve as one: the emulated
+    tool's exact pose (its truth, through the backdoor). A hardware station has none of it."""
+
+    source = "the emulated tool's pose (the emulator's truth: a stand-in for the stage's encoders)"
+
+    def __init__(self, emulator: EmulatedStation) -> None:
+        self._backdoor = emulator.backdoor
+
+    def tip_pose(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        truth = self._backdoor.tool_truth(np.asarray(t_s, dtype=float))
+        return np.asarray(truth["tip_n"]), np.asarray(truth["c_nb"])
+
+
 class Station:
-    """An open station. Use ``open_station``; close with ``close()`` or a ``with`` block."""
+    """An open station (tiptrack.station.protocol.Station): its clock, devices, operator, fixture, geometry and
+    accuracy reference. Use ``open_station``; close with ``close()`` or a ``with`` block. ``emulator``,
+    ``truth()``, ``inject()`` and ``clear()`` are the emulated world's backdoor, for tests: procedures see the
+    protocol only."""
 
     def __init__(self, config: StationConfig, clock: Clock, emulator: EmulatedStation | None) -> None:
         self.config = config
@@ -185,7 +220,10 @@ class Station:
         self.table: Esp300Table | None = None
         self.chamber: WatlowF4Chamber | None = None
         self.stage: CanopenStage | None = None
-        self.cameras: Any = None
+        self.cameras: CameraSet | None = None
+        self.operator: Operator = TerminalOperator(clock)
+        self.fixture: Fixture = OperatorFixture(self.operator)
+        self.reference: EmulatorTruthReference | None = None
         self.check_report: SelfCheckReport | None = None
         self.safe_report: SafeReport | None = None
         self._opened: list[str] = []  # device names in the order they were set up
@@ -195,6 +233,7 @@ class Station:
     # ------------------------------------------------------------------------------------------- properties
     @property
     def emulated(self) -> bool:
+        """The world is emulated in this process (tests; procedures never ask)."""
         return self.emulator is not None
 
     @property
@@ -205,6 +244,15 @@ class Station:
     @property
     def name(self) -> str:
         return self.config.name
+
+    @property
+    def geometry(self) -> Any:
+        """The station file's geometry (tiptrack.station.config.GeometrySection): the rig, the stage placement
+        and the divot, each with its uncertainty."""
+        return self.config.geometry
+
+    def stage_placement(self) -> StagePlacement:
+        return stage_placement(self.config)
 
     def endpoints(self) -> dict[str, Any]:
         """Where each device is served (emulated) or connected (hardware)."""
@@ -217,7 +265,7 @@ class Station:
                 "cameras": self.cameras}[name]
 
     def camera_rig(self) -> Any:
-        """The rig geometry: a preset's ``_core.CameraRig``, or the calibration file's RigFile."""
+        """The rig geometry as a ``_core.CameraRig``: a preset's, or the station's rig calibration file's."""
         geometry = self.config.geometry
         if geometry.rig is not None:
             from tiptrack.vision.rig_presets import rig_preset
@@ -226,7 +274,7 @@ class Station:
         from tiptrack.vision_calibration.opencv_yaml import load_rig_yaml
 
         assert geometry.calibration is not None
-        return load_rig_yaml(geometry.calibration)
+        return load_rig_yaml(geometry.calibration).to_camera_rig()
 
     # ----------------------------------------------------------------------------------------------- opening
     def _open_devices(self) -> None:
@@ -348,9 +396,15 @@ class Station:
                 except (DeviceError, OSError):
                     pass
             self._opened.clear()
+            try:
+                self.operator.close()
+            except (TipTrackError, OSError):
+                pass
             if self.emulator is not None:
                 self.emulator.stop()
                 self.emulator.clock.ungate(self._host)
+            if isinstance(self.clock, RemoteClock):
+                self.clock.close()
         return report
 
     def __enter__(self) -> Station:
@@ -378,25 +432,54 @@ class Station:
         self._emulator("clear()").backdoor.clear(endpoint)
 
 
+def make_operator(choice: str | OperatorChoice | Operator | None, config: StationConfig, clock: Clock,
+                  emulator: EmulatedStation | None) -> Operator:
+    """The station's operator: ``None`` is the emulated operator on the emulated station and a person at the
+    terminal on a bench; ``terminal``; ``emulated`` (the in-process world's, or that of the emulator a station
+    file's clock points at); ``emulated:SOCKET`` (a ``tiptrack emulate`` in another process); or an Operator."""
+    if choice is not None and not isinstance(choice, (str, OperatorChoice)):
+        return choice
+    if isinstance(choice, str):
+        choice = parse_operator(choice)
+    if choice is None:
+        choice = OperatorChoice("emulated" if emulator is not None else "terminal")
+    if choice.kind == "terminal":
+        return TerminalOperator(clock)
+    if choice.socket is not None:
+        return EmulatedOperator(BackdoorClient(choice.socket), clock, where=str(choice.socket))
+    if emulator is not None:
+        return EmulatedOperator(InProcessChannel(emulator.backdoor), clock)
+    if config.clock.socket is not None:
+        return EmulatedOperator(BackdoorClient(config.clock.socket), clock, where=config.clock.socket)
+    raise InputError("the emulated operator needs an emulated station (or emulated:SOCKET, the backdoor socket of a "
+                     "`tiptrack emulate`)", where="--operator", value=str(choice))
+
+
 def open_station(config: StationConfig | str | Path = "emulated", *, seed: int = 1, speed: float | None = None,
-                 overrides: EmulatorOverrides | None = None, require_ok: bool = True) -> Station:
+                 overrides: EmulatorOverrides | None = None, require_ok: bool = True,
+                 operator: str | OperatorChoice | Operator | None = None, tool_serial: str = "",
+                 prompt_log: PromptLog | None = None) -> Station:
     """Open a station (a StationConfig, a built-in name or a file). Emulated: start the world (``seed`` seeds
-    the IMU's true errors, ``speed`` is simulated seconds per wall second, None = as fast as possible), open the
-    drivers on its endpoints. Then run the self-check; StationCheckFailed (with the report) if a device fails it
-    and ``require_ok``. The station is closed again if anything fails while opening."""
+    the IMU's true errors and the tool's build, ``speed`` is simulated seconds per wall second, None = as fast
+    as possible, ``tool_serial`` is the label on the tool, default TT-<seed>), open the drivers on its
+    endpoints. A station file whose clock is an emulator's (``tiptrack emulate --write-station``) runs on that
+    world's time, gated like the in-process one. ``operator``: see ``make_operator``; ``prompt_log`` receives
+    every prompt and its answer (tiptrack.operators.recording). Then run the self-check;
+    StationCheckFailed (with the report) if a device fails it and ``require_ok``. The station is closed again if
+    anything fails while opening."""
     if not isinstance(config, StationConfig):
         config = load_station(config)
     if speed is not None and not speed > 0:
         raise InputError("must be positive or None (as fast as possible)", where="speed", value=speed)
     emulator: EmulatedStation | None = None
     if config.emulated:
-        emulator = EmulatedStation(emulator_spec(config, seed, speed, overrides))
+        emulator = EmulatedStation(emulator_spec(config, seed, speed, overrides, tool_serial))
         clock: Clock = emulator.clock
     else:
         if speed is not None or overrides is not None:
             raise InputError("speed and emulator overrides apply to an emulated station only",
                              where=str(config.source or config.name), value=speed)
-        clock = WallClock()
+        clock = RemoteClock(config.clock.socket) if config.clock.socket is not None else WallClock()
     station = Station(config, clock, emulator)
     try:
         if emulator is not None:
@@ -405,6 +488,13 @@ def open_station(config: StationConfig | str | Path = "emulated", *, seed: int =
             station._host = threading.current_thread()  # noqa: SLF001 - the factory's own step
             emulator.clock.gate(station._host)  # noqa: SLF001
             emulator.start()
+            station.reference = EmulatorTruthReference(emulator)
+        elif isinstance(clock, RemoteClock):
+            clock.gate()  # the remote world waits for this thread likewise
+        station.operator = make_operator(operator, config, clock, emulator)
+        if prompt_log is not None:
+            station.operator = RecordingOperator(station.operator, clock, prompt_log)
+        station.fixture = OperatorFixture(station.operator)
         station._open_devices()  # noqa: SLF001 - the factory's own step
         report = station.self_check()
         if require_ok and not report.ok:
