@@ -24,8 +24,9 @@ _STYLE = {"PASS": "green", "FAIL": "red", "ERROR": "red", "ABORTED": "red", "SKI
 class RichUi:
     """A progress bar per phase (on stderr), and notes."""
 
-    def __init__(self, console: Console) -> None:
+    def __init__(self, console: Console, pause_for_prompts: bool = False) -> None:
         self.console = console
+        self.pause_for_prompts = pause_for_prompts  # a person answers at this terminal: the bars make room
         self.progress = Progress(TextColumn("{task.fields[name]:<16}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
                                  TimeElapsedColumn(), TextColumn("{task.description}"), console=console,
                                  transient=False)
@@ -53,6 +54,10 @@ class RichUi:
 
     def note(self, message: str) -> None:
         self.progress.console.print(f"[dim]{message}[/dim]")
+
+    def prompting(self, active: bool) -> None:
+        if self.pause_for_prompts:
+            (self.progress.stop if active else self.progress.start)()
 
     def stop(self) -> None:
         self.progress.stop()
@@ -98,7 +103,13 @@ def register(app: typer.Typer) -> None:
         skip: Optional[str] = typer.Option(None, "--skip", help="comma-separated phases to leave out"),
         resume: bool = typer.Option(False, "--resume", help="continue the ABORTED/ERROR run in DIR/SERIAL from its last completed "
                                                            "phase (a thermal phase from its last completed step)"),
-        operator: str = typer.Option(_operator_default(), "--operator", help="who runs it (default: $USER)"),
+        operator: Optional[str] = typer.Option(
+            None, "--operator", help="who answers the operator's prompts (mount the IMU, move the tool, scan the "
+                                     "serial): 'terminal' (a person here; the default on a hardware station), "
+                                     "'emulated' (the emulated station's own; its default) or 'emulated:SOCKET' "
+                                     "(the emulated operator of a `tiptrack emulate` in another process)"),
+        operator_name: str = typer.Option(_operator_default(), "--operator-name",
+                                          help="who runs it, for the record (default: $USER)"),
         db: Optional[str] = typer.Option(None, "--db", help="results database URL (default sqlite:///DIR/results.sqlite; "
                                                             "e.g. postgresql+psycopg://user@host/tiptrack)"),
         calibration: Optional[Path] = typer.Option(None, "--calibration",
@@ -123,11 +134,12 @@ def register(app: typer.Typer) -> None:
             tool_serial=tool_serial, out=out.expanduser(), station=station, seed=seed, speed=speed,
             phases=tuple(p.strip() for p in phases.split(",") if p.strip()) if phases else None,
             skip=tuple(p.strip() for p in skip.split(",") if p.strip()) if skip else (),
-            resume=resume, operator=operator, db_url=db, calibration_in=calibration, state_dir=state_dir,
-            backdoor=backdoor,
+            resume=resume, operator=operator, operator_name=operator_name, db_url=db, calibration_in=calibration,
+            state_dir=state_dir, backdoor=backdoor,
         )
         console = Console(stderr=True)
-        outcome = run_production(settings, default_registry(), RichUi(console))
+        terminal = operator == "terminal" or (operator is None and station != "emulated")
+        outcome = run_production(settings, default_registry(), RichUi(console, pause_for_prompts=terminal))
         print_summary(outcome, Console())
         raise typer.Exit(outcome.exit_code)
 

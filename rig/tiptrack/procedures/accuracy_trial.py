@@ -1,14 +1,16 @@
 """End-to-end accuracy trial: the tool on the reference stage, tracked by IMU + cameras through the ESKF, against
-the stage's truth.
+the station's accuracy reference.
 
-Per run (path x camera rate): the stage parks at the path's start with the tool still (2 s: levelling and the
-initial fix), then follows the path by profile moves retargeted every ``waypoint_s`` through the CANopen drives,
-with the wrist actuator's hand wobble and tremor (tool_motion.py). The IMU streams at 100 Hz through the MIP
-driver; frame sets come from the station's cameras (GigE Vision through Aravis on the emulated station),
-detected as they arrive, or, when it serves none, from the same renderer in process (vision_fixes.render_frames). Detection -> triangulation -> ``_core.eskf_run`` (tip fixes and shaft directions,
+Per run (path x camera rate): the stage parks at the path's start, the tool goes into the stage's holder
+(through the station's fixture: still for 2 s, for levelling and the initial fix, then the holder's hand-like
+wobble and tremor), and the stage follows the path by profile moves retargeted every ``waypoint_s`` through the
+CANopen drives. The IMU streams at 100 Hz through its driver; frame sets come from the station's cameras,
+detected as they arrive. Detection -> triangulation -> ``_core.eskf_run`` (tip fixes and shaft directions,
 lever arm = the tool's tip calibration, increments corrected with the tool's IMU calibration). Initial
 attitude: roll/pitch from the static accelerometer mean, yaw from the first shaft direction seen by the cameras;
-initial tip: the first fix. The fused tip and attitude are compared with the truth at the IMU epochs.
+initial tip: the first fix. The fused tip and attitude are compared with the station's reference
+(``Station.reference``, a TipReference: on the emulated station, until the stage's encoders serve as one, the
+emulated tool's pose; the record says which) at the IMU epochs.
 
 Calibration consistency (so that a wrongly calibrated tool cannot pass silently): the static specific force
 must have the magnitude of local gravity (an accelerometer scale error of 1 % is 10 mg; the limit is 3 mg),
@@ -30,10 +32,15 @@ from typing import Any
 
 import numpy as np
 
-from tiptrack.emulators.tool_motion import WristProgram, euler_zyx_matrix
-from tiptrack.procedures.station_tool import mount_tool, sink_writer
+from tiptrack.devices.interfaces import TipReference
+from tiptrack.errors import TipTrackError
+from tiptrack.frames import attitude_error_deg, euler_zyx_matrix, matrix_to_quaternion
+from tiptrack.imu_specs import DEFAULT_SPEC
+from tiptrack.procedures.raw_sink import sink_writer
 from tiptrack.procedures.tip_calibration import _calibrated, park_stage
 from tiptrack.procedures.tip_estimation import level_attitude
+from tiptrack.station.protocol import Station
+from tiptrack.tool_drawing import DRAWING
 
 
 def path_point(name: str, t_s: float, centre: np.ndarray) -> np.ndarray:
@@ -61,8 +68,8 @@ class AccuracyTrialConfig:
     imu_rate_hz: float = 100.0
     stage_centre_m: tuple[float, float, float] = (0.15, 0.15, 0.15)
     imu_calibration: Any = None
-    tip_offset_b: tuple[float, float, float] = (0.0, 0.0, 0.15)
-    spec: str = "3dm-gx1"
+    tip_offset_b: tuple[float, float, float] = DRAWING.tip_offset_b
+    spec: str = DEFAULT_SPEC
     # The triangulation covariance (from the detector's pixel covariance) is ~30 % optimistic on rendered frames:
     # the tip fixes' mean NIS is 3.9 for 3 dof with the true IMU model. Inflated by this factor the filter is
     # consistent, so that its integrity bound covers the error between fixes at 5 fps.
@@ -75,14 +82,14 @@ class AccuracyTrialConfig:
     seed: int = 1
 
     @staticmethod
-    def from_context(context: Any) -> AccuracyTrialConfig:
+    def from_calibration(calibration: dict[str, Any]) -> AccuracyTrialConfig:
+        """The trial of a tool whose calibration sections so far are ``calibration`` (its ``imu`` and ``tip``)."""
         from tiptrack.procedures.imu_calibration_model import ImuCalibration
 
-        calibration = getattr(context, "calibration", {}) or {}
         imu = calibration.get("imu")
         tip = calibration.get("tip") or {}
         return AccuracyTrialConfig(imu_calibration=ImuCalibration.from_dict(imu) if imu else None,
-                                   tip_offset_b=tuple(tip.get("offset_b_m", (0.0, 0.0, 0.15))))
+                                   tip_offset_b=tuple(tip.get("offset_b_m", DRAWING.tip_offset_b)))
 
 
 @dataclass
@@ -102,6 +109,7 @@ class TrialRun:
     gyro_scale_sigma_pct: float = float("nan")
     arrays: dict[str, np.ndarray] = field(default_factory=dict)
     frame_source: str = ""
+    reference: str = ""
 
     def calibration_consistent(self, c: AccuracyTrialConfig) -> bool:
         """The tool's IMU calibration agrees with the run: gravity at rest and the angles the cameras saw."""
@@ -141,6 +149,8 @@ class AccuracyTrialResult:
             out.append(dict(name=f"trial.{r.label}.frame_sets_fixed", value=r.fixes, unit="", low=None,
                             high=None, marginal=None))
             out.append(dict(name=f"trial.{r.label}.frame_source", value=r.frame_source, unit="", low=None,
+                            high=None, marginal=None))
+            out.append(dict(name=f"trial.{r.label}.reference", value=r.reference, unit="", low=None,
                             high=None, marginal=None))
             out.append(dict(name=f"trial.{r.label}.static_gravity_error", value=r.gravity_error_mg, unit="mg",
                             low=-c.gravity_limit_mg, high=c.gravity_limit_mg, marginal=0.3 * c.gravity_limit_mg))
@@ -198,16 +208,6 @@ class AccuracyTrialResult:
         return self.gyro_consistent and all(
             r.tip_rms_m <= c.tip_limit_m and r.attitude_rms_deg <= c.attitude_limit_deg and r.coast_ok
             and r.calibration_consistent(c) for r in self.runs)
-
-
-def _quaternion_error_deg(q_est: np.ndarray, c_true: np.ndarray) -> np.ndarray:
-    w, x, y, z = q_est.T
-    c_est = np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
-    rel = np.einsum("nji,njk->nik", c_est, c_true)
-    return np.degrees(np.arccos(np.clip((np.einsum("nii->n", rel) - 1.0) / 2.0, -1.0, 1.0)))
 
 
 def static_gravity_error_mg(dvel: np.ndarray, dt: float, static: int, gravity_m_s2: float) -> float:
@@ -289,13 +289,6 @@ def _move(stage: Any, axis: str, target_m: float, velocity_m_s: float = 0.1) -> 
     return False
 
 
-def _concatenate_poses(parts: list[Any], keep: np.ndarray) -> Any:
-    from tiptrack.emulators.tool_motion import ToolPose
-
-    fields = ("t_s", "c_nb", "omega_b", "omega_dot_b", "tip_n", "tip_velocity_n", "tip_acceleration_n")
-    return ToolPose(*(np.concatenate([getattr(p, f) for p in parts])[keep] for f in fields))
-
-
 def _initial_attitude(dv: np.ndarray, dt: float, static: int, shaft_u: np.ndarray) -> np.ndarray:
     c = level_attitude(dv[:static].mean(axis=0) / dt)
     predicted = c @ np.array([0.0, 0.0, -1.0])
@@ -303,41 +296,37 @@ def _initial_attitude(dv: np.ndarray, dt: float, static: int, shaft_u: np.ndarra
     return euler_zyx_matrix(np.array([[0.0, 0.0, yaw]]))[0] @ c
 
 
-def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fps: float, progress: Any,
-             write: Any) -> TrialRun:
+def _run_one(station: Station, reference: TipReference, config: AccuracyTrialConfig, path: str, fps: float,
+             progress: Any, write: Any) -> TrialRun:
     from tiptrack import _core
-    from tiptrack.emulators.tool_motion import matrix_to_quaternion
     from tiptrack.imu_specs import load_spec
-    from tiptrack.procedures.vision_fixes import MarkerTracker, frame_set_time_ns, render_frames
+    from tiptrack.procedures.vision_fixes import MarkerTracker, frame_set_time_ns
 
+    assert station.imu is not None and station.stage is not None and station.cameras is not None
+    imu, stage, cameras = station.imu, station.stage, station.cameras
     label = f"{path}@{fps:g}fps"
     centre = np.asarray(config.stage_centre_m)
-    park_stage(station, tuple(path_point(path, 0.0, centre)))
-    program = WristProgram.hand(config.seed, static_s=config.static_s, ramp_s=1.0)
-    imu = station.imu
-    stage = station.stage
-    imu.start_stream(config.imu_rate_hz)
-    # mounted once the stream runs; the samples up to the mount are dropped, so the record starts with the
-    # static part in full however long the stream took to start
-    mount_tool(station, "stage", program=program, seed=config.seed)
+    park_stage(stage, tuple(path_point(path, 0.0, centre)))
+    # the tool into the stage's holder: still for static_s from the answer on, then the holder's wrist moves it;
+    # the samples up to the answer are dropped, so the record starts with the static part
+    station.fixture.move_tool("stage")
     t_start = station.clock.now_s()
+    imu.start_stream(config.imu_rate_hz)
     rig = station.camera_rig()
-    cameras = getattr(station, "cameras", None)
     tracker = MarkerTracker(rig, frame_rate_hz=fps)
     last_set_ns = -1
     frame_period_ns = int(round(1e9 / fps))
-    if cameras is not None:
-        cameras.start(fps=fps)
+    cameras.start(fps=fps)
     first_ns = int(round((t_start + 1.0 / config.imu_rate_hz) * 1e9))
     total_s = config.static_s + config.duration_s
     per_chunk = max(1, int(round(config.waypoint_s / 3 * config.imu_rate_hz)))
     chunks = int(round(total_s * config.imu_rate_hz / per_chunk))
     parts = []
-    # The truth is taken chunk by chunk while the stage's track still holds it (the world may run ahead of the
-    # procedure, and the track keeps 180 s): the tool's pose at every IMU epoch and at every frame instant.
-    truth_parts: list[Any] = []
-    frame_pose_parts: list[Any] = []
-    frame_times: list[np.ndarray] = []
+    # The reference is taken chunk by chunk, while the stage's record of its motion still holds it: the tool's
+    # pose at every IMU epoch
+    reference_tip: list[np.ndarray] = []
+    reference_c: list[np.ndarray] = []
+    reference_t: list[np.ndarray] = []
     previous_end = None
     skipped = failures_in_a_row = 0
     try:
@@ -355,18 +344,15 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
             if previous_end is None:
                 epochs = np.concatenate([[epochs[0] - 1.0 / config.imu_rate_hz], epochs])
                 previous_end = epochs[0]
-            truth_parts.append(tool.truth(epochs))
-            if cameras is not None:  # the frame sets up to this chunk's end, detected as they arrive
-                while last_set_ns < int(batch.t_ns[-1]) - frame_period_ns:
-                    frame_set = cameras.read_frame_set()
-                    last_set_ns = frame_set_time_ns(frame_set)
-                    if last_set_ns >= int(round(t_start * 1e9)):
-                        tracker.add(last_set_ns, np.asarray(frame_set.images))
-            else:
-                window = np.arange(math.floor(previous_end * fps) + 1, math.floor(epochs[-1] * fps) + 1) / fps
-                if window.size:
-                    frame_pose_parts.append(tool.pose(window))
-                    frame_times.append(window)
+            tip_n, c_nb = reference.tip_pose(epochs)
+            reference_t.append(epochs)
+            reference_tip.append(tip_n)
+            reference_c.append(c_nb)
+            while last_set_ns < int(batch.t_ns[-1]) - frame_period_ns:  # frame sets up to the chunk, as they come
+                frame_set = cameras.read_frame_set()
+                last_set_ns = frame_set_time_ns(frame_set)
+                if last_set_ns >= int(round(t_start * 1e9)):
+                    tracker.add(last_set_ns, np.asarray(frame_set.images))
             previous_end = epochs[-1]
             t_path = batch.t_ns[-1] * 1e-9 - t_start - config.static_s
             if t_path > -config.waypoint_s:
@@ -378,24 +364,18 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
                 skipped += 0 if sent else 1
                 failures_in_a_row = 0 if sent else failures_in_a_row + 1
                 if failures_in_a_row >= 3:
-                    raise RuntimeError(f"{label}: the stage refused three set-points in a row")
+                    raise TipTrackError(f"{label}: the stage refused three set-points in a row")
             progress((k + 1) / chunks, f"{label}: {(k + 1) * per_chunk / config.imu_rate_hz:.0f} s")
             k += 1
     finally:
         imu.stop_stream()
-        if cameras is not None:
-            cameras.stop()
+        cameras.stop()
     t_ns = np.concatenate([b.t_ns for b in parts])
     dt = 1.0 / config.imu_rate_hz
     dth, dv = _calibrated(config.imu_calibration, np.concatenate([b.dtheta for b in parts]),
                           np.concatenate([b.dvel for b in parts]), dt)
     t_end = t_ns[-1] * 1e-9
     block_s = t_end - config.coast_s
-    if cameras is None:  # the station serves no cameras: the same renderer in process, on the truth
-        times = np.concatenate(frame_times)
-        keep = times <= block_s + 1e-9
-        for t_frame_ns, images in render_frames(rig, _concatenate_poses(frame_pose_parts, keep), times[keep]):
-            tracker.add(t_frame_ns, images)
     fixes = tracker.fixes()
     fixes = fixes.select(fixes.t_ns <= int(round(block_s * 1e9)))  # the coast: the cameras are blocked from block_s on
     write(f"trial/{label}/vision", t_ns=fixes.t_ns, tip_n=fixes.tip_n, shaft_n=fixes.shaft_n)
@@ -423,11 +403,12 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
                             shaft_t_ns=fixes.t_ns[u_ok], shaft_direction=u[u_ok], shaft_covariance=shaft_cov,
                             tip_limit_m=config.tip_limit_m, attitude_limit_rad=math.radians(config.attitude_limit_deg))
     t_s = np.asarray(result["t_ns"]) * 1e-9
-    truth = {key: np.concatenate([p[key] for p in truth_parts]) for key in ("t_s", "tip_n", "c_nb")}
+    truth = {"t_s": np.concatenate(reference_t), "tip_n": np.concatenate(reference_tip),
+             "c_nb": np.concatenate(reference_c)}
     if truth["t_s"].shape != t_s.shape or np.max(np.abs(truth["t_s"] - t_s)) > 1e-6:
-        raise RuntimeError("the truth epochs do not match the filter's epochs")
+        raise TipTrackError("the reference's epochs do not match the filter's epochs")
     tip_err = np.linalg.norm(np.asarray(result["tip_position"]) - truth["tip_n"], axis=1)
-    att_err = _quaternion_error_deg(np.asarray(result["q"]), truth["c_nb"])
+    att_err = attitude_error_deg(np.asarray(result["q"]), truth["c_nb"])
     alarm = np.asarray(result["alarm"], dtype=bool)
     scored = (t_s >= t_start + config.static_s + config.settle_s) & (t_s < block_s)
     coast = t_s >= block_s
@@ -444,24 +425,26 @@ def _run_one(station: Any, tool: Any, config: AccuracyTrialConfig, path: str, fp
                     int(np.sum((tip_err > config.tip_limit_m) & ~alarm & (t_s >= t_start + config.static_s +
                                                                           config.settle_s))),
                     int(ok.sum()), float(np.nanmean(np.asarray(result["tip_nis"]))), skipped, gravity_mg, gyro_scale,
-                    gyro_sigma, arrays,
-                    "station cameras" if cameras is not None else "rendered in process (the station serves no cameras)")
+                    gyro_sigma, arrays, "station cameras", reference.source)
 
 
-def run_accuracy_trial(station: Any, config: AccuracyTrialConfig, progress: Any,
+def run_accuracy_trial(station: Station, config: AccuracyTrialConfig, progress: Any,
                        raw_sink: Any = lambda name, arrays: None) -> AccuracyTrialResult:
-    from tiptrack.procedures.station_tool import station_tool
-
+    if station.imu is None or station.stage is None or station.cameras is None:
+        missing = [name for name, device in (("IMU", station.imu), ("stage", station.stage),
+                                             ("cameras", station.cameras)) if device is None]
+        raise TipTrackError(f"the accuracy trial needs the station's IMU, stage and cameras; {station.name!r} has "
+                            f"no {' and no '.join(missing)}")
+    if station.reference is None:
+        raise TipTrackError(f"station {station.name!r} has no accuracy reference to score the trial against")
     wall0 = time.monotonic()
     write = sink_writer(raw_sink)
-    tool = station_tool(station, config.seed)
-    if tool is None:
-        raise NotImplementedError("the accuracy trial needs the emulated stage truth (a hardware station has none)")
+    reference = station.reference
     runs = []
     labels = [(p, f) for p in config.paths for f in config.camera_rates_fps]
     for i, (path, fps) in enumerate(labels):
         def sub(fraction: float, message: str, i: int = i) -> None:
             progress((i + fraction) / len(labels), message)
 
-        runs.append(_run_one(station, tool, config, path, fps, sub, write))
+        runs.append(_run_one(station, reference, config, path, fps, sub, write))
     return AccuracyTrialResult(runs, config, time.monotonic() - wall0)

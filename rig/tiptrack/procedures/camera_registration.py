@@ -11,11 +11,13 @@ Zhang's method needs (a fronto-parallel board alone does not fix the focal lengt
 
 Per camera: corners detected in its images (the core's detector), Zhang on its views; then the core's joint
 bundle adjustment of all cameras and board poses with view 0 as the world frame; T_nav_world = T_nav_board of
-view 0. Frames come from the station's cameras when it has them, else from the same renderer in process for
-the board's emulated pose (``board pose`` = what the stage truth puts there).
+view 0, with the stage's placement in the navigation frame from the station file
+(``Station.stage_placement``) and the carriage where its encoders say it is.
 
-Against the emulator's truth (the station's rig preset) the result reports per camera the focal error and the
-camera-centre error in nav after registration.
+Known gap: the board images are rendered in process from the station's rig file for the board's pose, not
+read from the station's cameras (the emulated cameras render the tool, not yet a board on the holder), so this
+procedure is not yet one a bench can run. How the result compares with the rig it was rendered from is the
+tests' question (hil_tests/test_camera_registration.py), not the record's.
 """
 
 from __future__ import annotations
@@ -26,9 +28,11 @@ from typing import Any
 
 import numpy as np
 
-from tiptrack.emulators.tool_motion import StagePlacement, euler_zyx_matrix
-from tiptrack.procedures.station_tool import sink_writer
+from tiptrack.errors import TipTrackError
+from tiptrack.frames import StagePlacement, euler_zyx_matrix
+from tiptrack.procedures.raw_sink import sink_writer
 from tiptrack.procedures.tip_calibration import park_stage
+from tiptrack.station.protocol import Station
 
 
 @dataclass(frozen=True)
@@ -40,16 +44,11 @@ class CameraRegistrationConfig:
     heights_m: tuple[float, ...] = (0.06, 0.15, 0.24)
     tilts_deg: tuple[tuple[float, float], ...] = ((30.0, 0.0), (-30.0, 0.0), (0.0, 30.0), (0.0, -30.0), (20.0, 20.0))
     reference_m: tuple[float, float, float] = (0.15, 0.15, 0.15)
-    placement: StagePlacement = field(default_factory=StagePlacement)
-    focal_limit_pct: float = 0.3
-    centre_limit_m: float = 2e-3
 
 
 @dataclass
 class CameraRegistrationResult:
     T_nav_world: np.ndarray
-    focal_error_pct: list[float]
-    centre_error_m: list[float]
     rms_px: float
     views: int
     views_per_camera: list[int]
@@ -63,11 +62,8 @@ class CameraRegistrationResult:
                                           marginal=0.1),
                                      dict(name="camreg.views", value=self.views, unit="", low=10, high=None,
                                           marginal=None)]
-        for i, (f, d) in enumerate(zip(self.focal_error_pct, self.centre_error_m)):
-            out.append(dict(name=f"camreg.cam{i + 1}.focal_error", value=f, unit="%", low=None,
-                            high=c.focal_limit_pct, marginal=0.2 * c.focal_limit_pct))
-            out.append(dict(name=f"camreg.cam{i + 1}.centre_error_nav", value=d * 1e3, unit="mm", low=None,
-                            high=c.centre_limit_m * 1e3, marginal=0.2 * c.centre_limit_m * 1e3))
+        for i, views in enumerate(self.views_per_camera):
+            out.append(dict(name=f"camreg.cam{i + 1}.views", value=views, unit="", low=3, high=None, marginal=None))
         out.append(dict(name="camreg.wall_time", value=self.wall_s, unit="s", low=None, high=None, marginal=None))
         return out
 
@@ -81,14 +77,14 @@ class CameraRegistrationResult:
         }}
 
 
-def board_pose_nav(config: CameraRegistrationConfig, carriage_m: np.ndarray, tilt_deg: tuple[float, float]
-                   ) -> np.ndarray:
+def board_pose_nav(config: CameraRegistrationConfig, placement: StagePlacement, carriage_m: np.ndarray,
+                   tilt_deg: tuple[float, float]) -> np.ndarray:
     """T_nav_board: the board centred on the carriage point, printed side up (board z, into the board, = nav
     +z down), tilted by the holder (roll, pitch about the board centre); origin at the first inner corner."""
     cols, rows = config.squares
     inner = np.array([(cols - 2) * config.square_m / 2.0, (rows - 2) * config.square_m / 2.0, 0.0])
     r = euler_zyx_matrix(np.radians([[tilt_deg[0], tilt_deg[1], 0.0]]))[0]
-    centre = config.placement.to_nav(np.asarray(carriage_m, dtype=float))
+    centre = placement.to_nav(np.asarray(carriage_m, dtype=float))
     t = np.eye(4)
     t[:3, :3] = r
     t[:3, 3] = centre - r @ inner
@@ -106,10 +102,14 @@ def _views(config: CameraRegistrationConfig) -> list[tuple[tuple[float, float, f
     return out
 
 
-def run_camera_registration(station: Any, config: CameraRegistrationConfig, progress: Any,
+def run_camera_registration(station: Station, config: CameraRegistrationConfig, progress: Any,
                             raw_sink: Any = lambda name, arrays: None) -> CameraRegistrationResult:
     from tiptrack import _core
 
+    if station.stage is None:
+        raise TipTrackError(f"the camera registration needs the station's stage; {station.name!r} has none")
+    stage = station.stage
+    placement = station.stage_placement()
     wall0 = time.monotonic()
     write = sink_writer(raw_sink)
     rig = station.camera_rig()
@@ -123,11 +123,9 @@ def run_camera_registration(station: Any, config: CameraRegistrationConfig, prog
     board_nav: list[np.ndarray] = []
     for v, (carriage, tilt) in enumerate(views):
         progress(0.8 * v / len(views), f"board view {v + 1} of {len(views)}")
-        park_stage(station, carriage)
-        stage = getattr(station, "stage", None)
-        measured = np.array([stage.position_m(a) for a in ("x", "y", "z")]) if stage is not None else np.asarray(
-            carriage)
-        t_nav_board = board_pose_nav(config, measured, tilt)
+        park_stage(stage, carriage)
+        measured = np.array([stage.position_m(a) for a in ("x", "y", "z")])
+        t_nav_board = board_pose_nav(config, placement, measured, tilt)
         board_nav.append(t_nav_board)
         # the holder's tilt is emulated here; on the bench the holder's own encoder gives it
         scene.set_board((config.squares[0], config.squares[1]), config.square_m, t_world_nav @ t_nav_board,
@@ -153,14 +151,7 @@ def run_camera_registration(station: Any, config: CameraRegistrationConfig, prog
     progress(0.9, "bundle adjustment")
     bundle = _core.bundle_adjust_rig(spec, initial, observations, 0, _core.BundleOptions(fix_k3=True))
     t_nav_world = board_nav[0]  # the world frame is the reference view's board frame
-    focal, centre = [], []
-    for c, cam in enumerate(bundle.cameras):
-        k_true = np.asarray(rig.model(c).K)
-        focal.append(float(100.0 * max(abs(cam.K[0][0] / k_true[0, 0] - 1), abs(cam.K[1][1] / k_true[1, 1] - 1))))
-        est = t_nav_world @ np.asarray(cam.T_world_cam)
-        true = np.asarray(rig.T_nav_world) @ np.asarray(rig.T_world_cam(c))
-        centre.append(float(np.linalg.norm(est[:3, 3] - true[:3, 3])))
     progress(1.0, "camera registration done")
-    return CameraRegistrationResult(t_nav_world, focal, centre, float(bundle.rms_px), len(views),
+    return CameraRegistrationResult(t_nav_world, float(bundle.rms_px), len(views),
                                     [len(v) for v in view_of], config, time.monotonic() - wall0,
                                     list(bundle.cameras))

@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 
 from tiptrack.imu_specs import DEFAULT_SPEC, load_spec
-from tiptrack.procedures.emulated_fixture import emulated_extras
 from tiptrack.procedures.imu_bias_process import BiasProcess
 from tiptrack.procedures.imu_calibration_estimation import CalibrationFit, Window, fit_imu, predict
 from tiptrack.procedures.imu_calibration_model import ImuCalibration
@@ -33,6 +32,7 @@ from tiptrack.procedures.imu_calibration_sequence import (
     _no_sink,
     run_sequence,
 )
+from tiptrack.station.protocol import Station
 
 MG = 9.80665e-3
 DPS = math.pi / 180.0
@@ -192,26 +192,16 @@ def calibrate_windows(windows: list[Window], holdout: list[Window], config: ImuC
     return fit, validate(fit.calibration, holdout)
 
 
-def run_imu_calibration(station: Any, config: ImuCalibrationConfig | None = None,
+def run_imu_calibration(station: Station, config: ImuCalibrationConfig | None = None,
                         progress: Progress = _no_progress) -> ImuCalibrationResult:
-    """The phase: run the sequence on the station, fit, validate."""
+    """The phase: run the sequence on the station (the fixture turned between mountings), fit, validate."""
     config = config or ImuCalibrationConfig()
     rig = CalibrationRig.from_station(station)
-    fixture, probe = emulated_extras(station)
-    if fixture is not None:
-        rig.fixture = fixture
-    if probe is not None:
-        rig.temperature = probe
     clock = rig.clock
     t0_sim, t0_wall = clock.now_ns(), time.monotonic()
-    try:
-        recorded = run_sequence(rig, config.sequence, progress, config.raw_sink)
-        # the test's time ends with its last window (the fit's wall time is no test time: on an emulated
-        # station at full speed the world runs on meanwhile)
-        simulated_s = (clock.now_ns() - t0_sim) * 1e-9
-    finally:
-        if probe is not None:
-            probe.close()
+    recorded = run_sequence(rig, config.sequence, progress, config.raw_sink)
+    # the test's time ends with its last window (the fit's wall time is no test time)
+    simulated_s = (clock.now_ns() - t0_sim) * 1e-9
     windows = [r.window for r in recorded if not r.holdout]
     holdout = [r.window for r in recorded if r.holdout]
     fit, validation = calibrate_windows(windows, holdout, config)

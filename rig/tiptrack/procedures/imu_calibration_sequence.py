@@ -6,8 +6,8 @@ axes gravity is ``-g [0, sin(tilt), cos(tilt)]`` whatever the azimuth, and an az
 ``w [0, sin(tilt), cos(tilt)]``: both always lie in the platform's y-z plane. So with one mounting the IMU
 never sees gravity or a spin along the direction of the tilt axis, and three of the nine terms of each
 triad's matrix (and of the g-sensitivity) are not observable. The sequence therefore runs in two mountings of
-the IMU on its fixture (``Mount``): a real cube fixture turned by the operator, an emulated one turned through
-the station's ``fixture``. The defaults: ``A`` (IMU axes = platform axes) and ``S`` (the IMU's (1,1,1) along
+the IMU on its fixture (``Mount``), turned through the station's ``fixture`` (the operator, prompted with a
+picture of the orientation, or a motorized fixture). The defaults: ``A`` (IMU axes = platform axes) and ``S`` (the IMU's (1,1,1) along
 the tilt axis, so that every IMU axis has 0.816 of its length in the plane the table excites). The tilt travel
 (+-90 deg on the ESP300 driver's default limits) covers half of that plane's circle: an axis sees both signs of
 gravity, though not always the full +-1 g; spins reach both signs by the sign of the rate.
@@ -23,12 +23,15 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
+from tiptrack.clock import Clock
+from tiptrack.devices.interfaces import Fixture, ImuSource, RateTable
 from tiptrack.procedures.imu_calibration_estimation import Window
 from tiptrack.procedures.static_detection import StaticDetectorConfig, require_steady
+from tiptrack.station.protocol import Station
 
 STANDARD_GRAVITY = 9.80665
 EARTH_RATE_RAD_S = 7.292115e-5
@@ -44,12 +47,6 @@ def _no_progress(_fraction: float, _message: str) -> None:
 
 def _no_sink(_name: str, _arrays: dict[str, np.ndarray]) -> None:
     return None
-
-
-class Fixture(Protocol):
-    """Turns the IMU on its fixture (operator prompt on the bench; emulated: rotates the emulated IMU)."""
-
-    def mount(self, name: str, platform_from_imu: np.ndarray) -> None: ...
 
 
 def _skew_mount() -> tuple[tuple[float, ...], ...]:
@@ -153,19 +150,20 @@ class CalibrationRig:
     """What the sequence drives, taken from a station: the clock, the IMU stream, the table, the IMU's
     temperature (a callable returning degC, or None) and the fixture (None: one mounting only)."""
 
-    clock: Any
-    imu: Any
-    table: Any
+    clock: Clock
+    imu: ImuSource
+    table: RateTable
     temperature: Callable[[], float] | None = None
     fixture: Fixture | None = None
 
     @staticmethod
-    def from_station(station: Any) -> CalibrationRig:
-        probe = getattr(station, "imu_temperature", None)
-        if probe is not None and not callable(probe):
-            probe = probe.temperature_c
-        return CalibrationRig(clock=station.clock, imu=station.imu, table=station.table, temperature=probe,
-                              fixture=getattr(station, "fixture", None))
+    def from_station(station: Station) -> CalibrationRig:
+        """The station's clock, IMU (and its own temperature reading), rate table and fixture."""
+        if station.imu is None or station.table is None:
+            raise ValueError(f"the IMU calibration needs the station's IMU and rate table; {station.name!r} has "
+                             f"{'no IMU' if station.imu is None else 'no rate table'}")
+        return CalibrationRig(clock=station.clock, imu=station.imu, table=station.table,
+                              temperature=station.imu.temperature_c, fixture=station.fixture)
 
 
 @dataclass
@@ -197,10 +195,8 @@ class Recorder:
         self.rate_hz = rate_hz
         self.period_ns = int(round(1e9 / rate_hz))
         self.samples_read = 0
-        # run time allowed for a stream command's reply: generous, because on a loaded host the emulated world
-        # runs on while the reader waits to be scheduled (at a speed factor s, T of run time is T / s of wall)
-        speed = getattr(rig.clock, "speed", None)
-        self.command_timeout_s = 10.0 if speed is None else max(10.0, 2.0 * float(speed))
+        # run time allowed for a stream command's reply (a generous margin over the device's own timeout)
+        self.command_timeout_s = 10.0
         self.stale_dropped = 0
 
     def window(self, seconds: float) -> Samples:
@@ -392,6 +388,18 @@ def interleaved_plan(statics: list[Any], spin_sets: list[Any], interleave: bool 
     return plan
 
 
+def ensure_mounting(rig: CalibrationRig, config: SequenceConfig, mount: Mount) -> None:
+    """The IMU in ``mount`` on its fixture: unless the fixture says it is there already, the table's tilt goes
+    to 0 and the fixture is turned (an operator prompt with the orientation's picture). Without a fixture the
+    IMU stays as it is."""
+    if rig.fixture is None or rig.fixture.mounting == mount.name:
+        return
+    rig.table.motor_on(TILT)
+    rig.table.move_to(TILT, 0.0, config.move_velocity_dps)
+    rig.table.wait_done(TILT, config.move_timeout_s)
+    rig.fixture.mount_imu(mount.name, mount.matrix)
+
+
 def run_sequence(rig: CalibrationRig, config: SequenceConfig, progress: Progress = _no_progress,
                  raw_sink: RawSink = _no_sink, name: str = "imu_calibration",
                  mounts: tuple[Mount, ...] | None = None) -> list[RecordedWindow]:
@@ -405,10 +413,7 @@ def run_sequence(rig: CalibrationRig, config: SequenceConfig, progress: Progress
     table = rig.table
     for axis in (AZIMUTH, TILT):
         table.motor_on(axis)
-    set_acceleration = getattr(table, "set_acceleration", None)
-    if set_acceleration is not None:
-        for axis in (AZIMUTH, TILT):
-            set_acceleration(axis, config.acceleration_dps2)
+        table.set_acceleration(axis, config.acceleration_dps2)
     rec = Recorder(rig, config.rate_hz)
     out: list[RecordedWindow] = []
     steps_total = sum(len(config.static_tilts_deg) * config.static_repeats + len(config.holdout_tilts_deg)
@@ -416,10 +421,7 @@ def run_sequence(rig: CalibrationRig, config: SequenceConfig, progress: Progress
                       for m in mounts)
     done = 0
     for mount in mounts:
-        if rig.fixture is not None:
-            table.move_to(TILT, 0.0, config.move_velocity_dps)
-            table.wait_done(TILT, config.move_timeout_s)
-            rig.fixture.mount(mount.name, mount.matrix)
+        ensure_mounting(rig, config, mount)
         statics = [(t, False) for t in config.static_tilts_deg * config.static_repeats]
         # interleave the hold-outs so that they sample the same part of the bias wander
         for k, t in enumerate(config.holdout_tilts_deg):

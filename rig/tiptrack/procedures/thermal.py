@@ -30,7 +30,6 @@ from typing import Any
 
 import numpy as np
 
-from tiptrack.procedures.emulated_fixture import emulated_extras
 from tiptrack.procedures.imu_calibration import DPS, MG, measurement
 from tiptrack.procedures.imu_calibration_estimation import TriadOptions, Window, fit_triad
 from tiptrack.procedures.imu_calibration_model import ImuCalibration
@@ -42,8 +41,11 @@ from tiptrack.procedures.imu_calibration_sequence import (
     SequenceConfig,
     _no_progress,
     _no_sink,
+    ensure_mounting,
     run_sequence,
 )
+from tiptrack.devices.interfaces import Chamber
+from tiptrack.station.protocol import Station
 from tiptrack.procedures.thermal_model import ThermalModel, ThermalModelConfig, ThermalModelError, fit_thermal
 
 
@@ -289,16 +291,14 @@ def fit_step(name: str, windows: list[Window], base: ImuCalibration, accel_walk:
                       accel_scale=accel.scale_factor, start_s=start_s, end_s=end_s)
 
 
-def _rig(station: Any) -> tuple[CalibrationRig, Any]:
+def _rig(station: Station, config: SoakConfig | RampConfig) -> tuple[CalibrationRig, Chamber]:
+    """The sequence's rig and the chamber from the station, the IMU turned to the thermal plan's mounting before
+    the chamber moves (at room temperature: nobody opens a chamber at -20 degC to turn a fixture)."""
+    if station.chamber is None:
+        raise ValueError(f"the thermal tests need the station's chamber; {station.name!r} has none")
     rig = CalibrationRig.from_station(station)
-    fixture, probe = emulated_extras(station)
-    if fixture is not None:
-        rig.fixture = fixture
-    if probe is not None:
-        rig.temperature = probe
-    if rig.temperature is None:
-        raise ValueError("thermal tests need the IMU's temperature: the station provides no imu_temperature")
-    return rig, probe
+    ensure_mounting(rig, config.sequence, config.sequence.mounts[0])
+    return rig, station.chamber
 
 
 def _walks(config: SoakConfig | RampConfig) -> tuple[float, float]:
@@ -334,7 +334,7 @@ def wait_imu_stable(rig: CalibrationRig, rate_c_per_min: float, poll_s: float, p
         clock.sleep(poll_s)
 
 
-def settle_at(rig: CalibrationRig, chamber: Any, config: SoakConfig | RampConfig, target_c: float,
+def settle_at(rig: CalibrationRig, chamber: Chamber, config: SoakConfig | RampConfig, target_c: float,
               air_stable: Callable[[], None] = lambda: None) -> None:
     """The chamber to ``target_c``; wait for its air (then ``air_stable()``), then for the unit's own
     temperature (``wait_imu_stable``)."""
@@ -345,7 +345,7 @@ def settle_at(rig: CalibrationRig, chamber: Any, config: SoakConfig | RampConfig
                     config.imu_timeout_s)
 
 
-def return_to_room(rig: CalibrationRig, chamber: Any, config: SoakConfig | RampConfig, progress: Progress,
+def return_to_room(rig: CalibrationRig, chamber: Chamber, config: SoakConfig | RampConfig, progress: Progress,
                    fraction: float) -> None:
     """The chamber to ``config.return_c`` and the unit left there until its own temperature is stable."""
     if config.return_c is None:
@@ -358,13 +358,12 @@ def _base(config: SoakConfig | RampConfig) -> ImuCalibration:
     return config.calibration if config.calibration is not None else ImuCalibration()
 
 
-def run_soak(station: Any, config: SoakConfig | None = None, progress: Progress = _no_progress,
+def run_soak(station: Station, config: SoakConfig | None = None, progress: Progress = _no_progress,
              resume_from: list[StepResult] | list[dict[str, Any]] | ThermalResult | None = None,
              raw_sink: RawSink | None = None) -> ThermalResult:
     config = config or SoakConfig()
     sink = raw_sink or config.raw_sink
-    rig, probe = _rig(station)
-    chamber = station.chamber
+    rig, chamber = _rig(station, config)
     base = _base(config)
     done: list[StepResult] = []
     if isinstance(resume_from, ThermalResult):
@@ -373,24 +372,20 @@ def run_soak(station: Any, config: SoakConfig | None = None, progress: Progress 
         done = [s if isinstance(s, StepResult) else StepResult.from_dict(s) for s in resume_from]
     completed = {s.name for s in done}
     t0_sim, t0_wall = rig.clock.now_ns(), time.monotonic()
-    try:
-        for k, target in enumerate(config.temperatures_c):
-            name = f"soak {target:+g}C"
-            if name in completed:
-                continue
-            progress(k / len(config.temperatures_c), f"{name}: chamber to {target:g} degC")
-            settle_at(rig, chamber, config, target,
-                      lambda k=k, name=name: progress((k + 0.3) / len(config.temperatures_c),
-                                                      f"{name}: waiting for the IMU temperature"))
-            progress((k + 0.6) / len(config.temperatures_c), f"{name}: calibration sequence")
-            step = _run_step(rig, config, name, base, sink)
-            sink(f"{name}/result", {k2: np.atleast_1d(np.asarray(v, dtype=float))
-                                    for k2, v in step.to_dict().items() if k2 != "name"})
-            done.append(step)
-        return_to_room(rig, chamber, config, progress, 0.99)
-    finally:
-        if probe is not None:
-            probe.close()
+    for k, target in enumerate(config.temperatures_c):
+        name = f"soak {target:+g}C"
+        if name in completed:
+            continue
+        progress(k / len(config.temperatures_c), f"{name}: chamber to {target:g} degC")
+        settle_at(rig, chamber, config, target,
+                  lambda k=k, name=name: progress((k + 0.3) / len(config.temperatures_c),
+                                                  f"{name}: waiting for the IMU temperature"))
+        progress((k + 0.6) / len(config.temperatures_c), f"{name}: calibration sequence")
+        step = _run_step(rig, config, name, base, sink)
+        sink(f"{name}/result", {k2: np.atleast_1d(np.asarray(v, dtype=float))
+                                for k2, v in step.to_dict().items() if k2 != "name"})
+        done.append(step)
+    return_to_room(rig, chamber, config, progress, 0.99)
     steps = sorted(done, key=lambda s: s.start_s)
     try:
         model = _model(steps, config.model)
@@ -410,37 +405,32 @@ def _model(steps: list[StepResult], config: ThermalModelConfig) -> ThermalModel:
                        a["gyro_scale"], a["accel_scale"], config, time_s=times)
 
 
-def run_ramp(station: Any, config: RampConfig | None = None, progress: Progress = _no_progress,
+def run_ramp(station: Station, config: RampConfig | None = None, progress: Progress = _no_progress,
              raw_sink: RawSink | None = None) -> ThermalResult:
     config = config or RampConfig()
     sink = raw_sink or config.raw_sink
-    rig, probe = _rig(station)
-    chamber = station.chamber
+    rig, chamber = _rig(station, config)
     base = _base(config)
     steps: list[StepResult] = []
     t0_sim, t0_wall = rig.clock.now_ns(), time.monotonic()
     span = config.high_c - config.low_c
     leg_s = span / config.rate_c_per_min * 60.0
-    try:
-        progress(0.0, f"ramp: chamber to the start {config.low_c:g} degC")
-        chamber.set_setpoint_c(config.low_c)
-        chamber.wait_stable(config.low_c, config.chamber_tolerance_c, config.chamber_hold_s, config.chamber_timeout_s)
-        rig.clock.sleep(config.start_soak_s)
-        for leg, target in enumerate((config.high_c, config.low_c)):
-            chamber.ramp_to(target, config.rate_c_per_min)
-            leg_start = rig.clock.now_ns()
-            # slices until the profile has ended and the IMU has followed the air to within a slice's change
-            while (rig.clock.now_ns() - leg_start) * 1e-9 < leg_s + 600.0:
-                name = f"ramp leg {leg} slice {len(steps)}"
-                step = _run_step(rig, config, name, base, sink)
-                steps.append(step)
-                done = (rig.clock.now_ns() - leg_start) * 1e-9 / (leg_s + 600.0)
-                progress(min(1.0, (leg + min(done, 1.0)) / 2.0), f"{name} at {step.temperature_c:.1f} degC")
-        chamber.terminate_profile()
-        return_to_room(rig, chamber, config, progress, 0.99)
-    finally:
-        if probe is not None:
-            probe.close()
+    progress(0.0, f"ramp: chamber to the start {config.low_c:g} degC")
+    chamber.set_setpoint_c(config.low_c)
+    chamber.wait_stable(config.low_c, config.chamber_tolerance_c, config.chamber_hold_s, config.chamber_timeout_s)
+    rig.clock.sleep(config.start_soak_s)
+    for leg, target in enumerate((config.high_c, config.low_c)):
+        chamber.ramp_to(target, config.rate_c_per_min)
+        leg_start = rig.clock.now_ns()
+        # slices until the profile has ended and the IMU has followed the air to within a slice's change
+        while (rig.clock.now_ns() - leg_start) * 1e-9 < leg_s + 600.0:
+            name = f"ramp leg {leg} slice {len(steps)}"
+            step = _run_step(rig, config, name, base, sink)
+            steps.append(step)
+            done = (rig.clock.now_ns() - leg_start) * 1e-9 / (leg_s + 600.0)
+            progress(min(1.0, (leg + min(done, 1.0)) / 2.0), f"{name} at {step.temperature_c:.1f} degC")
+    chamber.terminate_profile()
+    return_to_room(rig, chamber, config, progress, 0.99)
     model = _model(steps, config.model)
     progress(1.0, "ramp model fitted")
     return ThermalResult(kind="ramp", steps=steps, model=model, calibration=model.applied_to(base),

@@ -2,10 +2,7 @@
 core's detectors (FrameSetTracker: the sub-pixel trackers of the tip and the shaft marker, told apart by flux)
 and the core's N-view triangulation (robust, with its covariance from the detector's pixel covariance).
 
-Frame sources:
-- the station's cameras (``station.cameras``: AravisCameraSet.read_frame_set, images + timestamps), and
-- ``render_frames``: the same renderer the emulated cameras use, in process, for the tool's truth at the frame
-  times (the fallback when the station serves no cameras; it also makes the tests independent of Aravis).
+The frames are the station's cameras' (``Station.cameras.read_frame_set``: images and timestamps).
 """
 
 from __future__ import annotations
@@ -14,9 +11,6 @@ from collections.abc import Iterable
 from dataclasses import dataclass, fields
 
 import numpy as np
-
-R_BODY_TOOL = np.diag([1.0, -1.0, -1.0])  # sim body axes -> renderer tool axes (render_tool_motion.hpp)
-
 
 @dataclass(frozen=True)
 class MarkerFixes:
@@ -53,35 +47,6 @@ class MarkerFixes:
         proj = np.eye(3)[None] - u[:, :, None] * u[:, None, :]
         cov_u = proj @ cov_d @ proj / np.where(ok, length, 1.0)[:, None, None] ** 2
         return u, cov_u, ok
-
-
-def render_frames(rig, tool, times_s: np.ndarray, render_options=None) -> Iterable[tuple[int, np.ndarray]]:  # noqa: ANN001
-    """Frame sets rendered in process for the tool's truth (``tool``: a ToolMotion, or a ToolPose already taken
-    at ``times_s``; constant twist over the exposure from the exact velocity and body rate): yields
-    (t_ns, images (N, H, W) uint8)."""
-    from tiptrack import _core
-
-    if render_options is None:
-        # Sensor noise only around the markers (render_frame.hpp): the detector reads its windows there, and the
-        # full-frame noise is 2/3 of the rendering time; the tip error is the same to 0.02 mm (measured on the
-        # pivot, 100 frame sets: 0.17 vs 0.19 mm RMS).
-        render_options = _core.RenderOptions()
-        render_options.noise_outside_rois = False
-    renderer = _core.FrameRenderer(render_options)
-    scene = _core.RenderScene()
-    t_world_nav = np.linalg.inv(np.asarray(rig.T_nav_world))
-    r_wn, p_wn = t_world_nav[:3, :3], t_world_nav[:3, 3]
-    pose = tool.pose(np.asarray(times_s, dtype=float)) if hasattr(tool, "pose") else tool
-    for k, t in enumerate(np.asarray(times_s, dtype=float)):
-        c_nt = pose.c_nb[k] @ R_BODY_TOOL
-        m = np.eye(4)
-        m[:3, :3] = r_wn @ c_nt
-        m[:3, 3] = r_wn @ pose.tip_n[k] + p_wn
-        velocity = r_wn @ pose.tip_velocity_n[k]
-        angular = r_wn @ (pose.c_nb[k] @ pose.omega_b[k])
-        scene.set_tool_pose(m, velocity, angular, float(t))
-        images, _ = renderer.render_sequence(rig, scene, [float(t)], k)
-        yield int(round(t * 1e9)), images[0]
 
 
 def frame_set_time_ns(frame_set) -> int:  # noqa: ANN001 - a FrameSet of the station's cameras

@@ -78,6 +78,17 @@ class RunRecord:
     attempts: list[Attempt] = field(default_factory=list)
     outputs: dict[str, str] = field(default_factory=dict)
     calibration_input: str | None = None
+    operator_kind: str = ""  # who answers the prompts: terminal, emulated, emulated:SOCKET
+    prompts: list[dict[str, Any]] = field(default_factory=list)  # every operator prompt and its answer, in order
+
+    def log_prompt(self, phase: str | None, entry: dict[str, Any]) -> None:
+        """A prompt as asked (a new entry) or as answered (the last entry for it, updated)."""
+        entry = {"phase": phase, **entry}
+        if self.prompts and entry["outcome"] != "asked" and self.prompts[-1]["outcome"] == "asked" \
+                and self.prompts[-1]["action"] == entry["action"]:
+            self.prompts[-1] = entry
+        else:
+            self.prompts.append(entry)
 
     # ---------------------------------------------------------------------------------------------- access
     def phase(self, name: str) -> PhaseEntry:

@@ -1,6 +1,7 @@
-"""The run's own phases, which drive the station directly: the self-check (always first), a short rate-table
-check, and a short resumable chamber step test (the framework's own resumable phase; the hil tests use it to
-exercise abort and resume without a full thermal soak).
+"""The run's own phases, which drive the station directly: the self-check (always first: every device answers,
+and the tool on the bench is the one the run is for: the operator scans its label), a short rate-table check,
+and a short resumable chamber step test (the framework's own resumable phase; the hil tests use it to exercise
+abort and resume without a full thermal soak).
 """
 
 from __future__ import annotations
@@ -12,7 +13,10 @@ import numpy as np
 
 from tiptrack.devices.errors import DeviceError
 from tiptrack.errors import TipTrackError
+from tiptrack.imu_specs import DEFAULT_SPEC
+from tiptrack.operators import prompts
 from tiptrack.run.phases import ProgressCallback
+from tiptrack.station.protocol import Station
 
 
 @dataclass
@@ -39,11 +43,23 @@ class PhaseResult:
 
 
 # ----------------------------------------------------------------------------------------------- self-check
-def run_self_check(station: Any, config: Any, progress: ProgressCallback) -> PhaseResult:
-    """Every device answers with its identity and has an empty error queue (a failure stops the run)."""
+@dataclass(frozen=True)
+class SelfCheckConfig:
+    tool_serial: str = ""  # the tool the run is for: the scanned label must match it ("" = no scan)
+
+
+def run_self_check(station: Station, config: SelfCheckConfig, progress: ProgressCallback) -> PhaseResult:
+    """Every device answers with its identity and has an empty error queue, and the operator scans the tool's
+    label, which must be the run's serial (either failure stops the run)."""
+    config = config or SelfCheckConfig()
     progress(0.1, "asking every device who it is")
     report = station.self_check()
     result = PhaseResult()
+    if config.tool_serial:
+        progress(0.5, "the operator scans the tool's label")
+        scanned = station.operator.prompt(prompts.scan_serial()).value.strip()
+        result.add("the scanned tool is the run's", scanned == config.tool_serial, abort=True)
+        result.add("tool serial scanned", scanned)
     for check in report.devices:
         result.add(f"{check.device} answers and reports no error", check.ok, abort=True)
         if check.identity is not None:
@@ -67,7 +83,7 @@ class TableCheckConfig:
     move_timeout_s: float = 60.0
 
 
-def run_table_check(station: Any, config: TableCheckConfig, progress: ProgressCallback,
+def run_table_check(station: Station, config: TableCheckConfig, progress: ProgressCallback,
                     raw_sink: Any = None) -> PhaseResult:
     """Each table axis to +angle and back (read-back against the command); then azimuth at a constant rate
     with the IMU streaming (its integrated z rate against the command), the IMU data recorded raw."""
@@ -129,7 +145,7 @@ class ChamberStepsConfig:
     record_s: float = 4.0
 
 
-def run_chamber_steps(station: Any, config: ChamberStepsConfig, progress: ProgressCallback,
+def run_chamber_steps(station: Station, config: ChamberStepsConfig, progress: ProgressCallback,
                       resume_from: dict[str, Any] | None = None, raw_sink: Any = None) -> PhaseResult:
     """Step the chamber through a few set points; at each, wait until stable, record the IMU (raw), and
     checkpoint the step. Resumed, it starts at the first step the checkpoint does not hold."""
@@ -180,11 +196,11 @@ def run_chamber_steps(station: Any, config: ChamberStepsConfig, progress: Progre
 class ImuNoiseConfig:
     duration_s: float = 300.0
     imu_rate_hz: float = 100.0
-    spec: str = "3dm-gx1"
+    spec: str = DEFAULT_SPEC
     noise_limit_factor: float = 1.5  # ARW / VRW limit: this times the spec's density
 
 
-def run_imu_noise(station: Any, config: ImuNoiseConfig, progress: ProgressCallback,
+def run_imu_noise(station: Station, config: ImuNoiseConfig, progress: ProgressCallback,
                   raw_sink: Any = None) -> PhaseResult:
     """The IMU at rest on the stopped table: a static recording (raw), its overlapping Allan deviation, and the
     white-noise densities (ARW, VRW) against the spec; bias instability recorded."""

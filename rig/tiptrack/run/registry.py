@@ -25,18 +25,20 @@ def _entry(module: str, name: str) -> Callable[[], Callable[..., Any]]:
     return load
 
 
-def _from_context(module: str, cls: str) -> Callable[[PhaseContext], Any]:
-    """``cls.from_context(context)`` of the procedure module (its own reading of the run's context)."""
+def _from_calibration(module: str, cls: str) -> Callable[[PhaseContext], Any]:
+    """``cls.from_calibration(sections)`` of the procedure module: its configuration for the tool's calibration
+    sections so far (the earlier phases', or the ``--calibration`` file's)."""
 
     def make(context: PhaseContext) -> Any:
-        return getattr(importlib.import_module(module), cls).from_context(context)
+        return getattr(importlib.import_module(module), cls).from_calibration(context.calibration)
     return make
 
 
 def default_registry() -> list[Phase]:
     p = "tiptrack.procedures"
     return [
-        Phase("self_check", "station self-check", entry=builtin.run_self_check, stop_on_fail=True),
+        Phase("self_check", "station self-check and the tool's label", entry=builtin.run_self_check,
+              make_config=lambda c: builtin.SelfCheckConfig(tool_serial=c.tool_serial), stop_on_fail=True),
         Phase("table_check", "rate-table and IMU check", entry=builtin.run_table_check,
               make_config=lambda c: builtin.TableCheckConfig(), default=False, needs=("turntable", "imu")),
         Phase("chamber_steps", "short chamber step test (resumable)", entry=builtin.run_chamber_steps,
@@ -55,8 +57,8 @@ def default_registry() -> list[Phase]:
               needs=("turntable", "chamber", "imu")),
         Phase("tip_calibration", "tip (lever-arm) calibration",
               load=_entry(f"{p}.tip_calibration", "run_tip_calibration"),
-              make_config=_from_context(f"{p}.tip_calibration", "TipCalibrationConfig"), stop_on_fail=True,
+              make_config=_from_calibration(f"{p}.tip_calibration", "TipCalibrationConfig"), stop_on_fail=True,
               needs=("stage", "imu")),
         Phase("accuracy_trial", "end-to-end accuracy trial", load=_entry(f"{p}.accuracy_trial", "run_accuracy_trial"),
-              make_config=_from_context(f"{p}.accuracy_trial", "AccuracyTrialConfig"), needs=("stage", "imu")),
+              make_config=_from_calibration(f"{p}.accuracy_trial", "AccuracyTrialConfig"), needs=("stage", "imu")),
     ]

@@ -18,7 +18,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
+from tiptrack.devices.errors import OperatorStop
 from tiptrack.errors import InputError, TipTrackError
+from tiptrack.operators import parse_operator
 from tiptrack.records.atomic import write_atomic
 from tiptrack.records.calibration_file import Calibration, build_document, load_calibration, write_calibration
 from tiptrack.records.jsonable import to_jsonable
@@ -48,6 +50,8 @@ from tiptrack.run.safety import (
 )
 from tiptrack.run.sentinel import start_sentinel, stop_sentinel
 from tiptrack.run.software import software_info
+from tiptrack.station.config import StationConfig, load_station
+from tiptrack.station.protocol import Station
 
 TOOL_SERIAL_PATTERN = re.compile(r"^TT-[0-9]{6}$")
 EXIT_CODES = {"PASS": 0, "FAIL": 1, "ERROR": 2, "ABORTED": 2}
@@ -61,6 +65,8 @@ class RunUi(Protocol):
     def phase_progress(self, name: str, fraction: float, message: str) -> None: ...
     def phase_ended(self, name: str, outcome: str) -> None: ...
     def note(self, message: str) -> None: ...
+    def prompting(self, active: bool) -> None:
+        """An operator prompt is shown (True) or answered (False): a live display makes room for it."""
     def stop(self) -> None: ...
 
 
@@ -70,6 +76,7 @@ class SilentUi:
     def phase_progress(self, name: str, fraction: float, message: str) -> None: ...
     def phase_ended(self, name: str, outcome: str) -> None: ...
     def note(self, message: str) -> None: ...
+    def prompting(self, active: bool) -> None: ...
     def stop(self) -> None: ...
 
 
@@ -83,7 +90,8 @@ class RunSettings:
     phases: tuple[str, ...] | None = None  # None: the production sequence
     skip: tuple[str, ...] = ()
     resume: bool = False
-    operator: str = ""
+    operator_name: str = ""  # who runs it (the record's ``operator``)
+    operator: str | None = None  # who answers the prompts: terminal, emulated, emulated:SOCKET (None: the station's)
     db_url: str | None = None  # None: sqlite at DIR/results.sqlite
     calibration_in: Path | None = None
     state_dir: Path | None = None
@@ -129,12 +137,8 @@ def select_phases(registry: list[Phase], phases: tuple[str, ...] | None, skip: t
     return [n for n in names if n in wanted and n not in skip]
 
 
-def _station_record(config: Any) -> dict[str, Any]:
-    try:
-        data = config.model_dump(mode="json")
-    except AttributeError:
-        data = {"name": getattr(config, "name", str(config))}
-    return to_jsonable(data)
+def _station_record(config: StationConfig) -> dict[str, Any]:
+    return to_jsonable(config.model_dump(mode="json"))
 
 
 class Runner:
@@ -147,15 +151,16 @@ class Runner:
         self.phase_dir = self.folder / "phases"
         self.state_dir = self.folder / "state"
         self.signals = AbortSignals()
+        self._current_phase: str | None = None  # the phase running now (for the prompts' record)
 
     # ---------------------------------------------------------------------------------------- preparation
     def _prepare(self) -> tuple[Any, RunRecord, Calibration | None, Path]:
         """Every check that can fail on bad input, before anything moves."""
         s = self.settings
         check_tool_serial(s.tool_serial)
-        from tiptrack.station import load_station
-
         config = load_station(s.station)
+        if s.operator is not None:
+            parse_operator(s.operator)
         if not config.emulated and (s.seed is not None or s.speed is not None or s.backdoor is not None):
             raise InputError("--seed, --speed and --backdoor apply to the emulated station only", where="--station",
                              value=s.station)
@@ -174,12 +179,13 @@ class Runner:
                 raise InputError("a run of this tool is already here; use --resume to continue it, or another --out",
                                  where="--out", value=str(self.folder))
             record = RunRecord(
-                tool_serial=s.tool_serial, operator=s.operator, station=_station_record(config),
+                tool_serial=s.tool_serial, operator=s.operator_name, station=_station_record(config),
                 software=software_info(), selection=selection, seed=s.seed,
                 phases=[PhaseEntry(p.name, "NOT_RUN" if p.name in selection else "SKIPPED", resumable=p.resumable)
                         for p in self.registry],
                 timestamps={"created": utc_now(), "started": None, "ended": None},
                 calibration_input=str(s.calibration_in) if s.calibration_in else None,
+                operator_kind=s.operator or ("emulated" if config.emulated else "terminal"),
             )
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
@@ -260,7 +266,7 @@ class Runner:
             for key in data.get("calibration") or {}:
                 provenance[key] = name
         raw = RawStore(self.folder / "raw")
-        station: Any = None
+        station: Station | None = None
         teardown_note: str | None = None
         outputs: dict[str, str] = {}
         try:
@@ -270,10 +276,10 @@ class Runner:
                 if kept:
                     self.ui.note(f"resuming: kept from the interrupted run: {', '.join(kept)}")
                 try:
-                    station = self._open_station(config)
+                    station = self._open_station(config, record)
                     context.station = station
                     self._run_phases(record, station, context, raw, phase_data, provenance)
-                except Aborted as abort:
+                except (Aborted, OperatorStop) as abort:
                     self._finish_aborted(record, str(abort))
                 except (TipTrackError, OSError) as error:
                     self._finish_error(record, f"{type(error).__name__}: {error}")
@@ -285,8 +291,6 @@ class Runner:
                             self.ui.note("teardown: every device to its safe state (reverse order of set-up)")
                             outcome = teardown(station, s.teardown_timeout_s)
                             record.station["teardown"] = outcome.results
-                            if outcome.truth is not None:
-                                record.station["truth_after_teardown"] = to_jsonable(outcome.truth)
                             if not outcome.ok:
                                 teardown_note = outcome.summary()
                                 set_latch(latch, station=config.name, tool_serial=s.tool_serial,
@@ -310,12 +314,19 @@ class Runner:
             self.ui.stop()
         return RunOutcome(record.outcome, record.reason, self.folder, record, EXIT_CODES[record.outcome], outputs)
 
-    def _open_station(self, config: Any) -> Any:
+    def _open_station(self, config: StationConfig, record: RunRecord) -> Station:
         from tiptrack.station import open_station
 
         s = self.settings
         self.ui.note(f"opening station {config.name!r}")
-        kwargs: dict[str, Any] = {"require_ok": False}
+
+        def log_prompt(entry: dict[str, Any]) -> None:
+            record.log_prompt(self._current_phase, entry)
+            self._save(record)
+            self.ui.prompting(entry["outcome"] == "asked")
+
+        kwargs: dict[str, Any] = {"require_ok": False, "operator": s.operator, "tool_serial": s.tool_serial,
+                                  "prompt_log": log_prompt}
         if config.emulated:
             kwargs.update(seed=s.seed if s.seed is not None else 1, speed=s.speed)
         station = open_station(config, **kwargs)
@@ -323,13 +334,15 @@ class Runner:
             station.emulator.serve_backdoor(str(s.backdoor))
         return station
 
-    def _run_phases(self, record: RunRecord, station: Any, context: PhaseContext, raw: RawStore,
+    def _run_phases(self, record: RunRecord, station: Station, context: PhaseContext, raw: RawStore,
                     phase_data: dict[str, dict[str, Any]], provenance: dict[str, str]) -> None:
         for phase in self.registry:
             entry = record.phase(phase.name)
             if phase.name not in record.selection or entry.outcome in COMPLETED_PHASE_OUTCOMES:
                 continue
-            missing = [d for d in phase.needs if station.device(d) is None]
+            devices = {"imu": station.imu, "turntable": station.table, "chamber": station.chamber,
+                       "stage": station.stage, "cameras": station.cameras}
+            missing = [d for d in phase.needs if devices[d] is None]
             if missing:
                 raise TipTrackError(f"phase {phase.name!r} needs the station's {', '.join(missing)}")
             measurements = self._run_one(record, entry, phase, station, context, raw, phase_data, provenance)
@@ -340,7 +353,7 @@ class Runner:
                                  f"({failed[0].value!r} {failed[0].unit}); the later phases were not run")
                 return
 
-    def _run_one(self, record: RunRecord, entry: PhaseEntry, phase: Phase, station: Any, context: PhaseContext,
+    def _run_one(self, record: RunRecord, entry: PhaseEntry, phase: Phase, station: Station, context: PhaseContext,
                  raw: RawStore, phase_data: dict[str, dict[str, Any]], provenance: dict[str, str]) -> list[Measurement]:
         checkpoint_path = self.state_dir / f"{phase.name}.checkpoint.json"
         resume_from = load_checkpoint(checkpoint_path) if phase.resumable else None
@@ -358,6 +371,7 @@ class Runner:
             self.ui.phase_progress(phase.name, fraction, message)
 
         context.phase, context.raw_sink = phase.name, sink
+        self._current_phase = phase.name
         try:
             config = phase.make_config(context)
             result = phase.call(station, config, progress, raw_sink=sink, resume_from=resume_from)
@@ -365,8 +379,9 @@ class Runner:
             calibration = to_jsonable(result.to_calibration()) if hasattr(result, "to_calibration") else {}
             report = to_jsonable(result.to_report()) if hasattr(result, "to_report") else {}
         except BaseException as error:
-            entry.outcome = "ABORTED" if isinstance(error, (Aborted, KeyboardInterrupt)) else "ERROR"
-            entry.reason = str(error) if isinstance(error, Aborted) else f"{type(error).__name__}: {error}"
+            stopped = isinstance(error, (Aborted, KeyboardInterrupt, OperatorStop))
+            entry.outcome = "ABORTED" if stopped else "ERROR"
+            entry.reason = str(error) if isinstance(error, (Aborted, OperatorStop)) else f"{type(error).__name__}: {error}"
             entry.end = utc_now()
             entry.run_time_s = (station.clock.now_ns() - clock_start) * 1e-9
             self.ui.phase_ended(phase.name, entry.outcome)
@@ -448,7 +463,7 @@ class Runner:
         if sections:
             def calibration() -> None:
                 document = build_document(tool_serial=s.tool_serial, created=utc_now(), software=record.software,
-                                          station=config.name, operator=s.operator, sections=sections,
+                                          station=config.name, operator=s.operator_name, sections=sections,
                                           provenance=provenance)
                 write_calibration(self.folder / "calibration.yaml", document)
                 outputs["calibration"] = str(self.folder / "calibration.yaml")

@@ -26,6 +26,7 @@ from tiptrack.errors import TipTrackError
 from tiptrack.records.atomic import write_atomic
 from tiptrack.records.record import utc_now
 from tiptrack.run.phases import Aborted
+from tiptrack.station.protocol import Station
 
 TEARDOWN_TIMEOUT_S = 60.0
 
@@ -86,7 +87,6 @@ class TeardownOutcome:
     ok: bool
     results: list[dict[str, Any]]  # [{device, ok, error}] in the order the devices were put safe
     timed_out: bool = False
-    truth: dict[str, Any] | None = None  # emulated station: the world's truth right after the teardown
 
     def summary(self) -> str:
         if self.timed_out:
@@ -115,20 +115,13 @@ def bounded(call: Callable[[], Any], timeout_s: float, clock: Any = None) -> tup
     return True, box.get("result"), box.get("error")
 
 
-def teardown(station: Any, timeout_s: float = TEARDOWN_TIMEOUT_S) -> TeardownOutcome:
-    """Every device safe in reverse order of set-up (``station.safe()``), then the station closed; bounded."""
-
-    truth: dict[str, Any] = {}
+def teardown(station: Station, timeout_s: float = TEARDOWN_TIMEOUT_S) -> TeardownOutcome:
+    """Every device safe in reverse order of set-up (``station.safe()``), then the station closed; bounded. The
+    devices' state afterwards is the devices' to tell (on the emulated station, its backdoor's truth: tests)."""
 
     def both() -> list[dict[str, Any]]:
         report = station.safe()
         results = [{"device": r.device, "ok": bool(r.ok), "error": r.error} for r in report.results]
-        if getattr(station, "emulated", False):
-            try:
-                station.clock.sleep(1.0)  # let the world apply the last commands (they act on a step boundary)
-                truth.update(station.truth())
-            except Exception as error:  # noqa: BLE001 - the truth is evidence, not a step of the teardown
-                truth["error"] = repr(error)
         closing = station.close()  # safe() again (idempotent), drivers closed, world stopped
         if closing is not None:
             for r in closing.results:
@@ -136,12 +129,12 @@ def teardown(station: Any, timeout_s: float = TEARDOWN_TIMEOUT_S) -> TeardownOut
                     results.append({"device": r.device, "ok": False, "error": f"on close: {r.error}"})
         return results
 
-    finished, results, error = bounded(both, timeout_s, getattr(station, "clock", None))
+    finished, results, error = bounded(both, timeout_s, station.clock)
     if not finished:
         return TeardownOutcome(False, [], timed_out=True)
     if error is not None:
         return TeardownOutcome(False, [{"device": "station", "ok": False, "error": f"{type(error).__name__}: {error}"}])
-    return TeardownOutcome(all(r["ok"] for r in results), results, truth=truth or None)
+    return TeardownOutcome(all(r["ok"] for r in results), results)
 
 
 # ------------------------------------------------------------------------------------------------ latch
