@@ -1,6 +1,7 @@
-"""Tip calibration (rig/tiptrack/procedures/tip_calibration.py, tip_estimation.py): acceptance 3 of issue 6 on the
-emulated station (the lever arm within 1 mm by the IMU, the tip within 0.2 mm by vision, against the truth),
-and the estimators on synthetic data with known answers."""
+"""Tip calibration (rig/tiptrack/procedures/tip_calibration.py, tip_estimation.py) on the emulated station: the
+lever arm within 1 mm by the IMU and the tip within 0.2 mm by vision against the emulated tool's truth (read
+here, never by the procedure), its truth-free verdict passing; and the estimators on synthetic data with known
+answers."""
 
 from __future__ import annotations
 
@@ -26,7 +27,7 @@ def test_sphere_fit_recovers_a_known_pivot_from_noisy_points() -> None:
 
 
 def test_levelling_inverts_gravity() -> None:
-    from tiptrack.emulators.tool_motion import euler_zyx_matrix
+    from tiptrack.frames import euler_zyx_matrix
 
     c = euler_zyx_matrix(np.array([[0.3, -0.2, 0.0]]))[0]
     f = -c.T @ np.array([0.0, 0.0, 9.80665])
@@ -44,33 +45,42 @@ def test_the_bias_basis_is_a_partition_of_unity_that_follows_a_linear_drift() ->
     assert np.allclose(basis @ knots, drift, atol=1e-12)
 
 
-def test_tip_calibration_on_the_emulated_station_meets_acceptance_3() -> None:
+def test_tip_calibration_on_the_emulated_station_recovers_the_tool_and_passes_without_truth() -> None:
     from tiptrack.procedures.imu_calibration_model import ImuCalibration
     from tiptrack.procedures.tip_calibration import TipCalibrationConfig, run_tip_calibration
+    from tiptrack.records.measurements import measurement_from_dict
     from tiptrack.station import load_station, open_station
+    from tiptrack_testing.tip_truth import TipTruth
 
     records = []
     with open_station(load_station("emulated"), seed=3, speed=None) as st:
         calibration = ImuCalibration.from_core(st.emulator.bench.imu.parameters)  # the unit's true model
+        st.emulator.backdoor.truth_blocked = True  # the procedure must not read the truth
         result = run_tip_calibration(st, TipCalibrationConfig(duration_s=20.0, imu_calibration=calibration),
                                      lambda fraction, message: None,
                                      raw_sink=lambda name, arrays: records.append((name, arrays)))
-    from tiptrack.emulators.emulated_station import camera_support
-
-    if camera_support():  # the frames came through Aravis from the emulated GigE cameras, not from a shortcut
-        assert result.frame_source == "station cameras" and result.frames > 100, (result.frame_source, result.frames)
-    print(f"tip calibration: frames from {result.frame_source} ({result.frames}); IMU error "
-          f"{result.imu_error_m * 1e3:.3f} mm, vision pivot {result.vision_pivot_error_m * 1e3:.3f} mm, "
-          f"tip-shaft {result.vision_rho_error_m * 1e3:.3f} mm, agreement {result.agreement_m * 1e3:.3f} mm")
-    assert result.imu_error_m is not None and result.imu_error_m <= 1e-3
-    assert result.vision_pivot_error_m is not None and result.vision_pivot_error_m <= 0.2e-3
-    assert result.vision_rho_error_m is not None and result.vision_rho_error_m <= 0.2e-3
+        st.emulator.backdoor.truth_blocked = False
+        truth = TipTruth.of(st)
+    errors = truth.errors(result)
+    # the frames came through Aravis from the emulated GigE cameras
+    assert result.frame_source == "station cameras" and result.frames > 100, (result.frame_source, result.frames)
+    print(f"tip calibration: {result.frames} frame sets; IMU error {errors.imu_m * 1e3:.3f} mm, vision pivot "
+          f"{errors.vision_pivot_m * 1e3:.3f} mm, tip-shaft {errors.vision_rho_m * 1e3:.3f} mm, agreement "
+          f"{result.agreement_m * 1e3:.3f} mm ({result.agreement_m / result.agreement_sigma_m:.2f} sigma), pivot vs "
+          f"surveyed divot {result.pivot_vs_divot_m * 1e3:.3f} mm")
+    assert errors.imu_m <= 1e-3
+    assert errors.vision_pivot_m is not None and errors.vision_pivot_m <= 0.2e-3
+    assert errors.vision_rho_m is not None and errors.vision_rho_m <= 0.2e-3
     assert abs(result.agreement_m) <= 1e-3
     # the estimate is not the nominal value: the tool's lateral offsets are recovered
-    assert np.linalg.norm(result.truth["tip_offset_b"][:2]) > 0.3e-3
-    assert np.linalg.norm(result.imu.tip_offset_b[:2] - result.truth["tip_offset_b"][:2]) < np.linalg.norm(
-        result.truth["tip_offset_b"][:2])
-    names = {r["name"] for r in result.to_record()}
-    assert {"tip.imu.error_vs_truth", "tip.vision.offset_error_vs_truth", "tip.imu_vs_vision.axial_length"} <= names
+    assert np.linalg.norm(truth.tip_offset_b[:2]) > 0.3e-3
+    assert np.linalg.norm(result.imu.tip_offset_b[:2] - truth.tip_offset_b[:2]) < np.linalg.norm(
+        truth.tip_offset_b[:2])
+    measurements = [measurement_from_dict(m, "tip_calibration") for m in result.to_record()]
+    assert not [m.name for m in measurements if m.failed]
+    names = {m.name for m in measurements}
+    assert {"tip.imu_vs_vision.axial_length", "tip.imu_vs_vision.axial_length_in_sigma",
+            "tip.vision.pivot_vs_surveyed_divot", "tip.vision.sphere_residual_rms"} <= names
+    assert not [name for name in names if "truth" in name]
     assert {name for name, _ in records} == {"tip/imu", "tip/vision"}
     assert result.to_calibration()["tip"]["offset_b_m"] == pytest.approx(result.imu.tip_offset_b.tolist())

@@ -1,4 +1,6 @@
-"""pytest plugin for suites that run against a station: emulated by default, ``--station FILE`` for hardware.
+"""The pytest plugin of TipTrack's suites (loaded for every suite by pyproject.toml's ``addopts``): they run
+against a station, the built-in emulated one by default, or ``--station FILE`` (a bench's station file, or one
+written by ``tiptrack emulate --write-station``: labgrid's ``--lg-env`` is the model).
 
 Markers: ``hardware`` (needs a real station; skipped on the emulated one) and ``slow`` (long; run with
 ``--run-slow``).
