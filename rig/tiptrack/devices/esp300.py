@@ -12,6 +12,11 @@ is asked again, up to ``retries`` times, then raises DeviceProtocolError. ``TE?`
 the queue removes the entry, so a garbled error read raises DeviceProtocolError at once. Before each exchange the
 driver drops stale input (a late answer to a query that timed out).
 
+Wire trace (tiptrack.logs.ExchangeTrace, DEBUG on ``tiptrack.wire.<name>``, ``tiptrack.wire.turntable`` by
+default): one line per exchange, the text sent and the answer (``1PA10.00000;TE? -> 0``); a poll that keeps
+getting the same answer (``1MD? -> 0`` while a move runs) is one line and then a count. Errors are logged at
+WARNING where they are raised, a query asked again at INFO.
+
 Error codes (ESP300 manual): 0 none, 6 command does not exist, 7 parameter out of range, 9 axis number out of
 range, 37 axis number missing, 38 command parameter missing; axis errors are ``axis * 100 + NN``: 06/07
 positive/negative software limit, 10 maximum velocity exceeded, 11 maximum acceleration exceeded, 13 motor not
@@ -20,6 +25,7 @@ enabled.
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass, field
 
@@ -28,6 +34,9 @@ from tiptrack.devices.deadline import Deadline
 from tiptrack.devices.errors import DeviceError, DeviceLimitError, DeviceProtocolError, DeviceRejected, DeviceTimeout
 from tiptrack.devices.interfaces import DeviceIdentity, SafeOnExit
 from tiptrack.devices.serial_port import SerialPort, SerialSettings
+from tiptrack.logs import ExchangeTrace, logged, text_line
+
+logger = logging.getLogger(__name__)
 
 NO_ERROR = 0
 COMMAND_DOES_NOT_EXIST = 6
@@ -113,7 +122,8 @@ class Esp300Table(SafeOnExit):
         self.config = config
         self.clock = clock
         self.device = f"{config.name} {config.port}"
-        self._port = SerialPort(SerialSettings(config.port, config.baudrate), self.device)
+        self.wire = ExchangeTrace(config.name)
+        self._port = SerialPort(SerialSettings(config.port, config.baudrate), self.device, trace=False)
         self._version = ""
         self.requeries = 0
 
@@ -131,43 +141,56 @@ class Esp300Table(SafeOnExit):
             self.command(f"{axis}SN{DEGREES}")
             units = self.query(f"{axis}SN?")
             if units.strip() != str(DEGREES):
-                raise DeviceProtocolError(self.device, f"axis {axis} reports units {units!r}, expected degrees")
+                raise logged(logger, DeviceProtocolError(self.device, f"axis {axis} reports units {units!r}, "
+                                                         "expected degrees"))
         return identity
 
     def close(self) -> None:
+        self.wire.flush()
         self._port.close()
 
     # --------------------------------------------------------------------------------------------- exchange
     def _send(self, line: str, deadline: Deadline) -> None:
         self._port.write((line + "\r").encode("ascii"), deadline)
 
-    def _exchange(self, line: str) -> str:
+    def _exchange(self, line: str, poll: bool = False) -> str:
+        """One line sent, its answer read; traced (``poll``: a request that only reads, see the module doc)."""
         deadline = Deadline(self.clock, self.config.timeout_s)
-        self._port.discard_input()
-        self._send(line, deadline)
-        raw = self._port.read_until(b"\n", deadline)
+        dropped = self._port.discard_input()
+        if dropped:
+            self.wire.event("discarded %d stale bytes", dropped)
+        try:
+            self._send(line, deadline)
+            raw = self._port.read_until(b"\n", deadline)
+        except DeviceError as error:  # logged at WARNING where raised (the serial port)
+            self.wire.exchange(line, f"({type(error).__name__})")
+            raise
+        self.wire.exchange(line, text_line(raw), poll)
         return raw.decode("ascii", "replace").strip()
 
     def query(self, line: str) -> str:
         """One query line, its answer (text, stripped)."""
-        return self._exchange(line)
+        return self._exchange(line, poll=True)
 
     def query_number(self, line: str) -> float:
         for attempt in range(self.config.retries + 1):
-            answer = self._exchange(line)
+            answer = self._exchange(line, poll=True)
             try:
                 return float(answer)
             except ValueError:
                 if attempt == self.config.retries:
-                    raise DeviceProtocolError(self.device, f"answer {answer!r} to {line!r} is not a number") from None
+                    raise logged(logger, DeviceProtocolError(
+                        self.device, f"answer {answer!r} to {line!r} is not a number")) from None
                 self.requeries += 1
+                logger.info("%s: answer %r to %r is not a number; asking again", self.device, answer, line)
         raise AssertionError("unreachable")  # pragma: no cover
 
     def _read_error(self, answer: str, line: str) -> int:
         try:
             return int(answer)
         except ValueError:
-            raise DeviceProtocolError(self.device, f"error queue answer {answer!r} after {line!r}") from None
+            raise logged(logger, DeviceProtocolError(
+                self.device, f"error queue answer {answer!r} after {line!r}")) from None
 
     def command(self, line: str) -> None:
         """Send a command line and check the error queue in the same exchange."""
@@ -177,7 +200,8 @@ class Esp300Table(SafeOnExit):
             return
         more = self.errors()
         detail = f"; also queued: {', '.join(f'{c} {error_message(c)}' for c in more)}" if more else ""
-        raise DeviceRejected(self.device, f"{line!r} refused: {error_message(code)}{detail}", code=code)
+        raise logged(logger, DeviceRejected(self.device, f"{line!r} refused: {error_message(code)}{detail}",
+                                            code=code))
 
     def errors(self) -> list[int]:
         """Drain the error queue (at most its ten entries)."""
@@ -199,24 +223,24 @@ class Esp300Table(SafeOnExit):
     # ------------------------------------------------------------------------------------------------ checks
     def _limits(self, axis: int) -> AxisLimits:
         if axis not in self.config.axes:
-            raise DeviceLimitError(self.device, f"no axis {axis}; configured axes {self.axes}")
+            raise logged(logger, DeviceLimitError(self.device, f"no axis {axis}; configured axes {self.axes}"))
         return self.config.axes[axis]
 
     def _check_velocity(self, axis: int, velocity_dps: float) -> None:
         limits = self._limits(axis)
         if not 0 < velocity_dps <= limits.max_velocity_dps or not math.isfinite(velocity_dps):
-            raise DeviceLimitError(
+            raise logged(logger, DeviceLimitError(
                 self.device, f"axis {axis}: velocity {velocity_dps:g} deg/s outside (0, {limits.max_velocity_dps:g}]"
-            )
+            ))
 
     def _check_position(self, axis: int, angle_deg: float) -> None:
         limits = self._limits(axis)
         if not math.isfinite(angle_deg):
-            raise DeviceLimitError(self.device, f"axis {axis}: target {angle_deg!r} is not a number")
+            raise logged(logger, DeviceLimitError(self.device, f"axis {axis}: target {angle_deg!r} is not a number"))
         if limits.limited and not limits.min_deg <= angle_deg <= limits.max_deg:  # type: ignore[operator]
-            raise DeviceLimitError(
+            raise logged(logger, DeviceLimitError(
                 self.device, f"axis {axis}: target {angle_deg:g} deg outside [{limits.min_deg:g}, {limits.max_deg:g}]"
-            )
+            ))
 
     # ------------------------------------------------------------------------------------------------ motion
     def motor_on(self, axis: int) -> None:
@@ -231,9 +255,9 @@ class Esp300Table(SafeOnExit):
         limits = self._limits(axis)
         for value in (acceleration_dps2, deceleration_dps2 if deceleration_dps2 is not None else acceleration_dps2):
             if not 0 < value <= limits.max_acceleration_dps2:
-                raise DeviceLimitError(
+                raise logged(logger, DeviceLimitError(
                     self.device, f"axis {axis}: acceleration {value:g} deg/s^2 outside (0, {limits.max_acceleration_dps2:g}]"
-                )
+                ))
         decel = deceleration_dps2 if deceleration_dps2 is not None else acceleration_dps2
         self.command(f"{axis}AC{acceleration_dps2:.5f};{axis}AG{decel:.5f}")
 
@@ -262,7 +286,8 @@ class Esp300Table(SafeOnExit):
             self.stop(axis)
             return
         if limits.limited:
-            raise DeviceLimitError(self.device, f"axis {axis} has travel limits; rate mode is for continuous axes")
+            raise logged(logger, DeviceLimitError(self.device, f"axis {axis} has travel limits; rate mode is for "
+                                                  "continuous axes"))
         self._check_velocity(axis, abs(rate_dps))
         self.command(f"{axis}VA{abs(rate_dps):.5f};{axis}MV{'+' if rate_dps > 0 else '-'}")
 
@@ -292,7 +317,7 @@ class Esp300Table(SafeOnExit):
         deadline = Deadline(self.clock, timeout_s)
         while not self.is_done(axis):
             if deadline.expired:
-                raise DeviceTimeout(self.device, f"axis {axis} still moving after {timeout_s:g} s")
+                raise logged(logger, DeviceTimeout(self.device, f"axis {axis} still moving after {timeout_s:g} s"))
             self.clock.sleep(self.config.poll_s)
 
     # -------------------------------------------------------------------------------------------------- safe
