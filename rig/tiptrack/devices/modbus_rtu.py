@@ -6,12 +6,14 @@ initial value 0xFFFF, no final xor, sent low byte first. Check values: CRC of AS
 
 The host side of the chamber goes through minimalmodbus (a Modbus master that is not ours); this module is
 what the emulated slave needs: split the byte stream into requests, check their CRC, build the responses and
-exception responses (``address, function | 0x80, code``).
+exception responses (``address, function | 0x80, code``); and, for the master's wire trace, a frame in words
+(``describe_request``, ``describe_response``: function, register, values; never raising on a garbled frame).
 """
 
 from __future__ import annotations
 
 import struct
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 READ_HOLDING_REGISTERS = 3
@@ -30,6 +32,12 @@ EXCEPTION_NAMES = {
     ILLEGAL_DATA_VALUE: "illegal data value",
     SLAVE_DEVICE_FAILURE: "slave device failure",
     SLAVE_DEVICE_BUSY: "slave device busy",
+}
+
+FUNCTION_NAMES = {
+    READ_HOLDING_REGISTERS: "read holding registers",
+    WRITE_SINGLE_REGISTER: "write single register",
+    WRITE_MULTIPLE_REGISTERS: "write multiple registers",
 }
 
 
@@ -126,3 +134,58 @@ def write_response(request: Request) -> bytes:
 
 def exception_response(address: int, function: int, code: int) -> bytes:
     return with_crc(bytes((address, (function | 0x80) & 0xFF, code)))
+
+
+# ------------------------------------------------------------------------------------------ frames in words
+def _function(code: int) -> str:
+    return f"{FUNCTION_NAMES.get(code, 'function')} ({code})"
+
+
+def _register(start: int, names: Mapping[int, str]) -> str:
+    name = names.get(start)
+    return f"{name} ({start})" if name else f"register {start}"
+
+
+def describe_request(frame: bytes, names: Mapping[int, str] | None = None) -> str:
+    """A request in words: 'unit 1 read holding registers (3) PV (100) x1', 'unit 1 write single register (6)
+    set point (300) = 250'. ``names``: register names of the slave."""
+    names = names or {}
+    if len(frame) < 4:
+        return f"short frame ({len(frame)} B)"
+    crc = "" if crc_ok(frame) else ", bad CRC"
+    try:
+        request = parse_request(frame)
+    except (ModbusFrameError, struct.error, IndexError) as error:
+        return f"unit {frame[0]} {_function(frame[1])}: {error}{crc}"
+    head = f"unit {request.address} {_function(request.function)} {_register(request.start, names)}"
+    if request.function == READ_HOLDING_REGISTERS:
+        return f"{head} x{request.count}{crc}"
+    return f"{head} = {' '.join(str(v) for v in request.values)}{crc}"
+
+
+def describe_response(frame: bytes, request: bytes = b"", names: Mapping[int, str] | None = None) -> str:
+    """A response in words, given the request it answers: the registers read, the write echoed, or the exception
+    ('exception 2 illegal data address to read holding registers (3)'); 'nothing' if none came."""
+    if not frame:
+        return "nothing"
+    if len(frame) < 4:
+        return f"short frame ({len(frame)} B)"
+    if not crc_ok(frame):
+        return "bad CRC"
+    function = frame[1]
+    if function & 0x80:
+        code = frame[2]
+        return f"exception {code} {EXCEPTION_NAMES.get(code, 'unknown')} to {_function(function & 0x7F)}"
+    try:
+        if function == READ_HOLDING_REGISTERS:
+            values = struct.unpack_from(f">{frame[2] // 2}H", frame, 3)
+            start = struct.unpack_from(">H", request, 2)[0] if len(request) >= 4 and request[1] == function else None
+            where = f" {_register(start, names or {})}" if start is not None else ""
+            return f"{_function(function)}{where} -> {' '.join(str(v) for v in values)}"
+        if function in (WRITE_SINGLE_REGISTER, WRITE_MULTIPLE_REGISTERS):
+            start, value = struct.unpack_from(">HH", frame, 2)
+            what = "=" if function == WRITE_SINGLE_REGISTER else "x"
+            return f"{_function(function)} {_register(start, names or {})} {what} {value} (echo)"
+    except (struct.error, IndexError):
+        return f"{_function(function)}: malformed"
+    return _function(function)

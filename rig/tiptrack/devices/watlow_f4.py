@@ -13,6 +13,11 @@ DeviceProtocolError; a Modbus exception raises DeviceRejected with the exception
 DeviceDisconnected. Set points and ramp rates outside the configured chamber limits are refused on the host
 (DeviceLimitError) before anything is sent.
 
+Wire trace (DEBUG on ``tiptrack.wire.<name>``, ``tiptrack.wire.chamber`` by default): every request and response
+as hex with its function and register in words (``tx 01 03 00 64 00 01 c5 d5: unit 1 read holding registers (3)
+PV (100) x1``, ``rx 01 03 02 00 eb f8 0b: read holding registers (3) PV (100) -> 235``). Errors are logged at
+WARNING where they are raised, a retried request at INFO.
+
 ``wait_stable`` watches the PV on the run clock: it raises DeviceFault when the PV overshoots the target by
 more than ``overshoot_limit_c`` or makes less than ``min_progress_c`` of progress toward it over
 ``stuck_window_s`` while still outside the tolerance.
@@ -20,6 +25,7 @@ more than ``overshoot_limit_c`` or makes less than ``min_progress_c`` of progres
 
 from __future__ import annotations
 
+import logging
 import math
 import re
 import termios
@@ -40,8 +46,12 @@ from tiptrack.devices.errors import (
     DeviceRejected,
     DeviceTimeout,
 )
+from tiptrack.devices import modbus_rtu as rtu
 from tiptrack.devices.interfaces import DeviceIdentity, SafeOnExit
 from tiptrack.devices.serial_port import ClockedSerial
+from tiptrack.logs import format_bytes, logged, wire_logger
+
+logger = logging.getLogger(__name__)
 
 REGISTER_PV = 100
 REGISTER_STATUS = 200
@@ -69,6 +79,25 @@ END_HOLD = 0
 UNITS_CELSIUS = 1
 
 STATUS_NAMES = {0: "constant", 1: "constant", 2: "profile running", 3: "profile paused"}
+
+REGISTER_NAMES = {
+    REGISTER_PV: "PV",
+    REGISTER_STATUS: "status",
+    REGISTER_SETPOINT: "set point",
+    REGISTER_DECIMALS: "decimals",
+    REGISTER_UNITS: "units",
+    REGISTER_RESUME: "resume",
+    REGISTER_PAUSE: "pause",
+    REGISTER_TERMINATE: "terminate",
+    REGISTER_PROFILE: "profile",
+    REGISTER_STEP: "step",
+    REGISTER_ACTION: "edit action",
+    REGISTER_STEP_TYPE: "step type",
+    REGISTER_RAMP_RATE: "ramp rate",
+    REGISTER_TARGET: "step target",
+    REGISTER_END_ACTION: "end action",
+    REGISTER_CURRENT_SETPOINT: "current set point",
+}
 
 _EXCEPTION_CODES = {
     "illegal function": 1,
@@ -123,6 +152,26 @@ class WatlowF4Config:
                 raise ValueError(f"Watlow F4: {name} must be positive, got {getattr(self, name)!r}")
 
 
+class ModbusTrace:
+    """The wire trace of a Modbus RTU master (ClockedSerial's ``trace``): each frame as hex, then in words (the
+    response read against the request before it). Formats nothing unless its logger is enabled for DEBUG."""
+
+    def __init__(self, device: str, names: dict[int, str] | None = None) -> None:
+        self.logger = wire_logger(device)
+        self.names = names or {}
+        self._request = b""
+
+    def __call__(self, direction: str, data: bytes) -> None:
+        if not self.logger.isEnabledFor(logging.DEBUG):
+            return
+        if direction == "tx":
+            self._request = data
+            words = rtu.describe_request(data, self.names)
+        else:
+            words = rtu.describe_response(data, self._request, self.names)
+        self.logger.debug("%s %s: %s", direction, format_bytes(data, group=1), words)
+
+
 def _exception_code(error: minimalmodbus.SlaveReportedException) -> int | None:
     text = str(error).lower()
     number = re.search(r"error code (\d+)", text)
@@ -139,12 +188,14 @@ class WatlowF4Chamber(SafeOnExit):
         self.config = config
         self.clock = clock
         self.device = f"{config.name} {config.port}"
+        self.wire = ModbusTrace(config.name, REGISTER_NAMES)
         try:
-            port = ClockedSerial(config.port, clock, config.timeout_s, baudrate=config.baudrate, bytesize=8,
-                                 parity=serial.PARITY_NONE, stopbits=1)
+            port = ClockedSerial(config.port, clock, config.timeout_s, trace=self.wire, baudrate=config.baudrate,
+                                 bytesize=8, parity=serial.PARITY_NONE, stopbits=1)
             self._instrument = minimalmodbus.Instrument(port, config.address)
         except (serial.SerialException, OSError) as error:
-            raise DeviceDisconnected(self.device, f"cannot open {config.port}: {error}") from None
+            raise logged(logger, DeviceDisconnected(self.device, f"cannot open {config.port}: {error}")) from None
+        self.wire.logger.debug("open %s at %d baud, unit %d", config.port, config.baudrate, config.address)
         self._instrument.clear_buffers_before_each_transaction = True
         self._decimals = 1
         self.retried = 0
@@ -154,7 +205,7 @@ class WatlowF4Chamber(SafeOnExit):
         """Read the decimals, set the units to degC, and return the identity."""
         decimals = self._call(lambda: self._instrument.read_register(REGISTER_DECIMALS))
         if not 0 <= decimals <= 3:
-            raise DeviceProtocolError(self.device, f"decimals register holds {decimals}")
+            raise logged(logger, DeviceProtocolError(self.device, f"decimals register holds {decimals}"))
         self._decimals = int(decimals)
         if self._call(lambda: self._instrument.read_register(REGISTER_UNITS)) != UNITS_CELSIUS:
             self._write(REGISTER_UNITS, UNITS_CELSIUS, decimals=0)
@@ -165,6 +216,7 @@ class WatlowF4Chamber(SafeOnExit):
             self._instrument.serial.close()
         except (serial.SerialException, OSError):
             pass
+        self.wire.logger.debug("closed %s", self.config.port)
 
     def identity(self) -> DeviceIdentity:
         return DeviceIdentity("chamber", "Watlow F4", "modbus", port=self.config.port)
@@ -178,18 +230,22 @@ class WatlowF4Chamber(SafeOnExit):
             try:
                 return action()
             except minimalmodbus.NoResponseError as error:
-                raise DeviceTimeout(self.device, f"no answer within {self.config.timeout_s:g} s ({error})") from None
+                raise logged(logger, DeviceTimeout(self.device, f"no answer within {self.config.timeout_s:g} s "
+                                                   f"({error})")) from None
             except minimalmodbus.InvalidResponseError as error:
                 if attempt == retries:
-                    raise DeviceProtocolError(self.device, f"invalid answer: {error}") from None
+                    raise logged(logger, DeviceProtocolError(self.device, f"invalid answer: {error}")) from None
                 self.retried += 1
+                logger.info("%s: invalid answer (%s); asking again (%d of %d)", self.device, str(error), attempt + 1,
+                            retries)
             except minimalmodbus.SlaveReportedException as error:
-                raise DeviceRejected(self.device, f"Modbus exception: {error}", code=_exception_code(error)) from None
+                raise logged(logger, DeviceRejected(self.device, f"Modbus exception: {error}",
+                                                    code=_exception_code(error))) from None
             except serial.SerialTimeoutException as error:
-                raise DeviceTimeout(self.device, f"request not sent within {self.config.timeout_s:g} s "
-                                    f"({error})") from None
+                raise logged(logger, DeviceTimeout(self.device, f"request not sent within {self.config.timeout_s:g} s "
+                                                   f"({error})")) from None
             except (serial.SerialException, OSError, termios.error) as error:
-                raise DeviceDisconnected(self.device, str(error)) from None
+                raise logged(logger, DeviceDisconnected(self.device, str(error))) from None
         raise AssertionError("unreachable")  # pragma: no cover
 
     def _read_temperature(self, register: int) -> float:
@@ -222,7 +278,8 @@ class WatlowF4Chamber(SafeOnExit):
     def _check_temperature(self, value_c: float, what: str) -> None:
         low, high = self.config.limits.min_c, self.config.limits.max_c
         if not math.isfinite(value_c) or not low <= value_c <= high:
-            raise DeviceLimitError(self.device, f"{what} {value_c:g} degC outside the chamber limits [{low:g}, {high:g}]")
+            raise logged(logger, DeviceLimitError(self.device, f"{what} {value_c:g} degC outside the chamber limits "
+                                                  f"[{low:g}, {high:g}]"))
 
     def set_setpoint_c(self, value_c: float) -> None:
         self._check_temperature(value_c, "set point")
@@ -233,7 +290,8 @@ class WatlowF4Chamber(SafeOnExit):
         self._check_temperature(target_c, "ramp target")
         limit = self.config.limits.max_ramp_c_per_min
         if not 0 < rate_c_per_min <= limit:
-            raise DeviceLimitError(self.device, f"ramp rate {rate_c_per_min:g} degC/min outside (0, {limit:g}]")
+            raise logged(logger, DeviceLimitError(self.device, f"ramp rate {rate_c_per_min:g} degC/min outside "
+                                                  f"(0, {limit:g}]"))
         if self.status() in (2, 3):
             self.terminate_profile()
         profile = self.config.profile
@@ -274,7 +332,8 @@ class WatlowF4Chamber(SafeOnExit):
             now = self.clock.now_ns()
             beyond = (pv - target_c) if approaching_up else (target_c - pv)
             if beyond > self.config.overshoot_limit_c:
-                raise DeviceFault(self.device, f"PV {pv:.2f} degC overshoots the target {target_c:g} by {beyond:.2f} degC")
+                raise logged(logger, DeviceFault(self.device, f"PV {pv:.2f} degC overshoots the target {target_c:g} "
+                                                 f"by {beyond:.2f} degC"))
             distance = abs(target_c - pv)
             if distance <= tolerance_c:
                 inside_since = now if inside_since is None else inside_since
@@ -285,14 +344,15 @@ class WatlowF4Chamber(SafeOnExit):
                 inside_since = None
                 if now - window_start >= int(self.config.stuck_window_s * 1e9):
                     if window_distance - distance < self.config.min_progress_c:
-                        raise DeviceFault(
+                        raise logged(logger, DeviceFault(
                             self.device,
                             f"PV stuck at {pv:.2f} degC: {window_distance - distance:.2f} degC of progress toward "
                             f"{target_c:g} in {self.config.stuck_window_s:g} s",
-                        )
+                        ))
                     window_start, window_distance = now, distance
             if now >= end:
-                raise DeviceTimeout(self.device, f"PV {pv:.2f} degC not stable at {target_c:g} after {timeout_s:g} s")
+                raise logged(logger, DeviceTimeout(self.device, f"PV {pv:.2f} degC not stable at {target_c:g} after "
+                                                   f"{timeout_s:g} s"))
             self.clock.sleep(self.config.poll_s)
 
     # ------------------------------------------------------------------------------------------------ safe
