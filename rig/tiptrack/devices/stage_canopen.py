@@ -25,11 +25,18 @@ a dead port DeviceDisconnected; a drive fault DeviceFault with the error code; a
 DeviceProtocolError; a request outside the limits DeviceLimitError before anything is sent. A garbled line
 from the adapter stops python-can's receive thread; the driver notices, counts it, restarts the thread and asks
 again.
+
+Wire trace (tiptrack.logs.ExchangeTrace, DEBUG on ``tiptrack.wire.stage``): every SDO request and its answer
+(``node 1 read 0x6041:00 -> 0x1237``, ``node 1 write 0x6040:00 = 0x000F -> ok``, ``... -> abort 0x06020000``,
+``... -> no answer within 0.5 s; asking again``), a run of identical reads (statusword polls) as one line and a
+count; NMT commands, EMCY frames received and heartbeat state changes. Errors are logged at WARNING where they are
+raised (an EMCY with an error code too), retries at INFO.
 """
 
 from __future__ import annotations
 
 import collections
+import logging
 import struct
 import threading
 from collections.abc import Callable, Mapping
@@ -52,6 +59,9 @@ from tiptrack.devices.errors import (
     DeviceTimeout,
 )
 from tiptrack.devices.interfaces import DeviceIdentity
+from tiptrack.logs import ExchangeTrace, logged
+
+logger = logging.getLogger(__name__)
 
 # statusword masks and values (CiA 402)
 _STATES = (
@@ -83,6 +93,18 @@ MODE_PROFILE_POSITION = 1
 _MAX_STALE_ANSWERS = 3  # per request; beyond that a node answering other objects is a protocol error
 _STALLED = 0.1  # an SDO wait in which less than this share of it passed on the station's clock: a stalled world
 _MAX_STRETCH = 16.0  # the most an SDO wait is stretched (in wall time) while the clock stalls
+
+
+def _value_text(fmt: str | None, value: object) -> str:
+    """An object's value on the wire trace: 16-bit words (controlword, statusword, error code) in hex, other
+    numbers in decimal, strings quoted, raw data in hex."""
+    if fmt == "<H":
+        return f"0x{value:04X}"
+    if fmt == "raw":
+        return bytes(value).hex(" ") or "(empty)"  # type: ignore[call-overload]
+    if fmt is None:
+        return repr(value)
+    return str(value)
 
 
 def state_of(statusword: int) -> str:
@@ -188,6 +210,7 @@ class CanopenStage:
         self._network = canopen.Network(bus)
         self._network.NOTIFIER_CYCLE = 0.1  # the receive thread's wait: close() returns within it
         self._device = f"stage {settings.port}"
+        self.wire = ExchangeTrace("stage")
         try:
             if bus is None:
                 options = {"sleep_after_open": 0} if settings.interface == "slcan" else {}
@@ -196,7 +219,8 @@ class CanopenStage:
             else:
                 self._network.connect()
         except (can.CanError, OSError, ValueError) as error:
-            raise DeviceDisconnected(self._device, f"cannot open the CAN adapter: {error}") from None
+            raise logged(logger, DeviceDisconnected(self._device, f"cannot open the CAN adapter: {error}")) from None
+        self.wire.event("open %s (%s, %d bit/s)", settings.port, settings.interface, settings.bitrate)
         self._axes: dict[str, _Axis] = {}
         for name, axis_settings in settings.axes.items():
             node = canopen.RemoteNode(axis_settings.node_id, canopen.ObjectDictionary())
@@ -227,6 +251,7 @@ class CanopenStage:
 
     # ------------------------------------------------------------------------------------------ life cycle
     def close(self) -> None:
+        self.wire.flush()
         bus = self._network.bus
         try:
             self._network.disconnect()
@@ -289,8 +314,9 @@ class CanopenStage:
                 if command is not None:
                     self._controlword(axis, command, budget)
                 if not self._wait_state_change(axis, state, budget):
-                    raise DeviceTimeout(self._name(axis), f"stuck in {state} (statusword 0x{statusword:04X}) "
-                                        f"while enabling, within {budget.seconds:g} s")
+                    raise logged(logger, DeviceTimeout(
+                        self._name(axis), f"stuck in {state} (statusword 0x{statusword:04X}) while enabling, within "
+                        f"{budget.seconds:g} s"))
 
     def disable(self, axis: str, timeout_s: float | None = None) -> None:
         """Shutdown (0x06): the power stage off, the drive ready to switch on again."""
@@ -321,8 +347,9 @@ class CanopenStage:
             if statusword & SW_FAULT:
                 raise self._fault_error(axis, budget, "faulted on a new set-point")
             if not acknowledged:
-                raise DeviceTimeout(self._name(axis), f"set-point not acknowledged within {budget.seconds:g} s "
-                                    f"(statusword 0x{statusword:04X})")
+                raise logged(logger, DeviceTimeout(
+                    self._name(axis), f"set-point not acknowledged within {budget.seconds:g} s "
+                    f"(statusword 0x{statusword:04X})"))
             self._controlword(axis, CW_ENABLE_OPERATION, budget)
             ax.target_m = position_m
 
@@ -339,8 +366,8 @@ class CanopenStage:
             if statusword & SW_FAULT:
                 raise self._fault_error(axis, budget, "drive fault")
             if state_of(statusword) != "OPERATION ENABLED":
-                raise DeviceFault(self._name(axis), f"not in operation (state {state_of(statusword)})",
-                                  code=statusword)
+                raise logged(logger, DeviceFault(self._name(axis), f"not in operation (state {state_of(statusword)})",
+                                  code=statusword))
             return bool(statusword & SW_TARGET_REACHED)
 
     def wait_reached(self, axis: str, timeout_s: float | None = None) -> None:
@@ -353,10 +380,12 @@ class CanopenStage:
             raise self._fault_error(axis, budget, "drive fault during the move")
         state = state_of(statusword)
         if state != "OPERATION ENABLED":
-            raise DeviceFault(self._name(axis), f"left operation during the move (state {state})", code=statusword)
+            raise logged(logger, DeviceFault(self._name(axis), f"left operation during the move (state {state})",
+                                             code=statusword))
         if not ended:
             target = self._axis(axis).target_m
-            raise DeviceTimeout(self._name(axis), f"target {target!r} m not reached within {budget.seconds:g} s")
+            raise logged(logger, DeviceTimeout(self._name(axis), f"target {target!r} m not reached within "
+                                               f"{budget.seconds:g} s"))
 
     def fault_reset(self, axis: str, timeout_s: float | None = None) -> None:
         """Reset a drive fault (rising edge of controlword bit 7); the drive is then switch-on disabled.
@@ -421,7 +450,8 @@ class CanopenStage:
         try:
             return self._axes[axis]
         except KeyError:
-            raise DeviceLimitError(self._device, f"no axis {axis!r}; the axes are {list(self._axes)}") from None
+            raise logged(logger, DeviceLimitError(self._device, f"no axis {axis!r}; the axes are "
+                                                  f"{list(self._axes)}")) from None
 
     def _name(self, axis: str) -> str:
         ax = self._axes.get(axis)
@@ -435,11 +465,21 @@ class CanopenStage:
 
     def _on_heartbeat(self, axis: str, state: int) -> None:
         ax = self._axes[axis]
+        if state != ax.heartbeat_state:
+            self.wire.event("node %d heartbeat: %s (0x%02X)", ax.settings.node_id,
+                            canopen.nmt.NMT_STATES.get(state & 0x7F, "unknown"), state)
         ax.heartbeat_state = state
         ax.heartbeats += 1
 
     def _on_emcy(self, axis: str, error: canopen.emcy.EmcyError) -> None:
-        self._emergencies.append(Emergency(axis, int(error.code), int(error.register), bytes(error.data)))
+        emergency = Emergency(axis, int(error.code), int(error.register), bytes(error.data))
+        self._emergencies.append(emergency)
+        node = self._axes[axis].settings.node_id
+        self.wire.event("node %d EMCY 0x%04X register 0x%02X data %s", node, emergency.code, emergency.register,
+                        emergency.data.hex(" "))
+        if emergency.code:
+            logger.warning("%s: EMCY error code 0x%04X, error register 0x%02X", self._name(axis), emergency.code,
+                           emergency.register)
 
     def _last_emergency_code(self, axis: str) -> int | None:
         for emergency in reversed(self._emergencies):
@@ -449,13 +489,13 @@ class CanopenStage:
 
     def _check_limits(self, ax: _Axis, position_m: float, velocity_m_s: float | None) -> None:
         if not ax.min_m <= position_m <= ax.max_m:
-            raise DeviceLimitError(self._name(ax.name), f"target {position_m!r} m outside the travel "
-                                   f"{ax.min_m:g}..{ax.max_m:g} m; nothing was sent")
+            raise logged(logger, DeviceLimitError(self._name(ax.name), f"target {position_m!r} m outside the travel "
+                                   f"{ax.min_m:g}..{ax.max_m:g} m; nothing was sent"))
         if velocity_m_s is not None:
             top = ax.max_velocity_m_s
             if not velocity_m_s > 0 or (top is not None and velocity_m_s > top):
-                raise DeviceLimitError(self._name(ax.name), f"velocity {velocity_m_s!r} m/s outside 0..{top} m/s; "
-                                       "nothing was sent")
+                raise logged(logger, DeviceLimitError(self._name(ax.name), f"velocity {velocity_m_s!r} m/s outside "
+                                                      f"0..{top} m/s; nothing was sent"))
 
     def _configure(self, axis: str, budget: Deadline) -> None:
         """NMT start, heartbeat, self-check, limits and profile position mode for one drive."""
@@ -464,12 +504,13 @@ class CanopenStage:
         self._check_transport(axis)
         device_type = self._upload(axis, 0x1000, 0, "<I", budget)
         if device_type & 0xFFFF != 402:
-            raise DeviceProtocolError(self._name(axis), f"not a CiA 402 drive (device type 0x{device_type:08X})",
-                                      code=device_type)
+            raise logged(logger, DeviceProtocolError(
+                self._name(axis), f"not a CiA 402 drive (device type 0x{device_type:08X})", code=device_type))
+        self.wire.event("node %d NMT start remote node (0x01)", ax.settings.node_id)
         try:
             ax.node.nmt.send_command(0x01)  # start remote node
         except can.CanError as error:
-            raise DeviceDisconnected(self._name(axis), f"NMT start failed: {error}") from None
+            raise logged(logger, DeviceDisconnected(self._name(axis), f"NMT start failed: {error}")) from None
         if self.settings.heartbeat_ms > 0:
             seen = ax.heartbeats
             self._download(axis, 0x1017, 0, "<H", self.settings.heartbeat_ms, budget)
@@ -478,8 +519,9 @@ class CanopenStage:
         high = self._upload(axis, 0x607D, 2, "<i", budget) / c
         ax.min_m, ax.max_m = max(ax.settings.min_m, low), min(ax.settings.max_m, high)
         if not ax.max_m > ax.min_m:
-            raise DeviceLimitError(self._name(axis), f"the drive's limits {low:g}..{high:g} m leave no travel "
-                                   f"inside the host's {ax.settings.min_m:g}..{ax.settings.max_m:g} m")
+            raise logged(logger, DeviceLimitError(
+                self._name(axis), f"the drive's limits {low:g}..{high:g} m leave no travel inside the host's "
+                f"{ax.settings.min_m:g}..{ax.settings.max_m:g} m"))
         ax.max_velocity_m_s = self._upload(axis, 0x607F, 0, "<I", budget) / c
         self._download(axis, 0x6060, 0, "<b", MODE_PROFILE_POSITION, budget)
         self._download(axis, 0x6067, 0, "<I", max(1, int(round(ax.settings.position_window_m * c))), budget)
@@ -498,20 +540,23 @@ class CanopenStage:
                 return
             self._check_transport(axis)
             if not self._sleep(budget):
-                raise DeviceTimeout(self._name(axis), f"no OPERATIONAL heartbeat within {budget.seconds:g} s "
-                                    f"(NMT state {node.nmt.state})")
+                raise logged(logger, DeviceTimeout(
+                    self._name(axis), f"no OPERATIONAL heartbeat within {budget.seconds:g} s "
+                    f"(NMT state {node.nmt.state})"))
 
     def _require_enabled(self, axis: str, budget: Deadline) -> None:
         statusword = self._statusword(axis, budget)
         # read after the statusword: a boot-up or heartbeat sent before its answer has been seen by now
         nmt = self._axis(axis).node.nmt.state
         if self.settings.heartbeat_ms > 0 and nmt != "OPERATIONAL":
-            raise DeviceFault(self._name(axis), f"drive is in NMT state {nmt} (rebooted or stopped); call enable()")
+            raise logged(logger, DeviceFault(self._name(axis), f"drive is in NMT state {nmt} (rebooted or stopped); "
+                                             "call enable()"))
         if statusword & SW_FAULT:
             raise self._fault_error(axis, budget, "drive fault")
         state = state_of(statusword)
         if state != "OPERATION ENABLED":
-            raise DeviceRejected(self._name(axis), f"not enabled (state {state}); call enable()", code=statusword)
+            raise logged(logger, DeviceRejected(self._name(axis), f"not enabled (state {state}); call enable()",
+                                                code=statusword))
 
     def _error_code(self, axis: str, budget: Deadline) -> int | None:
         """The drive's error code 0x603F if there is time to read it, else the last one read or sent by EMCY."""
@@ -526,7 +571,7 @@ class CanopenStage:
     def _fault_error(self, axis: str, budget: Deadline, what: str) -> DeviceFault:
         code = self._error_code(axis, budget)
         text = f"0x{code:04X}" if code is not None else "unknown"
-        return DeviceFault(self._name(axis), f"{what}: drive error code {text}", code=code)
+        return logged(logger, DeviceFault(self._name(axis), f"{what}: drive error code {text}", code=code))
 
     def _fault_reset(self, axis: str, budget: Deadline) -> None:
         if state_of(self._statusword(axis, budget)) not in ("FAULT", "FAULT REACTION ACTIVE"):
@@ -592,20 +637,26 @@ class CanopenStage:
             return
         if isinstance(error, (ValueError, IndexError)):  # an undecodable line: the port itself is fine
             self.statistics.garbled_lines += 1
+            logger.info("%s: garbled adapter line (%s); receive thread restarted", self._device, str(error))
             notifier.stop(0.1)  # its thread has ended; this releases the bus for a new one
             self._network.notifier = can.Notifier(self._network.bus, self._network.listeners,
                                                   self._network.NOTIFIER_CYCLE)
             return
-        raise DeviceDisconnected(self._name(axis), f"CAN adapter lost: {error}")
+        raise logged(logger, DeviceDisconnected(self._name(axis), f"CAN adapter lost: {error}"))
 
-    def _sdo(self, axis: str, budget: Deadline, what: str, action):  # noqa: ANN001, ANN202
+    def _sdo(self, axis: str, budget: Deadline, what: str, action, request: str = ""):  # noqa: ANN001, ANN202
+        """One SDO transfer (``action``), asked again while the deadline allows; ``request`` names it on the wire
+        trace, where its failures are traced (its answer is traced by the caller, which decodes it)."""
         ax = self._axis(axis)
+        request = request or f"node {ax.settings.node_id} {what}"
         stale = 0
         stretch = 1.0
         while True:
             self._check_transport(axis)
             if budget.expired:
-                raise DeviceTimeout(self._name(axis), f"no answer to {what} within {budget.seconds:g} s")
+                self.wire.exchange(request, "no answer (deadline)")
+                raise logged(logger, DeviceTimeout(self._name(axis), f"no answer to {what} within "
+                                                   f"{budget.seconds:g} s"))
             wait_s = min(self.settings.sdo_timeout_s, budget.run_remaining_s())
             # one request waits the wall equivalent of its share of the run time (the clock's floor at least),
             # stretched while the station's clock does not keep up with it (a loaded machine, below)
@@ -616,44 +667,68 @@ class CanopenStage:
                 with self._lock:  # one request at a time on the bus (canopen's SDO client is not thread-safe)
                     return action(ax.node.sdo)
             except SdoAbortedError as abort:
-                raise DeviceRejected(self._name(axis), f"SDO abort on {what}: {abort}", code=int(abort.code)) from None
+                self.wire.exchange(request, f"abort 0x{int(abort.code):08X}")
+                raise logged(logger, DeviceRejected(self._name(axis), f"SDO abort on {what}: {abort}",
+                                                    code=int(abort.code))) from None
             except SdoCommunicationError as error:
                 text = str(error)
                 if ("instead" in text or text.startswith("Unexpected response")) and stale < _MAX_STALE_ANSWERS:
                     # the late answer to an earlier request (asked again after its wait ran out): ask again
                     stale += 1
                     self.statistics.stale_answers += 1
+                    reason = f"stale answer ({error})"
                 elif not text.startswith("No SDO response"):
-                    raise DeviceProtocolError(self._name(axis), f"{what}: {error}") from None
+                    self.wire.exchange(request, f"protocol error ({error})")
+                    raise logged(logger, DeviceProtocolError(self._name(axis), f"{what}: {error}")) from None
                 elif (self.clock.now_ns() - asked_ns) * 1e-9 < _STALLED * wait_s:
                     # the wait ran out in wall time while the station's clock hardly moved (the world held for
                     # an answer this starved process has not read yet): not lost; wait longer before asking again
                     stretch = min(2.0 * stretch, _MAX_STRETCH)
+                    reason = f"no answer within {ax.node.sdo.RESPONSE_TIMEOUT:.3g} s of wall time, the clock stalled"
+                else:
+                    reason = f"no answer within {wait_s:.3g} s"
                 self.statistics.sdo_retries += 1
+                self.wire.exchange(request, f"{reason}; asking again")
+                logger.info("%s: %s: %s; asking again", self._name(axis), what, reason)
             except can.CanError as error:
-                raise DeviceDisconnected(self._name(axis), f"{what}: {error}") from None
+                self.wire.exchange(request, f"CAN error ({error})")
+                raise logged(logger, DeviceDisconnected(self._name(axis), f"{what}: {error}")) from None
             except (ValueError, IndexError, struct.error) as error:
                 notifier = self._network.notifier
                 if notifier is not None and error is getattr(notifier, "exception", None):
                     # canopen re-raises the receive thread's error on the next send: a garbled line; the loop
                     # restarts reception (_check_transport) and asks again
                     self.statistics.sdo_retries += 1
+                    self.wire.exchange(request, f"garbled adapter line ({error}); asking again")
+                    logger.info("%s: %s: garbled adapter line (%s); asking again", self._name(axis), what, str(error))
                     continue
-                raise DeviceProtocolError(self._name(axis), f"{what}: malformed answer ({error})") from None
+                self.wire.exchange(request, f"malformed answer ({error})")
+                raise logged(logger, DeviceProtocolError(self._name(axis), f"{what}: malformed answer "
+                                                         f"({error})")) from None
 
     def _upload(self, axis: str, index: int, subindex: int, fmt: str | None, budget: Deadline):  # noqa: ANN202
         what = f"reading 0x{index:04X}:{subindex:02X}"
-        data = self._sdo(axis, budget, what, lambda sdo: sdo.upload(index, subindex))
+        request = f"node {self._axis(axis).settings.node_id} read 0x{index:04X}:{subindex:02X}"
+        data = self._sdo(axis, budget, what, lambda sdo: sdo.upload(index, subindex), request)
         if fmt == "raw":
-            return data
-        if fmt is None:
-            return data.decode("ascii", errors="replace").rstrip("\x00")
-        size = struct.calcsize(fmt)
-        if len(data) < size:
-            raise DeviceProtocolError(self._name(axis), f"{what}: {len(data)} bytes, expected {size}")
-        return struct.unpack(fmt, data[:size])[0]
+            value = data
+        elif fmt is None:
+            value = data.decode("ascii", errors="replace").rstrip("\x00")
+        else:
+            size = struct.calcsize(fmt)
+            if len(data) < size:
+                self.wire.exchange(request, f"{bytes(data).hex(' ')} (short)")
+                raise logged(logger, DeviceProtocolError(self._name(axis), f"{what}: {len(data)} bytes, "
+                                                         f"expected {size}"))
+            value = struct.unpack(fmt, data[:size])[0]
+        if self.wire.enabled():
+            self.wire.exchange(request, _value_text(fmt, value), poll=True)
+        return value
 
     def _download(self, axis: str, index: int, subindex: int, fmt: str, value: int, budget: Deadline) -> None:
         what = f"writing 0x{index:04X}:{subindex:02X} = {value}"
+        request = (f"node {self._axis(axis).settings.node_id} write 0x{index:04X}:{subindex:02X} = "
+                   f"{_value_text(fmt, value)}")
         payload = struct.pack(fmt, value)
-        self._sdo(axis, budget, what, lambda sdo: sdo.download(index, subindex, payload))
+        self._sdo(axis, budget, what, lambda sdo: sdo.download(index, subindex, payload), request)
+        self.wire.exchange(request, "ok")
