@@ -13,10 +13,15 @@ Errors: the core's CameraError kinds map to DeviceDisconnected (not found, disco
 DeviceProtocolError and DeviceRejected; no frame set within the deadline raises DeviceTimeout, or
 DeviceProtocolError when incomplete buffers (lost GigE packets) arrived meanwhile and nothing complete.
 Dropped frames (frame-counter gaps) are counted, not raised: the next complete set is returned.
+
+Wire trace (DEBUG on ``tiptrack.wire.cameras``): open, start (rate, trigger, exposure) and stop, and one line per
+frame set (``frame set ids 41 41 at 12.345678901 s, skew 0.012 ms``). Errors are logged at WARNING where they are
+raised.
 """
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -31,6 +36,9 @@ from tiptrack.devices.errors import (
     DeviceTimeout,
 )
 from tiptrack.devices.interfaces import CameraStatistics, DeviceIdentity, FrameSet
+from tiptrack.logs import logged, wire_logger
+
+logger = logging.getLogger(__name__)
 
 _TRIGGERS = ("free_run", "software", "hardware")
 _READ_SLICE_S = 0.05
@@ -57,8 +65,8 @@ def _mapped(error: Exception, device: str) -> DeviceError:
             "timeout": DeviceTimeout,
             "protocol": DeviceProtocolError,
         }.get(kind, DeviceRejected)
-        return cls(f"camera {where}", str(message), code or None)
-    return DeviceRejected(device, str(error))
+        return logged(logger, cls(f"camera {where}", str(message), code or None))
+    return logged(logger, DeviceRejected(device, str(error)))
 
 
 class AravisCameraSet:
@@ -86,6 +94,7 @@ class AravisCameraSet:
         self._set: _core.CameraSet | None = None
         self._identities: tuple[DeviceIdentity, ...] = ()
         self._name = f"cameras {', '.join(self.ids)}"
+        self.wire = wire_logger("cameras")
 
     # --- life cycle ---
     def open(self) -> AravisCameraSet:
@@ -97,6 +106,8 @@ class AravisCameraSet:
                 self._set = _core.CameraSet.aravis(list(self.ids), netns=self.netns or "", max_skew_ns=skew_ns)
         except _core.CameraError as error:
             raise _mapped(error, self._name) from error
+        self.wire.debug("open %s (%s%s)", ", ".join(self.ids), self.backend,
+                        f", netns {self.netns}" if self.netns else "")
         self._identities = tuple(
             DeviceIdentity(
                 kind="camera",
@@ -113,6 +124,7 @@ class AravisCameraSet:
         if self._set is not None:
             self._set.stop()
             self._set = None
+            self.wire.debug("closed")
 
     def __enter__(self) -> AravisCameraSet:
         return self.open()
@@ -125,7 +137,7 @@ class AravisCameraSet:
 
     def _camera_set(self) -> _core.CameraSet:
         if self._set is None:
-            raise DeviceDisconnected(self._name, "not open")
+            raise logged(logger, DeviceDisconnected(self._name, "not open"))
         return self._set
 
     # --- the CameraSet interface ---
@@ -146,6 +158,8 @@ class AravisCameraSet:
             raise ValueError(f"trigger must be one of {_TRIGGERS}, got {trigger!r}")
         cameras = self._camera_set()
         deadline = Deadline(self.clock, timeout_s or self.settings.start_timeout_s)
+        self.wire.debug("start %g fps, trigger %s, exposure %g us", float(fps or self.settings.fps), trigger,
+                        self.settings.exposure_us)
         try:
             cameras.start(
                 frame_rate_hz=float(fps or self.settings.fps),
@@ -158,9 +172,10 @@ class AravisCameraSet:
             raise _mapped(error, self._name) from error
         if deadline.expired:  # the configuration itself is bounded by Aravis' GVCP timeouts
             cameras.stop()
-            raise DeviceTimeout(self._name, f"start took longer than its {deadline.seconds} s deadline")
+            raise logged(logger, DeviceTimeout(self._name, f"start took longer than its {deadline.seconds} s deadline"))
 
     def software_trigger(self, timeout_s: float | None = None) -> None:
+        self.wire.debug("software trigger")
         try:
             self._camera_set().software_trigger()
         except _core.CameraError as error:
@@ -178,17 +193,23 @@ class AravisCameraSet:
             except _core.CameraError as error:
                 raise _mapped(error, self._name) from error
             if got is not None:
-                return FrameSet(
+                frames = FrameSet(
                     images=got["images"], t_ns=got["t_ns"], frame_id=got["frame_id"], skew_ns=int(got["skew_ns"])
                 )
+                if self.wire.isEnabledFor(logging.DEBUG):
+                    first_ns = int(min(frames.t_ns))
+                    self.wire.debug("frame set ids %s at %d.%09d s, skew %.3f ms",
+                                    " ".join(str(i) for i in frames.frame_id), first_ns // 10**9, first_ns % 10**9,
+                                    frames.skew_ns * 1e-6)
+                return frames
             if deadline.expired:
                 break
         incomplete = sum(c["incomplete"] for c in cameras.counters()["cameras"]) - incomplete_before
         if incomplete > 0:
-            raise DeviceProtocolError(
+            raise logged(logger, DeviceProtocolError(
                 self._name, f"only incomplete frames within {deadline.seconds} s ({incomplete} buffers with lost packets)"
-            )
-        raise DeviceTimeout(self._name, f"no complete frame set within {deadline.seconds} s")
+            ))
+        raise logged(logger, DeviceTimeout(self._name, f"no complete frame set within {deadline.seconds} s"))
 
     @property
     def statistics(self) -> CameraStatistics:
@@ -207,6 +228,7 @@ class AravisCameraSet:
     def stop(self) -> None:
         if self._set is not None:
             self._set.stop()
+            self.wire.debug("stop")
 
     def safe(self) -> None:
         """Stop acquisition (the cameras' safe state)."""
