@@ -10,6 +10,7 @@ from tiptrack import __version__
 from tiptrack.commands import allan, calibrate_cameras, emulate, imu_sim, nav_sim, sim_trial
 from tiptrack.commands import run as run_command
 from tiptrack.errors import TipTrackError
+from tiptrack.logs import console_logging
 
 app = typer.Typer(
     name="tiptrack",
@@ -30,7 +31,9 @@ def version() -> None:
 
 
 def main() -> None:
-    """Console-script entry point: user errors become one line on stderr and exit code 2."""
+    """Console-script entry point: user errors become one line on stderr and exit code 2; the package's warnings
+    (a device retried, timed out, refused) are written to stderr as they happen."""
+    console_logging()
     try:
         app()
     except TipTrackError as error:
