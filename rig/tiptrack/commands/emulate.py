@@ -17,12 +17,13 @@ from tiptrack.errors import InputError
 
 
 def serve(station: str, seed: int, speed: Optional[float], backdoor: Optional[Path],
-          ready: Any = None, stop: threading.Event | None = None) -> int:
-    """Start the emulated world of ``station``, print its endpoints as one JSON line on stdout, serve until
-    ``stop`` is set (SIGINT/SIGTERM from the command), then stop everything. Returns the exit code."""
-    from tiptrack.emulators.emulated_station import EmulatedStation
+          ready: Any = None, stop: threading.Event | None = None, write_station: Optional[Path] = None,
+          tool_serial: str = "") -> int:
+    """Start the emulated world of ``station``, print its endpoints as one JSON line on stdout (and, with
+    ``write_station``, write a hardware-style station file for it), serve until ``stop`` is set (SIGINT/SIGTERM
+    from the command), then stop everything. Returns the exit code."""
     from tiptrack.station.config import load_station
-    from tiptrack.station.factory import emulator_spec
+    from tiptrack.station.factory import remote_station_document, start_emulator
 
     config = load_station(station)
     if not config.emulated:
@@ -35,10 +36,12 @@ def serve(station: str, seed: int, speed: Optional[float], backdoor: Optional[Pa
     if backdoor is None:
         own_dir = tempfile.mkdtemp(prefix="tiptrack-emulate-")
         backdoor = Path(own_dir) / "backdoor.sock"
-    emulator = EmulatedStation(emulator_spec(config, seed=seed, speed=speed))
+    emulator = start_emulator(config, seed=seed, speed=speed, tool_serial=tool_serial,
+                              await_host=write_station is not None)
     try:
-        emulator.start()
         emulator.serve_backdoor(str(backdoor))
+        if write_station is not None:
+            _write_station(write_station, remote_station_document(config, emulator, str(backdoor)), seed)
         print(json.dumps(emulator.endpoints()), flush=True)
         if ready is not None:
             ready(emulator)
@@ -56,6 +59,21 @@ def serve(station: str, seed: int, speed: Optional[float], backdoor: Optional[Pa
                 pass
 
 
+def _write_station(path: Path, document: dict[str, Any], seed: int) -> None:
+    import yaml
+
+    header = ("# A station file for an emulated world served by `tiptrack emulate` (seed %d): every device on the\n"
+              "# emulator's real transport, the cameras in its network namespace, and the station's clock from\n"
+              "# the emulator (its backdoor socket). Valid while that emulator runs; point any station tool at it\n"
+              "# (`tiptrack run --station FILE`, `pytest hil_tests --station FILE`).\n" % seed)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(header + yaml.safe_dump(document, sort_keys=False))
+    except OSError as error:
+        raise InputError(f"cannot write the station file ({error.strerror})", where="--write-station",
+                         value=str(path)) from None
+
+
 def register(app: typer.Typer) -> None:
     """Add this command to the CLI."""
 
@@ -63,10 +81,17 @@ def register(app: typer.Typer) -> None:
     def emulate(
         station: str = typer.Option("emulated", "--station", help="emulated station: built-in name or YAML file"),
         seed: int = typer.Option(1, "--seed", help="seeds the IMU's true errors (bias, scale factor, noise)"),
-        speed: float = typer.Option(1.0, "--speed",
-                                    help="simulated seconds per wall second; 0 = as fast as possible"),
+        speed: Optional[float] = typer.Option(
+            None, "--speed", help="simulated seconds per wall second; 0 = as fast as possible. Default 1 (wall time, "
+                                  "as third-party tools with wall-clock timeouts expect); with --write-station, 0: "
+                                  "the station file's clock is the emulator's, so its clients run on simulated time"),
         backdoor: Optional[Path] = typer.Option(None, "--backdoor",
                                                 help="Unix socket path for the backdoor (default: a temp dir)"),
+        write_station: Optional[Path] = typer.Option(
+            None, "--write-station", help="write a hardware-style station file for this emulator (its ports, its "
+                                          "cameras' network namespace, its clock) for `tiptrack run --station FILE`"),
+        tool_serial: str = typer.Option("", "--tool-serial", help="the label on the emulated tool, what its operator "
+                                                                 "scans (default TT- and the seed in six digits)"),
     ) -> None:
         """Serve the emulated station on its real transports until stopped.
 
@@ -80,15 +105,26 @@ def register(app: typer.Typer) -> None:
                         "nodes": {"x": 1, ...}, "counts_per_m"}
         cameras        {"addresses": [...], "netns": path or null}
         backdoor       {"unix_socket": path}, JSON lines:
-                       {"op": "truth"}, {"op": "inject", ...}
+                       {"op": "truth"}, {"op": "inject", ...},
+                       {"op": "operator", "action": ...},
+                       {"op": "clock", "call": ...}
 
         Any client works: pyserial or a terminal on the ptys, minimalmodbus on
         the chamber, python-can with canopen (interface slcan) on the stage.
         At --speed 1 (the default) the world runs in wall time, as third-party
         tools with wall-clock timeouts expect. See docs/serial-devices.md.
+
+        With --write-station FILE it also writes a station file whose ports
+        are these endpoints and whose clock is this world's, so that
+        `tiptrack run --station FILE --operator emulated:SOCKET` runs the
+        production sequence against it from another process, on the same
+        simulated time as in process (docs/architecture.md).
         """
         stop = threading.Event()
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, lambda *_: stop.set())
-        code = serve(station, seed, None if speed == 0 else speed, backdoor, stop=stop)
+        if speed is None:
+            speed = 0.0 if write_station is not None else 1.0
+        code = serve(station, seed, None if speed == 0 else speed, backdoor, stop=stop, write_station=write_station,
+                     tool_serial=tool_serial)
         raise typer.Exit(code)

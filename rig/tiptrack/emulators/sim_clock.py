@@ -34,6 +34,7 @@ class SimulatedClock:
         self._gated: dict[int, threading.Thread] = {}  # threads that hold the world while they run
         self._waiting: dict[int, int] = {}  # thread id -> depth of the waits it is in (see "The host gate")
         self._ready: dict[int, list[Callable[[], bool]]] = {}  # thread id -> its waits' "about to end" tests
+        self._awaiting_host = False  # hold the world while no host gates it (await_host)
 
     # --- the Clock protocol (rig/tiptrack/clock.py) ---
     def now_ns(self) -> int:
@@ -77,6 +78,13 @@ class SimulatedClock:
         assert thread.ident is not None, "gate a started thread"
         with self._condition:
             self._gated[thread.ident] = thread
+
+    def await_host(self) -> None:
+        """Hold the world while no host gates it: at its start until the first host gates it, and again after
+        the last one has gone (an emulator served to hosts in other processes: a run starts where the last one
+        left the world, and no simulated time passes between runs)."""
+        with self._condition:
+            self._awaiting_host = True
 
     def ungate(self, thread: threading.Thread | None = None) -> None:
         thread = thread or threading.current_thread()
@@ -133,14 +141,25 @@ class SimulatedClock:
             del self._waiting[me]
 
     def host_running(self) -> bool:
-        """A gated thread is running (not in a wait): the world holds (World: a hold from the start)."""
+        """A gated thread is running (not in a wait), or the world awaits its first host: the world holds (World: a
+        hold from the start)."""
         with self._condition:
+            if self._host_absent():
+                return True
             for ident, thread in self._gated.items():
                 if not thread.is_alive():
                     continue
                 if ident not in self._waiting or any(ready() for ready in self._ready.get(ident, ())):
                     return True
             return False
+
+    def host_absent(self) -> bool:
+        """The world awaits a host (await_host) and none is there: it holds, however long."""
+        with self._condition:
+            return self._host_absent()
+
+    def _host_absent(self) -> bool:
+        return self._awaiting_host and not any(thread.is_alive() for thread in self._gated.values())
 
     def waiter_overdue(self) -> bool:
         """A thread's wait has ended in simulated time but the thread has not resumed yet (it waits for a CPU or

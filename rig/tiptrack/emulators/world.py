@@ -168,6 +168,10 @@ class World:
         quiet = 0  # consecutive polls that found nothing busy
         while not self._stop.is_set():
             now = time.monotonic()
+            if self.clock.host_absent():  # an emulator served to other processes, between its hosts' runs
+                hold_since, host_since = now, None
+                time.sleep(_HOLD_POLL_S)
+                continue
             running = self.clock.host_running()
             if running:
                 hold_since = now

@@ -39,6 +39,7 @@ from tiptrack.emulators.world import World
 from tiptrack.errors import InputError, TipTrackError
 from tiptrack.frames import StagePlacement
 from tiptrack.operators import EmulatedOperator, OperatorChoice, OperatorFixture, TerminalOperator, parse_operator
+from tiptrack.operators.emulated import PersonAtEmulatedStation
 from tiptrack.operators.recording import PromptLog, RecordingOperator
 from tiptrack.station.backdoor_client import BackdoorClient
 from tiptrack.station.config import (
@@ -246,6 +247,10 @@ class Station:
         return self.config.name
 
     @property
+    def prompt_timeout_s(self) -> float:
+        return self.config.operator.prompt_timeout_s
+
+    @property
     def geometry(self) -> Any:
         """The station file's geometry (tiptrack.station.config.GeometrySection): the rig, the stage placement
         and the divot, each with its uncertainty."""
@@ -432,6 +437,49 @@ class Station:
         self._emulator("clear()").backdoor.clear(endpoint)
 
 
+# ------------------------------------------------------------------------------- an emulator for other processes
+def start_emulator(config: StationConfig, seed: int = 1, speed: float | None = 1.0, tool_serial: str = "",
+                   await_host: bool = False) -> EmulatedStation:
+    """Start the emulated world of an emulated station file on its real transports, for clients in other
+    processes (``tiptrack emulate``); stop it with ``stop()``. ``await_host``: the world holds at time 0 until a
+    host gates it through the backdoor's clock (a station file written for it: remote_station_document)."""
+    if not config.emulated:
+        raise InputError("is a hardware station; only an emulated station is served", where=str(config.source),
+                         value=config.name)
+    emulator = EmulatedStation(emulator_spec(config, seed=seed, speed=speed, tool_serial=tool_serial))
+    if await_host:
+        emulator.clock.await_host()
+    emulator.start()
+    return emulator
+
+
+def remote_station_document(config: StationConfig, emulator: EmulatedStation, socket_path: str) -> dict[str, Any]:
+    """A hardware-style station file for the running ``emulator``: every device's section of ``config`` with the
+    emulator's endpoint as its port, the cameras' addresses and network namespace, the geometry, and the clock
+    from the emulator's backdoor socket. Any station tool can then be pointed at the emulator as at a bench."""
+    endpoints = emulator.endpoints()
+    document: dict[str, Any] = {"name": f"{config.name}-remote", "emulated": False,
+                                "clock": {"source": "emulator", "socket": socket_path}}
+    for name, section in config.devices().items():
+        data = section.model_dump(mode="json", exclude_none=True)
+        if name == "imu":
+            served = endpoints["imu_gx1" if isinstance(section, Gx1ImuSection) else "imu"]
+        elif name == "stage":
+            served = (endpoints.get("stage") or {}).get("port")
+        else:
+            served = endpoints.get(name)
+        if served is None:
+            raise TipTrackError(f"the emulated world serves no {name}")
+        data["port"] = served
+        document[name] = data
+    cameras = endpoints.get("cameras") or {}
+    if config.cameras is not None and cameras.get("addresses") and cameras.get("interface") == "gige":
+        document["cameras"] = {**config.cameras.model_dump(mode="json", exclude_none=True),
+                               "addresses": list(cameras["addresses"]), "netns": cameras.get("netns")}
+    document["geometry"] = config.geometry.model_dump(mode="json", exclude_none=True)
+    return document
+
+
 def make_operator(choice: str | OperatorChoice | Operator | None, config: StationConfig, clock: Clock,
                   emulator: EmulatedStation | None) -> Operator:
     """The station's operator: ``None`` is the emulated operator on the emulated station and a person at the
@@ -444,6 +492,9 @@ def make_operator(choice: str | OperatorChoice | Operator | None, config: Statio
     if choice is None:
         choice = OperatorChoice("emulated" if emulator is not None else "terminal")
     if choice.kind == "terminal":
+        if emulator is not None:  # a person answers; the emulated world's hands then do what they confirmed
+            return PersonAtEmulatedStation(TerminalOperator(clock), EmulatedOperator(InProcessChannel(emulator.backdoor),
+                                                                                     clock))
         return TerminalOperator(clock)
     if choice.socket is not None:
         return EmulatedOperator(BackdoorClient(choice.socket), clock, where=str(choice.socket))
@@ -494,7 +545,7 @@ def open_station(config: StationConfig | str | Path = "emulated", *, seed: int =
         station.operator = make_operator(operator, config, clock, emulator)
         if prompt_log is not None:
             station.operator = RecordingOperator(station.operator, clock, prompt_log)
-        station.fixture = OperatorFixture(station.operator)
+        station.fixture = OperatorFixture(station.operator, timeout_s=config.operator.prompt_timeout_s)
         station._open_devices()  # noqa: SLF001 - the factory's own step
         report = station.self_check()
         if require_ok and not report.ok:
