@@ -5,7 +5,7 @@ from __future__ import annotations
 import getpass
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 from rich.console import Console
@@ -16,6 +16,7 @@ from tiptrack.run.registry import default_registry
 
 if TYPE_CHECKING:
     from tiptrack.run.runner import RunOutcome
+    from tiptrack.station.protocol import StationOpener
 
 _STYLE = {"PASS": "green", "FAIL": "red", "ERROR": "red", "ABORTED": "red", "SKIPPED": "dim", "NOT_RUN": "dim",
           "RUNNING": "blue", "MARGINAL": "yellow"}
@@ -82,6 +83,19 @@ def print_summary(outcome: RunOutcome, console: Console) -> None:
         console.print(f"  {name}: {path}")
 
 
+def station_opener(backdoor: Path | None = None) -> StationOpener:
+    """The station factory's ``open_station``; an emulated station also serves its backdoor on ``backdoor``."""
+    from tiptrack.station.factory import open_station
+
+    def opener(config: Any, **kwargs: Any) -> Any:
+        station = open_station(config, **kwargs)
+        if backdoor is not None and station.emulator is not None:
+            station.emulator.serve_backdoor(str(backdoor))
+        return station
+
+    return opener
+
+
 def _operator_default() -> str:
     return os.environ.get("USER") or getpass.getuser()
 
@@ -139,7 +153,8 @@ def register(app: typer.Typer) -> None:
         )
         console = Console(stderr=True)
         terminal = operator == "terminal" or (operator is None and station != "emulated")
-        outcome = run_production(settings, default_registry(), RichUi(console, pause_for_prompts=terminal))
+        outcome = run_production(settings, default_registry(), station_opener(backdoor),
+                                 RichUi(console, pause_for_prompts=terminal))
         print_summary(outcome, Console())
         raise typer.Exit(outcome.exit_code)
 
@@ -156,7 +171,8 @@ def register(app: typer.Typer) -> None:
         from tiptrack.run.rehome import rehome_station
 
         console = Console()
-        report = rehome_station(station, out=out.expanduser() if out else None, state_dir=state_dir, seed=seed)
+        report = rehome_station(station, out=out.expanduser() if out else None, state_dir=state_dir,
+                                open_station=station_opener(), seed=seed)
         for line in report.lines:
             console.print(line)
         console.print("[green]station re-homed; latch cleared[/green]" if report.ok

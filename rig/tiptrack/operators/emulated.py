@@ -53,3 +53,26 @@ class EmulatedOperator:
 
     def close(self) -> None:
         self.channel.close()
+
+
+class PersonAtEmulatedStation:
+    """A person answers (``person``, e.g. the terminal operator) and the emulated world's hands carry the action
+    out once they have: ``--operator terminal`` on the emulated station, where nobody's hands reach the emulated
+    IMU. The answer is the person's (a scanned serial as they typed it)."""
+
+    def __init__(self, person: Any, hands: EmulatedOperator) -> None:
+        self.person = person
+        self.hands = hands
+
+    @property
+    def name(self) -> str:
+        return str(self.person.name)
+
+    def prompt(self, prompt: Prompt) -> Answer:
+        answer = self.person.prompt(prompt)
+        self.hands.prompt(prompt)
+        return answer
+
+    def close(self) -> None:
+        self.person.close()
+        self.hands.close()

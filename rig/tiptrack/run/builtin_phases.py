@@ -57,7 +57,7 @@ def run_self_check(station: Station, config: SelfCheckConfig, progress: Progress
     result = PhaseResult()
     if config.tool_serial:
         progress(0.5, "the operator scans the tool's label")
-        scanned = station.operator.prompt(prompts.scan_serial()).value.strip()
+        scanned = station.operator.prompt(prompts.scan_serial(station.prompt_timeout_s)).value.strip()
         result.add("the scanned tool is the run's", scanned == config.tool_serial, abort=True)
         result.add("tool serial scanned", scanned)
     for check in report.devices:

@@ -9,10 +9,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from tiptrack.devices.errors import DeviceError
 from tiptrack.errors import TipTrackError
 from tiptrack.run.safety import clear_latch, default_state_dir, latch_path, read_latch, teardown
+from tiptrack.station.config import load_station
+from tiptrack.station.protocol import StationOpener
 
 
 @dataclass
@@ -25,17 +28,15 @@ class RehomeReport:
         self.ok = self.ok and ok
 
 
-def rehome_station(station: str, out: Path | None, state_dir: Path | None, seed: int | None = None,
-                   timeout_s: float = 120.0) -> RehomeReport:
-    from tiptrack.station import load_station, open_station
-
+def rehome_station(station: str, out: Path | None, state_dir: Path | None, open_station: StationOpener,
+                   seed: int | None = None, timeout_s: float = 120.0) -> RehomeReport:
     config = load_station(station)
     latch = latch_path(state_dir or default_state_dir(config.emulated, out), config.name)
     report = RehomeReport()
     previous = read_latch(latch)
     report.lines.append(f"latch {latch}: " + (f"set since {previous.get('since')} ({previous.get('reason')})"
                                               if previous else "not set"))
-    kwargs = {"require_ok": False}
+    kwargs: dict[str, Any] = {"require_ok": False}
     if config.emulated:
         kwargs["seed"] = seed if seed is not None else 1
     st = open_station(config, **kwargs)

@@ -11,6 +11,7 @@ run again, a resumable phase from its last checkpoint. Without ``--resume`` an e
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 import socket
@@ -20,6 +21,7 @@ from typing import Any, Protocol
 
 from tiptrack.devices.errors import OperatorStop
 from tiptrack.errors import InputError, TipTrackError
+from tiptrack.logs import run_log
 from tiptrack.operators import parse_operator
 from tiptrack.records.atomic import write_atomic
 from tiptrack.records.calibration_file import Calibration, build_document, load_calibration, write_calibration
@@ -51,8 +53,9 @@ from tiptrack.run.safety import (
 from tiptrack.run.sentinel import start_sentinel, stop_sentinel
 from tiptrack.run.software import software_info
 from tiptrack.station.config import StationConfig, load_station
-from tiptrack.station.protocol import Station
+from tiptrack.station.protocol import Station, StationOpener
 
+logger = logging.getLogger(__name__)
 TOOL_SERIAL_PATTERN = re.compile(r"^TT-[0-9]{6}$")
 EXIT_CODES = {"PASS": 0, "FAIL": 1, "ERROR": 2, "ABORTED": 2}
 
@@ -142,9 +145,13 @@ def _station_record(config: StationConfig) -> dict[str, Any]:
 
 
 class Runner:
-    def __init__(self, settings: RunSettings, registry: list[Phase], ui: RunUi | None = None) -> None:
+    """The run of one tool: ``open_station`` opens the station (the factory's, handed in by the command line)."""
+
+    def __init__(self, settings: RunSettings, registry: list[Phase], open_station: StationOpener,
+                 ui: RunUi | None = None) -> None:
         self.settings = settings
         self.registry = registry
+        self.open_station = open_station
         self.ui = ui or SilentUi()
         self.folder = settings.out / settings.tool_serial
         self.record_path = self.folder / "record.json"
@@ -241,7 +248,19 @@ class Runner:
 
     # ----------------------------------------------------------------------------------------------- run
     def run(self) -> RunOutcome:
+        """Check the inputs, then run with everything the package logs (the drivers' wire trace included) in
+        ``DIR/SERIAL/run.log``, appended to by a resumed run."""
         config, record, calibration_in, latch = self._prepare()
+        with run_log(self.folder / "run.log"):
+            logger.info("run of %s on station %r: phases %s%s", record.tool_serial, config.name,
+                        ", ".join(record.selection), " (resumed)" if self.settings.resume else "")
+            outcome = self._run(config, record, calibration_in, latch)
+            logger.info("run of %s ended %s%s", record.tool_serial, outcome.outcome,
+                        f": {outcome.reason}" if outcome.reason else "")
+        return outcome
+
+    def _run(self, config: StationConfig, record: RunRecord, calibration_in: Calibration | None,
+             latch: Path) -> RunOutcome:
         s = self.settings
         resumed = s.resume
         record.attempts.append(Attempt(pid=os.getpid(), host=socket.gethostname(), start=utc_now(), resumed=resumed))
@@ -315,8 +334,6 @@ class Runner:
         return RunOutcome(record.outcome, record.reason, self.folder, record, EXIT_CODES[record.outcome], outputs)
 
     def _open_station(self, config: StationConfig, record: RunRecord) -> Station:
-        from tiptrack.station import open_station
-
         s = self.settings
         self.ui.note(f"opening station {config.name!r}")
 
@@ -329,10 +346,7 @@ class Runner:
                                   "prompt_log": log_prompt}
         if config.emulated:
             kwargs.update(seed=s.seed if s.seed is not None else 1, speed=s.speed)
-        station = open_station(config, **kwargs)
-        if s.backdoor is not None and station.emulator is not None:
-            station.emulator.serve_backdoor(str(s.backdoor))
-        return station
+        return self.open_station(config, **kwargs)
 
     def _run_phases(self, record: RunRecord, station: Station, context: PhaseContext, raw: RawStore,
                     phase_data: dict[str, dict[str, Any]], provenance: dict[str, str]) -> None:
@@ -361,6 +375,7 @@ class Runner:
         entry.attempts += 1
         entry.resumed_from_checkpoint = resume_from is not None
         self._save(record)
+        logger.info("phase %s started%s", phase.name, " (from its checkpoint)" if resume_from is not None else "")
         self.ui.phase_started(phase.name)
         raw.event("_run/phases", phase=phase.name, event="start", resumed=resume_from is not None, t=entry.start)
         sink = PhaseSink(raw, phase.name, checkpoint_path)
@@ -384,6 +399,7 @@ class Runner:
             entry.reason = str(error) if isinstance(error, (Aborted, OperatorStop)) else f"{type(error).__name__}: {error}"
             entry.end = utc_now()
             entry.run_time_s = (station.clock.now_ns() - clock_start) * 1e-9
+            logger.warning("phase %s %s: %s", phase.name, entry.outcome, entry.reason)
             self.ui.phase_ended(phase.name, entry.outcome)
             raise
         raw.sync()
@@ -400,6 +416,8 @@ class Runner:
         entry.run_time_s = (station.clock.now_ns() - clock_start) * 1e-9
         raw.event("_run/phases", phase=phase.name, event="end", outcome=entry.outcome, t=entry.end)
         self._save(record)
+        logger.info("phase %s %s (%d measurements, %.1f s of run time)", phase.name, entry.outcome, len(measurements),
+                    entry.run_time_s)
         self.ui.phase_ended(phase.name, entry.outcome)
         return measurements
 
@@ -499,9 +517,10 @@ class Runner:
         return outputs
 
 
-def run_production(settings: RunSettings, registry: list[Phase], ui: RunUi | None = None) -> RunOutcome:
+def run_production(settings: RunSettings, registry: list[Phase], open_station: StationOpener,
+                   ui: RunUi | None = None) -> RunOutcome:
     """Check the inputs, run, write the outputs. InputError/StationBroken before anything moves."""
-    return Runner(settings, registry, ui).run()
+    return Runner(settings, registry, open_station, ui).run()
 
 
 __all__ = ["RunOutcome", "RunSettings", "Runner", "StationBroken", "check_tool_serial", "run_production",

@@ -241,6 +241,13 @@ class GeometrySection(_Section):
         return self
 
 
+# ------------------------------------------------------------------------------------------------ operator
+class OperatorSection(_Section):
+    """The person (or robot cell) at the bench: how long a prompt waits for its answer (run time)."""
+
+    prompt_timeout_s: float = Field(600.0, gt=0)
+
+
 # --------------------------------------------------------------------------------------------------- clock
 class ClockSection(_Section):
     """Where the station's time comes from: ``wall`` (a bench), or ``emulator``: an emulated world in another
@@ -263,11 +270,12 @@ class EmulatorSection(_Section):
 
     step_ms: float = Field(50.0, gt=0)
     # the long step while nothing moves, streams or renders (a soak's dwell); 0 = always step_ms. A multiple of
-    # step_ms (tiptrack.emulators.world, "Long steps")
+    # step_ms (the emulated world's "Long steps", docs/decisions.md)
     quiet_step_ms: float = Field(1000.0, ge=0)
     serve_gx1: bool = True  # also serve the IMU as a 3DM-GX1 on a second pty (endpoint imu_gx1)
     serve_cameras: bool = True  # serve the rig's cameras (when the core has the camera layer)
-    camera_interface: Literal["auto", "gige", "fake"] = "auto"  # tiptrack.emulators.gige_cameras
+    # GigE Vision cameras in a network namespace, Aravis' in-process fake, or the first that works (docs/cameras.md)
+    camera_interface: Literal["auto", "gige", "fake"] = "auto"
 
 
 class StationConfig(_Section):
@@ -280,6 +288,7 @@ class StationConfig(_Section):
     cameras: AravisCamerasSection | None = None
     geometry: GeometrySection = Field(default_factory=lambda: GeometrySection(rig="thesis"))
     clock: ClockSection = Field(default_factory=ClockSection)
+    operator: OperatorSection = Field(default_factory=OperatorSection)
     emulator: EmulatorSection = Field(default_factory=EmulatorSection)
     source: Path | None = None  # the file it was read from (set by load_station)
 

@@ -6,6 +6,7 @@ the emulated world: only the station factory (factory.py) knows, and it builds t
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, Protocol, runtime_checkable
 
 from tiptrack.clock import Clock
@@ -20,7 +21,7 @@ from tiptrack.devices.interfaces import (
     TipReference,
 )
 from tiptrack.frames import StagePlacement
-from tiptrack.station.config import GeometrySection
+from tiptrack.station.config import GeometrySection, StationConfig
 from tiptrack.station.report import SafeReport, SelfCheckReport
 
 
@@ -45,6 +46,10 @@ class Station(Protocol):
     @property
     def geometry(self) -> GeometrySection: ...
 
+    @property
+    def prompt_timeout_s(self) -> float:
+        """How long an operator prompt waits for its answer (run time)."""
+
     def stage_placement(self) -> StagePlacement:
         """The stage in the navigation frame, as the station file gives it (nominal, with
         ``geometry.stage_placement``'s uncertainty)."""
@@ -57,3 +62,12 @@ class Station(Protocol):
     def safe(self) -> SafeReport: ...
 
     def close(self) -> SafeReport | None: ...
+
+
+class StationOpener(Protocol):
+    """What opens a station from its file (tiptrack.station.factory.open_station): handed to the runner by the
+    command line, so that the run itself never builds devices or an emulated world."""
+
+    def __call__(self, config: StationConfig, *, require_ok: bool = True, seed: int = 1, speed: float | None = None,
+                 operator: str | None = None, tool_serial: str = "",
+                 prompt_log: Callable[[dict[str, Any]], None] | None = None) -> Station: ...
