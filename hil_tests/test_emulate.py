@@ -30,7 +30,7 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def fletcher(data: bytes) -> bytes:
-    """MIP checksum (../shared/DESIGN.md section 4): a += byte; b += a; both uint8, sent a then b."""
+    """MIP checksum (docs/serial-devices.md, the protocols): a += byte; b += a; both uint8, sent a then b."""
     a = b = 0
     for byte in data:
         a = (a + byte) & 0xFF

@@ -1,10 +1,14 @@
-"""``tiptrack run`` end to end, as a subprocess on the emulated station: outputs, refusals, device faults
-injected through the backdoor mid-run, a teardown that fails (the broken latch and ``tiptrack rehome``), and
-SIGTERM / kill -9 in the middle of a resumable phase followed by ``--resume`` (issue 6, acceptance 5).
+"""``tiptrack run`` end to end, as a subprocess: outputs, refusals, device faults injected through the backdoor
+mid-run, a teardown that fails (the broken latch and ``tiptrack rehome``), SIGTERM / kill -9 in the middle of a
+resumable phase followed by ``--resume``, and an operator who does not answer or aborts.
+
+Where a test checks the devices' state after the run, the station is an emulator served by ``tiptrack emulate``
+in its own process and the run is pointed at its station file, as at a bench: the devices outlive the run, and
+the test reads their state through the emulator's backdoor afterwards (rig/tiptrack_testing/served_emulator.py).
 
 The framework's own phases drive the devices here (``self_check``, ``table_check``, ``chamber_steps``: the
-latter is a short resumable chamber step test with a checkpoint per step), so these tests do not depend on the
-procedures; test_run_production.py runs the production sequence.
+latter is a short resumable chamber step test with a checkpoint per step); test_run_production.py runs the
+production sequence.
 """
 
 from __future__ import annotations
@@ -23,8 +27,9 @@ import pytest
 
 from tiptrack.records.raw import list_streams, read_stream
 from tiptrack.records.results_db import runs_of
+from tiptrack_testing.served_emulator import ServedEmulator, assert_safe, served_emulator
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = pytest.mark.timeout(900)
 
 SERIAL = "TT-000042"
 
@@ -75,12 +80,10 @@ def backdoor(path: Path, request: dict[str, Any]) -> dict[str, Any]:
     return answer
 
 
-def assert_safe(truth: dict[str, Any]) -> None:
-    """Table stopped with motors off, chamber at its ambient set point, stage drives disabled."""
-    for axis in truth["turntable"]:
-        assert not axis["motor_on"] and abs(axis["rate_dps"]) < 0.01, axis
-    assert truth["chamber"]["setpoint_c"] == pytest.approx(23.0)
-    assert all(state != "OPERATION_ENABLED" for state in truth["stage"]["drive_state"].values()), truth["stage"]
+def remote(emulator: ServedEmulator, tmp_path: Path) -> list[str]:
+    """The options of a run against a served emulator: its station file, its emulated operator, a state dir."""
+    return ["--station", str(emulator.station_file), "--operator", emulator.operator,
+            "--state-dir", str(tmp_path / "state")]
 
 
 def phase(record: dict[str, Any], name: str) -> dict[str, Any]:
@@ -90,7 +93,7 @@ def phase(record: dict[str, Any], name: str) -> dict[str, Any]:
 # ---------------------------------------------------------------------------------------------- outputs
 def test_run_drives_the_station_and_writes_every_output(tiptrack_command: list[str], tmp_path: Path) -> None:
     result = run_cli(tiptrack_command, "run", "--tool-serial", SERIAL, "--out", str(tmp_path),
-                     "--phases", "self_check,table_check", "--operator", "alice", "--seed", "3")
+                     "--phases", "self_check,table_check", "--operator-name", "alice", "--seed", "3")
     assert result.returncode == 0, result.stderr + result.stdout
     assert "PASS" in result.stdout and "self_check" in result.stdout
     folder = tmp_path / SERIAL
@@ -107,7 +110,14 @@ def test_run_drives_the_station_and_writes_every_output(tiptrack_command: list[s
         assert {"name", "value", "unit", "low", "high", "marginal", "outcome"} <= set(m)
     rate = next(m for m in record["measurements"] if m["name"].startswith("IMU z rate"))
     assert rate["unit"] == "deg/s" and rate["high"] == 1.5 and rate["outcome"] == "PASS"
-    assert_safe(record["station"]["truth_after_teardown"])
+    # the operator scanned the tool's label: the emulated operator's answer is in the record with its times
+    assert record["operator_kind"] == "emulated"
+    scan = record["prompts"][0]
+    assert scan["action"] == "scan_serial" and scan["outcome"] == "answered" and scan["answer"] == SERIAL
+    assert scan["phase"] == "self_check" and scan["asked"] and scan["answered"] and scan["wait_s"] >= 0
+    # the run's log: the phases and the devices' wire trace
+    log = (folder / "run.log").read_text()
+    assert "phase table_check PASS" in log and "tiptrack.wire.turntable" in log
     # raw: 4 s of IMU at 50 Hz, read back whole
     imu = read_stream(folder / "raw" / "table_check" / "imu.ttraw")
     assert len(imu) == 200 and imu.torn_bytes == 0 and imu.columns["dtheta"].shape == (200, 3)
@@ -163,25 +173,25 @@ def test_bad_input_is_refused_before_anything_moves(tiptrack_command: list[str],
 # ----------------------------------------------------------------------------------------------- faults
 def test_a_device_fault_mid_run_is_an_error_with_the_reason_a_safe_station_and_intact_raw_data(
         tiptrack_command: list[str], tmp_path: Path) -> None:
-    socket_path = tmp_path / "backdoor.sock"
-    process = start_cli(tiptrack_command, "run", "--tool-serial", SERIAL, "--out", str(tmp_path),
-                        "--phases", "chamber_steps", "--backdoor", str(socket_path))
     folder = tmp_path / SERIAL
-    wait_for(lambda: checkpoint_steps(folder) >= 1 and socket_path.exists(), 120, "the first chamber step")
-    backdoor(socket_path, {"op": "inject", "endpoint": "chamber", "fault": {"type": "ChamberStuck"}})
-    _, stderr = process.communicate(timeout=180)
-    assert process.returncode == 2, stderr
+    with served_emulator(tmp_path / "emulator", seed=1, tool_serial=SERIAL) as emulator:
+        process = start_cli(tiptrack_command, "run", "--tool-serial", SERIAL, "--out", str(tmp_path),
+                            "--phases", "chamber_steps", *remote(emulator, tmp_path))
+        wait_for(lambda: checkpoint_steps(folder) >= 1, 120, "the first chamber step")
+        emulator.request({"op": "inject", "endpoint": "chamber", "fault": {"type": "ChamberStuck"}})
+        _, stderr = process.communicate(timeout=180)
+        assert process.returncode == 2, stderr
+        assert_safe(emulator.truth())  # the devices, read after the run has ended
     record = json.loads((folder / "record.json").read_text())
     assert record["outcome"] == "ERROR"
     steps = phase(record, "chamber_steps")
     assert steps["outcome"] == "ERROR" and "DeviceFault" in steps["reason"] and "chamber" in steps["reason"]
     assert "chamber_steps" in record["reason"]
-    assert_safe(record["station"]["truth_after_teardown"])
     assert all(r["ok"] for r in record["station"]["teardown"])
     streams = list_streams(folder / "raw")
     first = read_stream(streams["chamber_steps/step00/imu"])
     assert len(first) == 200 and first.torn_bytes == 0
-    assert not (tmp_path / ".tiptrack-state" / "emulated.broken.json").exists()
+    assert not list((tmp_path / "state").glob("*.broken.json"))
 
 
 def test_a_teardown_that_fails_latches_the_station_until_it_is_rehomed(tiptrack_command: list[str],
@@ -218,8 +228,14 @@ def test_a_teardown_that_fails_latches_the_station_until_it_is_rehomed(tiptrack_
 def test_killed_mid_phase_the_record_says_aborted_and_resume_completes(tiptrack_command: list[str],
                                                                        tmp_path: Path, how: signal.Signals) -> None:
     folder = tmp_path / SERIAL
+    with served_emulator(tmp_path / "emulator", seed=1, tool_serial=SERIAL) as emulator:
+        _killed_then_resumed(tiptrack_command, tmp_path, folder, how, emulator)
+
+
+def _killed_then_resumed(tiptrack_command: list[str], tmp_path: Path, folder: Path, how: signal.Signals,
+                         emulator: ServedEmulator) -> None:
     process = start_cli(tiptrack_command, "run", "--tool-serial", SERIAL, "--out", str(tmp_path),
-                        "--phases", "self_check,chamber_steps")
+                        "--phases", "self_check,chamber_steps", *remote(emulator, tmp_path))
     wait_for(lambda: checkpoint_steps(folder) >= 1, 120, "the first completed chamber step")
     os.kill(process.pid, how)
     _, stderr = process.communicate(timeout=120)
@@ -233,7 +249,7 @@ def test_killed_mid_phase_the_record_says_aborted_and_resume_completes(tiptrack_
     assert phase(record, "chamber_steps")["outcome"] == "ABORTED"
     if how != signal.SIGKILL:
         assert how.name in record["reason"] and "chamber_steps" in record["reason"]
-        assert_safe(record["station"]["truth_after_teardown"])
+        assert_safe(emulator.truth())  # the teardown ran before the process ended
     else:
         assert "SIGKILL" in record["reason"]
     # the raw data up to the interruption reads back: every checkpointed step has its whole recording
@@ -244,7 +260,8 @@ def test_killed_mid_phase_the_record_says_aborted_and_resume_completes(tiptrack_
         assert len(recording) >= 200 and recording.torn_bytes == 0
     assert len(read_stream(streams["chamber_steps/steps"]).events) == completed
 
-    resumed = run_cli(tiptrack_command, "run", "--tool-serial", SERIAL, "--out", str(tmp_path), "--resume")
+    resumed = run_cli(tiptrack_command, "run", "--tool-serial", SERIAL, "--out", str(tmp_path), "--resume",
+                      *remote(emulator, tmp_path))
     assert resumed.returncode == 0, resumed.stderr + resumed.stdout
     record = json.loads((folder / "record.json").read_text())
     assert record["outcome"] == "PASS" and len(record["attempts"]) == 2
@@ -255,3 +272,37 @@ def test_killed_mid_phase_the_record_says_aborted_and_resume_completes(tiptrack_
     assert [e["index"] for e in events] == [0, 1, 2]  # each step done once: resumed after the last completed one
     rows = runs_of(f"sqlite:///{tmp_path / 'results.sqlite'}", SERIAL)
     assert len(rows) == 1 and rows[0]["outcome"] == "PASS" and rows[0]["attempts"] == 2
+
+
+# ------------------------------------------------------------------------------------- the operator stops
+@pytest.mark.parametrize(("action", "behaviour", "phases", "stopped"), [
+    ("scan_serial", "ignore", "self_check,chamber_steps", "self_check"),
+    ("mount_imu", "abort", "self_check,imu_calibration", "imu_calibration"),
+], ids=["unanswered-scan", "aborted-fixture-turn"])
+def test_an_operator_who_does_not_answer_or_aborts_ends_the_run_aborted_and_safe_and_resume_completes(
+        tiptrack_command: list[str], tmp_path: Path, action: str, behaviour: str, phases: str, stopped: str) -> None:
+    folder = tmp_path / SERIAL
+    with served_emulator(tmp_path / "emulator", seed=1, tool_serial=SERIAL) as emulator:
+        emulator.request({"op": "operator_behaviour", "action": action, "behaviour": behaviour, "count": 1})
+        result = run_cli(tiptrack_command, "run", "--tool-serial", SERIAL, "--out", str(tmp_path), "--phases", phases,
+                         *remote(emulator, tmp_path))
+        assert result.returncode == 2, result.stdout + result.stderr
+        assert_safe(emulator.truth())
+        record = json.loads((folder / "record.json").read_text())
+        assert record["outcome"] == "ABORTED" and stopped in record["reason"] and action in record["reason"]
+        assert phase(record, stopped)["outcome"] == "ABORTED"
+        last = record["prompts"][-1]
+        assert last["action"] == action and last["phase"] == stopped
+        assert last["outcome"] == ("timeout" if behaviour == "ignore" else "aborted") and last["answered"]
+        if behaviour == "ignore":  # it waited its whole timeout (run time), then gave up
+            assert last["wait_s"] >= last["timeout_s"]
+
+        resumed = run_cli(tiptrack_command, "run", "--tool-serial", SERIAL, "--out", str(tmp_path), "--resume",
+                          *remote(emulator, tmp_path), timeout=600)
+        assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+        assert_safe(emulator.truth())
+    record = json.loads((folder / "record.json").read_text())
+    assert record["outcome"] == "PASS" and len(record["attempts"]) == 2
+    outcomes = [(p["action"], p["outcome"]) for p in record["prompts"]]
+    assert (action, "timeout" if behaviour == "ignore" else "aborted") in outcomes  # the stop stays on record
+    assert all(outcome == "answered" for _, outcome in outcomes[outcomes.index((action, last["outcome"])) + 1:])

@@ -11,15 +11,15 @@ import pytest
 
 from tiptrack.devices import mip_codec as mip
 
-# ../shared/DESIGN.md §4: header and payload -> Fletcher-16 checksum bytes
-DESIGN_EXAMPLES = [
+# the protocol's documented examples (docs/serial-devices.md): header and payload -> Fletcher-16 checksum bytes
+DOCUMENTED_EXAMPLES = [
     ("75 65 0C 02 02 06", "F0 F7"),
     ("75 65 01 02 02 03", "E2 C8"),
     ("75 65 0C 05 05 11 01 01 01", "04 1A"),
 ]
 
 
-@pytest.mark.parametrize(("body", "checksum"), DESIGN_EXAMPLES)
+@pytest.mark.parametrize(("body", "checksum"), DOCUMENTED_EXAMPLES)
 def test_fletcher_checksum_matches_the_documented_examples(body: str, checksum: str) -> None:
     assert mip.fletcher16(bytes.fromhex(body)) == bytes.fromhex(checksum)
 
