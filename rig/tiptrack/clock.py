@@ -30,6 +30,10 @@ class Clock(Protocol):
         time), and while ``ready()`` says the wait is about to end (the data is there); on the bench time passes
         anyway."""
 
+    def gate(self) -> None:
+        """The calling thread answers devices and holds the emulated world while it runs (a driver's receiving
+        thread that sends a set-point on every SYNC, say); it waits inside ``waiting()``. On the bench: nothing."""
+
 
 class WallClock:
     """Real time: the bench."""
@@ -49,6 +53,9 @@ class WallClock:
 
     def waiting(self, ready: Callable[[], bool] | None = None) -> AbstractContextManager[None]:
         return nullcontext()
+
+    def gate(self) -> None:
+        return None
 
     def now_s(self) -> float:
         return self.now_ns() * 1e-9
