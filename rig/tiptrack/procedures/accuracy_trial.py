@@ -79,7 +79,6 @@ class AccuracyTrialConfig:
     gravity_m_s2: float = 9.80665  # local gravity at the station
     gravity_limit_mg: float = 3.0  # |mean static specific force| - g (a 1 % scale error is 10 mg)
     gyro_scale_limit_pct: float = 0.5  # gyro-swept angles against the cameras' (a 1 % scale error is 1 %)
-    seed: int = 1
 
     @staticmethod
     def from_calibration(calibration: dict[str, Any]) -> AccuracyTrialConfig:

@@ -140,6 +140,8 @@ class ImuCalibrationResult:
                                        sigma[f"M{axis}{axis}"] * 1e6, "ppm"))
                 out.append(measurement(f"{prefix}.{triad}.bias.{axis}", cal.bias[i] / bias_scale, bias_unit,
                                        -bias_limit, bias_limit))
+                out.append(measurement(f"{prefix}.{triad}.bias_sigma.{axis}", sigma[f"b{axis}"] / bias_scale,
+                                       bias_unit))
                 out.append(measurement(f"{prefix}.{triad}.asymmetry.{axis}", cal.asymmetry[i] * 1e6, "ppm"))
                 out.append(measurement(f"{prefix}.{triad}.nonlinearity.{axis}",
                                        cal.nonlinearity[i] * bias_scale * 1e6, f"ppm/{bias_unit}"))
@@ -148,6 +150,9 @@ class ImuCalibrationResult:
                         out.append(measurement(f"{prefix}.{triad}.misalignment.{axis}{other}",
                                                math.degrees(cal.misalignment[i, j]), "deg",
                                                -lim.misalignment_deg, lim.misalignment_deg))
+                        if f"M{axis}{other}" in sigma:  # the matrix term's sigma (a small angle, to first order)
+                            out.append(measurement(f"{prefix}.{triad}.misalignment_sigma.{axis}{other}",
+                                                   math.degrees(sigma[f"M{axis}{other}"]), "deg"))
             out.append(measurement(f"{prefix}.{triad}.condition_number", fit.condition_number, ""))
             out.append(measurement(f"{prefix}.{triad}.reduced_chi2", fit.reduced_chi2, ""))
             out.append(measurement(f"{prefix}.{triad}.rls_vs_batch", fit.rls_vs_batch_sigma, "sigma",

@@ -59,7 +59,6 @@ class TipCalibrationConfig:
     agreement_limit_sigma: float = 3.0  # the axial agreement within this many of its combined sigmas
     sphere_residual_limit_m: float = 1.0e-3
     divot_limit_sigma: float = 3.0  # the vision pivot within this many sigmas of the surveyed divot
-    seed: int = 1
 
     @staticmethod
     def from_calibration(calibration: dict[str, Any]) -> TipCalibrationConfig:

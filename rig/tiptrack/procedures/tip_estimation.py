@@ -96,6 +96,29 @@ def integrate_attitude(c0: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
     return out
 
 
+def _block_jackknife(a: np.ndarray, b: np.ndarray, rows: int, blocks: int) -> np.ndarray | None:
+    """The delete-a-block jackknife covariance of r over ``blocks`` contiguous stretches of time (None for fewer
+    than 3): it sees the slow, correlated errors the white-noise covariance does not."""
+    if blocks < 3:
+        return None
+    bounds = np.linspace(0, rows, blocks + 1).astype(int)
+    replicates = []
+    for k in range(blocks):
+        keep = np.ones(rows, dtype=bool)
+        keep[bounds[k]:bounds[k + 1]] = False
+        keep3 = np.repeat(keep, 3)
+        a_k = a[keep3]
+        used = np.flatnonzero(np.any(a_k != 0.0, axis=0))  # a bias piece wholly in the left-out block drops out
+        scale = np.linalg.norm(a_k[:, used], axis=0)
+        solution, *_ = np.linalg.lstsq(a_k[:, used] / scale, b[keep3], rcond=None)
+        full = np.zeros(a.shape[1])
+        full[used] = solution / scale
+        replicates.append(full[0:3])
+    r = np.asarray(replicates)
+    d = r - r.mean(axis=0)
+    return (blocks - 1) / blocks * d.T @ d
+
+
 @dataclass(frozen=True)
 class ImuTipEstimate:
     tip_offset_b: np.ndarray  # r, IMU origin -> tip, body axes (m)
@@ -163,11 +186,18 @@ def _hat_basis(t_s: np.ndarray, knot_s: float) -> np.ndarray:
 def estimate_tip_from_imu(dtheta: np.ndarray, dvel: np.ndarray, dt_s: float, static_s: float,
                           window_s: float = 0.21, order: int = 4, gravity_m_s2: float = GRAVITY_M_S2,
                           delays_s: tuple[float, float] = (0.0, 0.0), accel_bias_knot_s: float | None = 10.0,
-                          gyro_bias_segment_s: float | None = 5.0) -> ImuTipEstimate:
+                          gyro_bias_segment_s: float | None = 5.0, jackknife_blocks: int = 6) -> ImuTipEstimate:
     """r from calibrated increments recorded with the tip in the divot: the first ``static_s`` still (the
     levelling), then pivoting; ``delays_s`` = the (gyro, accelerometer) filter delays to undo. The
     accelerometer bias is piecewise linear with knots every ``accel_bias_knot_s`` and the residual gyro bias
-    piecewise constant over ``gyro_bias_segment_s`` (None: constant over the record). See the module text."""
+    piecewise constant over ``gyro_bias_segment_s`` (None: constant over the record). See the module text.
+
+    The covariance is the larger of the least-squares one (white residuals, the smoothing's correlation counted)
+    and the delete-a-block jackknife's over ``jackknife_blocks`` stretches of time (0: none). The first alone is
+    honest across the tool axis but not along it: over eight emulated units its z-scores had an RMS of 3.4 along
+    the axis (one unit -8.5, its axial error 0.71 mm against a sigma of 0.084 mm), where the residual's slow
+    parts (the accelerometer's bias wander beyond the knots) move the axial length; with six blocks the RMS is
+    0.95 / 0.64 / 1.01 per axis (tools/bench/bench_tip_imu.py)."""
     dtheta = _advance(np.asarray(dtheta, dtype=float), dt_s, delays_s[0])
     dvel = _advance(np.asarray(dvel, dtype=float), dt_s, delays_s[1])
     n = dtheta.shape[0]
@@ -227,9 +257,10 @@ def estimate_tip_from_imu(dtheta: np.ndarray, dvel: np.ndarray, dt_s: float, sta
     # the smoothing makes about `window / (noise-equivalent width)` consecutive rows carry the same noise
     nen = float(1.0 / np.sum(savgol_filter(np.eye(window)[window // 2], window, order) ** 2))
     covariance = sigma2 * nen * np.linalg.inv((a / scale).T @ (a / scale)) / np.outer(scale, scale)
+    jackknife = _block_jackknife(a, b, rows, jackknife_blocks)
     return ImuTipEstimate(
         tip_offset_b=x[0:3].copy(),
-        covariance=covariance[0:3, 0:3].copy(),
+        covariance=np.maximum(covariance[0:3, 0:3], jackknife) if jackknife is not None else covariance[0:3, 0:3].copy(),
         accel_bias_b=(bias_basis.mean(axis=0) @ x[3:3 + 3 * bias_basis.shape[1]].reshape(-1, 3)).copy(),
         residual_rms_m_s2=math.sqrt(float(residual @ residual) / b.shape[0]),
         condition_number=float(singular[0] / singular[-1]),
