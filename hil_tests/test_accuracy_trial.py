@@ -9,7 +9,6 @@ import pytest
 
 from tiptrack.procedures.accuracy_trial import AccuracyTrialConfig, run_accuracy_trial
 from tiptrack.procedures.imu_calibration_model import ImuCalibration
-from tiptrack.procedures.station_tool import station_tool
 from tiptrack.station import load_station, open_station
 
 pytestmark = pytest.mark.timeout(900)
@@ -18,13 +17,13 @@ SEED = 3
 
 def _trial(duration_s: float, paths: tuple[str, ...], rates: tuple[float, ...], corrupt: str | None = None):
     with open_station(load_station("emulated"), seed=SEED, speed=None) as st:
-        tool = station_tool(st, SEED)
+        tool = st.emulator.tool  # the emulated tool's truth: its lever arm, for a trial of a perfect calibration
         d = ImuCalibration.from_core(st.emulator.bench.imu.parameters).to_dict()  # the unit's true model
         if corrupt is not None:  # a 1 % scale error written into the calibration
             d[corrupt]["scale_factor"] = (np.asarray(d[corrupt]["scale_factor"]) + 0.01).tolist()
         config = AccuracyTrialConfig(paths=paths, camera_rates_fps=rates, duration_s=duration_s,
                                      imu_calibration=ImuCalibration.from_dict(d),
-                                     tip_offset_b=tuple(tool.geometry.r_b), seed=SEED)
+                                     tip_offset_b=tuple(tool.geometry.r_b))
         return run_accuracy_trial(st, config, lambda fraction, message: None)
 
 

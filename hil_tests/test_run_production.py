@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 import importlib
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -19,6 +20,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from tiptrack.records.calibration_file import build_document, load_calibration, write_calibration
@@ -38,23 +40,16 @@ SCREENSHOT = ROOT / "tools" / "report_screenshot"
 PROCEDURES = ("imu_calibration", "thermal", "tip_calibration", "accuracy_trial")
 
 
-def _missing_procedures(names: tuple[str, ...] = PROCEDURES) -> list[str]:
-    missing = []
-    for name in names:
-        try:
-            importlib.import_module(f"tiptrack.procedures.{name}")
-        except Exception as error:  # noqa: BLE001 - any reason the procedure cannot load
-            missing.append(f"{name} ({type(error).__name__}: {error})")
-    return missing
+@pytest.mark.parametrize("name", PROCEDURES)
+def test_every_procedure_of_the_production_sequence_imports(name: str) -> None:
+    """A procedure that fails to import is a failure here, never a skip of the tests that use it."""
+    importlib.import_module(f"tiptrack.procedures.{name}")
 
 
 @pytest.fixture(scope="module")
 def production(station_name: str, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     if station_name != "emulated":
         pytest.skip("the production-run acceptance runs on the emulated station (hardware: run it by hand)")
-    missing = _missing_procedures()
-    if missing:
-        pytest.skip("procedures not installed yet: " + "; ".join(missing))
     out = tmp_path_factory.mktemp("production")
     start = time.monotonic()
     result = subprocess.run([sys.executable, "-m", "tiptrack.cli", "run", "--tool-serial", SERIAL, "--out", str(out),
@@ -123,48 +118,133 @@ def test_a_corrupted_imu_calibration_does_not_pass_the_trial_silently(production
 
 
 @pytest.mark.slow  # the soak's own length (CI covers the same mechanics with chamber_steps in test_run.py)
-@pytest.mark.skipif(bool(_missing_procedures(("thermal",))), reason="the thermal procedure is not installed yet")
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
 def test_the_soak_interrupted_resumes_from_its_last_completed_step(station_name: str, tmp_path: Path,
                                                                    how: str) -> None:
-    """Acceptance 5 on the real soak: killed after its first completed step (SIGTERM, then kill -9), the record
-    says ABORTED with the soak; the raw data reads back; --resume continues after the last completed step."""
+    """The real soak, killed after its first completed step (SIGTERM, then kill -9) against an emulator in its own
+    process: the record says ABORTED with the soak, the devices are safe after SIGTERM (read from the emulator),
+    the raw data reads back, and --resume continues after the last completed step."""
     import os
     import signal
+
+    from tiptrack_testing.served_emulator import assert_safe, served_emulator
 
     if station_name != "emulated":
         pytest.skip("emulated station only")
     folder = tmp_path / SERIAL
     checkpoint = folder / "state" / "thermal_soak.checkpoint.json"
-    command = [sys.executable, "-m", "tiptrack.cli", "run", "--tool-serial", SERIAL, "--out", str(tmp_path),
-               "--seed", "2", "--phases", "self_check,thermal_soak"]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 900
-    while not checkpoint.exists():
-        assert process.poll() is None, "the run ended before the soak checkpointed a step: " + process.stderr.read()[-2000:]
-        assert time.monotonic() < deadline, "no soak checkpoint within 900 s"
-        time.sleep(0.2)
-    first = json.loads(checkpoint.read_text())
-    os.kill(process.pid, getattr(signal, how))
-    process.communicate(timeout=300)
-    deadline = time.monotonic() + 20
-    while json.loads((folder / "record.json").read_text())["outcome"] == "RUNNING":
-        assert time.monotonic() < deadline, "the record stayed RUNNING"
-        time.sleep(0.1)
-    record = json.loads((folder / "record.json").read_text())
-    soak = next(p for p in record["phases"] if p["name"] == "thermal_soak")
-    assert record["outcome"] == "ABORTED" and soak["outcome"] == "ABORTED" and how in record["reason"]
-    if how == "SIGTERM":
-        truth = record["station"]["truth_after_teardown"]
-        assert all(not a["motor_on"] for a in truth["turntable"])
-        assert truth["chamber"]["setpoint_c"] == pytest.approx(23.0)
-    streams = list_streams(folder / "raw")
-    soak_streams = [read_stream(p) for name, p in streams.items() if name.startswith("thermal_soak/")]
-    assert soak_streams and all(s.torn_bytes == 0 for s in soak_streams) and sum(len(s) for s in soak_streams) > 0
+    with served_emulator(tmp_path / "emulator", seed=2, tool_serial=SERIAL) as emulator:
+        command = [sys.executable, "-m", "tiptrack.cli", "run", "--tool-serial", SERIAL, "--out", str(tmp_path),
+                   "--station", str(emulator.station_file), "--operator", emulator.operator,
+                   "--state-dir", str(tmp_path / "state-dir"), "--phases", "self_check,thermal_soak"]
+        process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + 900
+        while not checkpoint.exists():
+            assert process.poll() is None, "the run ended before the soak checkpointed a step: " + \
+                process.stderr.read()[-2000:]
+            assert time.monotonic() < deadline, "no soak checkpoint within 900 s"
+            time.sleep(0.2)
+        first = json.loads(checkpoint.read_text())
+        os.kill(process.pid, getattr(signal, how))
+        process.communicate(timeout=300)
+        deadline = time.monotonic() + 20
+        while json.loads((folder / "record.json").read_text())["outcome"] == "RUNNING":
+            assert time.monotonic() < deadline, "the record stayed RUNNING"
+            time.sleep(0.1)
+        record = json.loads((folder / "record.json").read_text())
+        soak = next(p for p in record["phases"] if p["name"] == "thermal_soak")
+        assert record["outcome"] == "ABORTED" and soak["outcome"] == "ABORTED" and how in record["reason"]
+        if how == "SIGTERM":
+            assert_safe(emulator.truth())
+        streams = list_streams(folder / "raw")
+        soak_streams = [read_stream(p) for name, p in streams.items() if name.startswith("thermal_soak/")]
+        assert soak_streams and all(s.torn_bytes == 0 for s in soak_streams) and sum(len(s) for s in soak_streams) > 0
 
-    resumed = subprocess.run([*command[:-2], "--resume"], capture_output=True, text=True, timeout=1400)
-    assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
+        resumed = subprocess.run([*command[:-2], "--resume"], capture_output=True, text=True, timeout=1400)
+        assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
     record = json.loads((folder / "record.json").read_text())
     soak = next(p for p in record["phases"] if p["name"] == "thermal_soak")
     assert record["outcome"] == "PASS" and soak["resumed_from_checkpoint"] and soak["attempts"] == 2
     assert json.loads(checkpoint.read_text()) != first  # it went on from the first checkpoint
+
+
+# ------------------------------------------------------------------------------ the same from another process
+BENCH_PATH_PHASES = "self_check,imu_calibration,tip_calibration"
+_SIGMA_OF = [(re.compile(r"^(imu_cal\.\w+)\.scale_factor\.(\w)$"), r"\1.scale_factor_sigma.\2"),
+             (re.compile(r"^(imu_cal\.\w+)\.bias\.(\w)$"), r"\1.bias_sigma.\2"),
+             (re.compile(r"^(imu_cal\.\w+)\.misalignment\.(\w\w)$"), r"\1.misalignment_sigma.\2"),
+             (re.compile(r"^tip\.imu\.offset_(\w)$"), r"tip.imu.sigma_\1")]
+
+
+def agreement_in_sigma(a: dict[str, Any], b: dict[str, Any]) -> dict[str, float]:
+    """Every estimate the two records share that reports its sigma: |a - b| over the combined sigma."""
+    va = {m["name"]: m["value"] for m in a["measurements"]}
+    vb = {m["name"]: m["value"] for m in b["measurements"]}
+    out = {}
+    for name in va.keys() & vb.keys():
+        for pattern, sigma_name in _SIGMA_OF:
+            if pattern.match(name):
+                sigma = pattern.sub(sigma_name, name)
+                if sigma in va and sigma in vb:
+                    out[name] = abs(va[name] - vb[name]) / float(np.hypot(va[sigma], vb[sigma]))
+    return out
+
+
+def run_from_another_process(folder: Path, seed: int, serial: str, phases: str, block_truth: bool
+                             ) -> tuple[subprocess.CompletedProcess[str], dict[str, Any]]:
+    """``tiptrack run`` against ``tiptrack emulate --write-station`` in another process (the emulated operator
+    through its socket), the emulator's truth blocked throughout when asked (every read of it raises)."""
+    from tiptrack.station.backdoor_client import BackdoorError
+    from tiptrack_testing.served_emulator import served_emulator
+
+    with served_emulator(folder / "emulator", seed=seed, tool_serial=serial) as emulator:
+        if block_truth:
+            emulator.request({"op": "block_truth", "blocked": True})
+        result = subprocess.run([sys.executable, "-m", "tiptrack.cli", "run", "--tool-serial", serial, "--out",
+                                 str(folder / "out"), "--station", str(emulator.station_file), "--operator",
+                                 emulator.operator, "--state-dir", str(folder / "state"), "--phases", phases],
+                                capture_output=True, text=True, timeout=1800)
+        if block_truth:  # it stayed blocked: nothing could have read it
+            with pytest.raises(BackdoorError, match="TruthBlocked"):
+                emulator.truth()
+    return result, json.loads((folder / "out" / serial / "record.json").read_text())
+
+
+def test_the_same_phases_from_another_process_with_the_truth_blocked_agree_with_the_in_process_run(
+        production: dict[str, Any], tmp_path: Path) -> None:
+    """The IMU and tip calibrations through a station file against an emulator in another process, its truth
+    unreachable: PASS, with every prompt answered in the record, no limited measurement computed from truth,
+    and every estimate within 2 sigma of the in-process production run of the same unit (seed 1)."""
+    result, remote = run_from_another_process(tmp_path, 1, SERIAL, BENCH_PATH_PHASES, block_truth=True)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert remote["outcome"] == "PASS" and remote["station"]["name"] == "emulated-remote"
+    assert [(p["action"], p["outcome"]) for p in remote["prompts"]] == [
+        ("scan_serial", "answered"), ("mount_imu", "answered"), ("mount_imu", "answered"),
+        ("mount_imu", "answered"), ("move_tool", "answered"), ("seat_tool", "answered")]
+    assert not [m["name"] for m in remote["measurements"] if "truth" in m["name"]]
+    local = json.loads((production["folder"] / "record.json").read_text())
+    ratios = agreement_in_sigma(local, remote)
+    assert len(ratios) >= 3 * 2 * 3 + 3, sorted(ratios)  # scale factors, biases and misalignments, and the tip
+    worst = max(ratios, key=ratios.get)
+    print(f"worst agreement: {worst} at {ratios[worst]:.2f} sigma over {len(ratios)} estimates")
+    assert ratios[worst] <= 2.0, sorted(ratios.items(), key=lambda kv: -kv[1])[:5]
+
+
+@pytest.mark.slow  # the six phases twice, one in process, one through a station file (about 10 minutes each)
+def test_the_calibration_phases_from_another_process_equal_the_in_process_ones_within_2_sigma(tmp_path: Path) -> None:
+    phases = "self_check,imu_noise,imu_calibration,thermal_soak,thermal_ramp,tip_calibration"
+    serial = "TT-000005"
+    local_run = subprocess.run([sys.executable, "-m", "tiptrack.cli", "run", "--tool-serial", serial, "--out",
+                                str(tmp_path / "local"), "--seed", "5", "--phases", phases], capture_output=True,
+                               text=True, timeout=1800)
+    assert local_run.returncode == 0, local_run.stderr[-3000:]
+    local = json.loads((tmp_path / "local" / serial / "record.json").read_text())
+    result, remote = run_from_another_process(tmp_path / "remote", 5, serial, phases, block_truth=True)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    assert remote["outcome"] == local["outcome"] == "PASS"
+    assert {p["name"]: p["outcome"] for p in remote["phases"]} == {p["name"]: p["outcome"] for p in local["phases"]}
+    assert all(p["outcome"] == "answered" for p in remote["prompts"]) and len(remote["prompts"]) == 7
+    ratios = agreement_in_sigma(local, remote)
+    worst = max(ratios, key=ratios.get)
+    print(f"worst agreement: {worst} at {ratios[worst]:.2f} sigma over {len(ratios)} estimates")
+    assert ratios[worst] <= 2.0
