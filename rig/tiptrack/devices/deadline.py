@@ -10,9 +10,8 @@ factor is waited for rather than given up on.
 Expiry, fixed when the call starts:
 
 * run time: ``seconds`` have passed on the station's clock, *and* at least their wall equivalent has passed
-  (the simulated clock never runs faster than its speed factor for long, tiptrack.emulators.sim_clock; the
-  wall floor keeps a call from ending before a reply could physically cross the line). On the bench the two
-  coincide.
+  (the emulated world's simulated clock never runs faster than its speed factor for long; the wall floor
+  keeps a call from ending before a reply could physically cross the line). On the bench the two coincide.
 * a stopped clock (the emulated world has ended, ``closed``): at once, once the wall equivalent has passed.
 * the backstop: ``BACKSTOP_FACTOR`` x the wall equivalent + ``BACKSTOP_S`` of wall time, whatever the clock
   does. It only ends a wait on a clock that has stalled without stopping (a wedged world). A starved but live
@@ -20,11 +19,11 @@ Expiry, fixed when the call starts:
   budget in simulated time, the time in which the emulator's answers are timed. A dead device (no answer) fails
   at its run-time deadline, which passes in bounded wall time while the world runs.
 
-Against the emulators a deadline is honest under load: the world's clock stands still while a request is
-being answered (tiptrack.emulators.line_hold), so a live emulator's answer is on the line before the run-time
-budget can pass, and a late answer (DelayBytes) or none (DropBytes, a silent node) is timed in simulated time.
-Every blocking call a driver makes on a device sits inside ``waiting()``: only there may the run's time pass
-(tiptrack.emulators.sim_clock, "The host gate").
+Against the emulated world a deadline is honest under load: the world's clock stands still while a request is
+being answered, so a live emulated device's answer is on the line before the run-time budget can pass, and a
+late answer or none (a fault injected through its backdoor, a silent node) is timed in simulated time. Every
+blocking call a driver makes on a device sits inside ``Clock.waiting()``: only there may the run's time pass
+(docs/architecture.md, "Time: the clock rule").
 """
 
 from __future__ import annotations
