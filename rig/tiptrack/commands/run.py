@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from tiptrack.station.protocol import StationOpener
 
 _STYLE = {"PASS": "green", "FAIL": "red", "ERROR": "red", "ABORTED": "red", "SKIPPED": "dim", "NOT_RUN": "dim",
-          "RUNNING": "blue", "MARGINAL": "yellow"}
+          "RUNNING": "blue", "MARGINAL": "yellow", "INCONCLUSIVE": "yellow"}
 
 
 class RichUi:
@@ -139,7 +139,8 @@ def register(app: typer.Typer) -> None:
         calibration and the accuracy trial, on the station. Writes DIR/SERIAL/{record.json, calibration.yaml, raw/, report.html} and a
         row in the results database.
 
-        Exit code 0 PASS, 1 a failed limit, 2 error or abort. Every abort (failed limit that stops the run, device
+        Exit code 0 PASS, 1 a failed limit, 2 error or abort, 3 inconclusive (a measurement within its
+        uncertainty of a limit: retest with --resume). Every abort (failed limit that stops the run, device
         fault, Ctrl-C, SIGTERM) ends in a bounded teardown to a safe state; a teardown that fails latches the station
         broken until `tiptrack rehome`. An existing DIR/SERIAL is refused unless --resume."""
         from tiptrack.run.runner import RunSettings, run_production

@@ -21,7 +21,7 @@ import numpy as np
 from tiptrack.records.atomic import write_atomic
 
 AXES = ("x", "y", "z")
-_OUTCOME_COLOURS = {"PASS": "#1a7f37", "MARGINAL": "#9a6700", "FAIL": "#cf222e", "ERROR": "#cf222e",
+_OUTCOME_COLOURS = {"PASS": "#1a7f37", "MARGINAL": "#9a6700", "INCONCLUSIVE": "#9a6700", "FAIL": "#cf222e", "ERROR": "#cf222e",
                     "ABORTED": "#cf222e", "RUNNING": "#0969da", "NOT_RUN": "#6e7781", "SKIPPED": "#6e7781",
                     "INFO": "#6e7781"}
 

@@ -57,7 +57,7 @@ from tiptrack.station.protocol import Station, StationOpener
 
 logger = logging.getLogger(__name__)
 TOOL_SERIAL_PATTERN = re.compile(r"^TT-[0-9]{6}$")
-EXIT_CODES = {"PASS": 0, "FAIL": 1, "ERROR": 2, "ABORTED": 2}
+EXIT_CODES = {"PASS": 0, "FAIL": 1, "ERROR": 2, "ABORTED": 2, "INCONCLUSIVE": 3}
 
 
 class RunUi(Protocol):
@@ -219,9 +219,10 @@ class Runner:
                 raise InputError(f"the run is still in progress (pid {alive[0].pid} on {alive[0].host})",
                                  where="--resume", value=str(self.folder))
             close_stale(record, "the run process ended without closing its record (found on --resume)")
-        if record.outcome not in ("ABORTED", "ERROR"):
-            raise InputError(f"the run here finished with {record.outcome}; only an ABORTED or ERROR run can be "
-                             "resumed (use another --out for a new run)", where="--resume", value=str(self.folder))
+        if record.outcome not in ("ABORTED", "ERROR", "INCONCLUSIVE"):
+            raise InputError(f"the run here finished with {record.outcome}; only an ABORTED, ERROR or INCONCLUSIVE run "
+                             "can be resumed (use another --out for a new run)", where="--resume",
+                             value=str(self.folder))
         if record.tool_serial != s.tool_serial:
             raise InputError("the record is for another tool", where="--resume", value=record.tool_serial)
         if (s.phases is not None or s.skip) and selection != record.selection:
@@ -317,7 +318,7 @@ class Runner:
                                 self._escalate(record, f"{teardown_note}; station latched broken ({latch})")
                         raw.close()
                 with self.signals.shield():
-                    if self.signals.received and record.outcome in ("PASS", "FAIL", "RUNNING"):
+                    if self.signals.received and record.outcome in ("PASS", "FAIL", "INCONCLUSIVE", "RUNNING"):
                         self._finish_aborted(record, self.signals.reason or "aborted")
                     if record.outcome == "RUNNING":
                         self._conclude(record)
@@ -411,7 +412,8 @@ class Runner:
                                   "calibration": calibration, "report": report}
         write_atomic(self._phase_file(phase.name), json.dumps(phase_data[phase.name], allow_nan=False) + "\n")
         record.set_measurements(phase.name, measurements)
-        entry.outcome = "FAIL" if any(m.failed for m in measurements) else "PASS"
+        entry.outcome = ("FAIL" if any(m.failed for m in measurements) else
+                         "INCONCLUSIVE" if any(m.outcome == "INCONCLUSIVE" for m in measurements) else "PASS")
         entry.end = utc_now()
         entry.run_time_s = (station.clock.now_ns() - clock_start) * 1e-9
         raw.event("_run/phases", phase=phase.name, event="end", outcome=entry.outcome, t=entry.end)
@@ -441,7 +443,7 @@ class Runner:
 
     def _escalate(self, record: RunRecord, reason: str) -> None:
         """A teardown or output failure: the run is at least an ERROR, keeping an earlier reason."""
-        if record.outcome in ("RUNNING", "PASS", "FAIL"):
+        if record.outcome in ("RUNNING", "PASS", "FAIL", "INCONCLUSIVE"):
             record.outcome = "ERROR"
         record.reason = f"{record.reason}; {reason}" if record.reason else reason
 
@@ -460,6 +462,12 @@ class Runner:
             record.outcome = "ERROR"
             record.reason = "phases were left unrun: " + ", ".join(
                 p.name for p in record.phases if p.outcome == "NOT_RUN")
+        elif "INCONCLUSIVE" in outcomes:
+            record.outcome = "INCONCLUSIVE"
+            unsure = [m for m in record.measurements if m["outcome"] == "INCONCLUSIVE"]
+            record.reason = (f"{len(unsure)} measurement(s) within their uncertainty of a limit: retest the tool "
+                             f"(`tiptrack run --resume` runs the inconclusive phases again)"
+                             + (f", first: {unsure[0]['phase']}: {unsure[0]['name']}" if unsure else ""))
         else:
             record.outcome = "PASS"
 
