@@ -17,10 +17,18 @@ the file, the field (dotted path, e.g. ``chamber.limits.max_c``) and the offendi
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from tiptrack.errors import InputError
 
@@ -134,19 +142,75 @@ class WatlowF4Section(_Section):
 
 
 # --------------------------------------------------------------------------------------------------- stage
+_LINEAR_DEFAULTS: dict[str, float] = {"counts_per_m": 1e7, "min_m": 0.0, "max_m": 0.300, "velocity_m_s": 0.02,
+                                      "acceleration_m_s2": 0.2, "position_window_m": 2e-6}
+# a wrist drive: a 22-bit absolute encoder, the wrist's +-35 deg, a brisk hand-like motion, a 1 mdeg window
+_ROTARY_DEFAULTS: dict[str, float] = {"counts_per_rev": 4194304.0, "min_deg": -35.0, "max_deg": 35.0,
+                                      "velocity_deg_s": 90.0, "acceleration_deg_s2": 900.0,
+                                      "position_window_deg": 0.001}
+
+
 class StageAxisSection(_Section):
+    """One drive of the stage. ``kind: linear`` (the default): positions in metres (counts_per_m, min_m, max_m,
+    velocity_m_s, acceleration_m_s2, position_window_m); ``kind: rotary`` (a wrist axis): degrees in the file,
+    radians in the driver (counts_per_rev, min_deg, max_deg, velocity_deg_s, acceleration_deg_s2,
+    position_window_deg). A setting of the other kind is an error. ``bandwidth_hz``: the emulated servo's natural
+    frequency (the emulated world reads it; the driver ignores it; left out: the emulator's default)."""
+
     node_id: int = Field(ge=1, le=127)
-    counts_per_m: float = Field(1e7, gt=0)
-    min_m: float = 0.0
-    max_m: float = 0.300
-    velocity_m_s: float = Field(0.02, gt=0)
-    acceleration_m_s2: float = Field(0.2, gt=0)
-    position_window_m: float = Field(2e-6, gt=0)
+    kind: Literal["linear", "rotary"] = "linear"
+    counts_per_m: float | None = Field(None, gt=0)
+    min_m: float | None = None
+    max_m: float | None = None
+    velocity_m_s: float | None = Field(None, gt=0)
+    acceleration_m_s2: float | None = Field(None, gt=0)
+    position_window_m: float | None = Field(None, gt=0)
+    counts_per_rev: float | None = Field(None, gt=0)
+    min_deg: float | None = None
+    max_deg: float | None = None
+    velocity_deg_s: float | None = Field(None, gt=0)
+    acceleration_deg_s2: float | None = Field(None, gt=0)
+    position_window_deg: float | None = Field(None, gt=0)
+    bandwidth_hz: float | None = Field(None, gt=0)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _defaults_of_its_kind(cls, data: object) -> object:
+        """Fill in the defaults of the axis' kind (the other kind's settings stay None)."""
+        if not isinstance(data, dict):
+            return data
+        defaults = {"linear": _LINEAR_DEFAULTS, "rotary": _ROTARY_DEFAULTS}.get(data.get("kind", "linear"), {})
+        return {**defaults, **data}
+
+    @field_validator(*_LINEAR_DEFAULTS)
+    @classmethod
+    def _linear_only(cls, value: float | None, info: ValidationInfo) -> float | None:
+        if value is not None and info.data.get("kind") == "rotary":
+            raise ValueError(f"{info.field_name} is a linear axis' setting; a rotary axis takes "
+                             f"{', '.join(_ROTARY_DEFAULTS)}")
+        return value
+
+    @field_validator(*_ROTARY_DEFAULTS)
+    @classmethod
+    def _rotary_only(cls, value: float | None, info: ValidationInfo) -> float | None:
+        if value is not None and info.data.get("kind") == "linear":
+            raise ValueError(f"{info.field_name} is a rotary axis' setting; a linear axis takes "
+                             f"{', '.join(_LINEAR_DEFAULTS)} (or set kind: rotary)")
+        return value
+
+    @field_validator("max_m", "max_deg")
+    @classmethod
+    def _travel(cls, value: float | None, info: ValidationInfo) -> float | None:
+        low = info.data.get(f"min_{info.field_name.removeprefix('max_')}")
+        if value is not None and low is not None and not value > low:
+            raise ValueError(f"{info.field_name} {value} must exceed {info.field_name.replace('max', 'min')} {low}")
+        return value
 
     @model_validator(mode="after")
-    def _travel(self) -> StageAxisSection:
-        if not self.max_m > self.min_m:
-            raise ValueError(f"max_m {self.max_m} must exceed min_m {self.min_m}")
+    def _complete(self) -> StageAxisSection:
+        for name in (_LINEAR_DEFAULTS if self.kind == "linear" else _ROTARY_DEFAULTS):
+            if getattr(self, name) is None:  # only when the file says null
+                raise ValueError(f"{name} is required for a {self.kind} axis")
         return self
 
 
@@ -154,8 +218,90 @@ def _default_stage_axes() -> dict[str, StageAxisSection]:
     return {"x": StageAxisSection(node_id=1), "y": StageAxisSection(node_id=2), "z": StageAxisSection(node_id=3)}
 
 
+class StageSyncSection(_Section):
+    """The SYNC of cyclic synchronous streaming (Stage.stream): its period, and who produces it: ``node`` (a
+    drive, ``producer_node``; left out: the first axis' node) or ``host`` (the driver, on the station's clock)."""
+
+    period_ms: float = Field(4.0, gt=0)
+    producer: Literal["node", "host"] = "node"
+    producer_node: int | None = Field(None, ge=1, le=127)
+
+
+class CertificateValue(_Section):
+    """One geometric error of the certificate (k = 1): its ``nominal`` value (0 once the manufacturer's correction
+    has taken it out; a number for every item alike, or per item, e.g. ``{x: 3.0, y: -1.5}``) and its ``sigma``,
+    in the unit its name carries."""
+
+    nominal: float | dict[str, float] = 0.0
+    sigma: float = Field(ge=0)
+
+    def nominal_of(self, item: str) -> float:
+        if isinstance(self.nominal, dict):
+            return float(self.nominal.get(item, 0.0))
+        return float(self.nominal)
+
+
+def _certificate(sigma: float) -> Any:
+    return Field(default_factory=lambda: CertificateValue(sigma=sigma))
+
+
+class StageCertificateSection(_Section):
+    """The stage's calibration certificate: the geometric errors left after the manufacturer's corrections, each
+    with its nominal value and its standard uncertainty (tiptrack.stage_kinematics names the terms). Items: the
+    linear axes (x, y, z) for ``positioning_ppm``; an axis and a transverse direction (``x_y``: x's straightness
+    along y) for ``straightness_um``; a pair (xy, xz, yz) for ``squareness_urad``; an axis and a rotation axis
+    (``x_z``: x's carriage turning about z over its travel) for ``angular_urad``; the rotary axes (roll, pitch) for
+    ``index_ppm``; a rotary axis and a component (``roll_c``, ``roll_s``) for ``wobble_urad`` and (``roll_a``,
+    ``roll_b``) for ``axis_offset_um``."""
+
+    # The default sigmas are those of a precision stage's certificate after the maker's error mapping: linear
+    # positioning 5 ppm (1.5 um over 300 mm, laser interferometer), straightness 1 um over the travel (straight
+    # edge), squareness 10 urad (2 arcsec) between each pair, carriage pitch/yaw/roll 10 urad over the travel
+    # (autocollimator), rotary index 20 ppm of the angle (polygon and autocollimator), wobble 10 urad (2 arcsec)
+    # per revolution and the rotary axis' line within 5 um of its nominal.
+    positioning_ppm: CertificateValue = _certificate(5.0)
+    straightness_um: CertificateValue = _certificate(1.0)
+    squareness_urad: CertificateValue = _certificate(10.0)
+    angular_urad: CertificateValue = _certificate(10.0)
+    index_ppm: CertificateValue = _certificate(20.0)
+    wobble_urad: CertificateValue = _certificate(10.0)
+    axis_offset_um: CertificateValue = _certificate(5.0)
+
+    # the groups of tiptrack.stage_kinematics.certificate_terms, and the prefix of their terms' names
+    _GROUPS: ClassVar[dict[str, tuple[str, str]]] = {
+        "positioning_ppm": ("scale_linear", "scale"), "straightness_um": ("straightness", "straightness"),
+        "squareness_urad": ("squareness", "squareness"), "angular_urad": ("angular", "angular"),
+        "index_ppm": ("scale_rotary", "scale"), "wobble_urad": ("wobble", "wobble"),
+        "axis_offset_um": ("rotary_offset", "offset")}
+
+    def sigma_si(self) -> dict[str, float]:
+        """Each group's sigma in SI (relative, m, rad: every unit here is a millionth), keyed as
+        tiptrack.stage_kinematics.certificate_terms takes them."""
+        return {group: getattr(self, name).sigma / 1e6 for name, (group, _) in self._GROUPS.items()}
+
+    def nominal_si(self, term: str) -> float:
+        """The nominal value (SI) of a term named as tiptrack.stage_kinematics names it (``scale_x``,
+        ``straightness_x_y``, ``squareness_xy``, ``angular_x_z``, ``scale_roll``, ``wobble_roll_c``,
+        ``offset_roll_a``)."""
+        prefix, _, item = term.partition("_")
+        rotary = item.split("_")[0] in ("roll", "pitch")
+        for name, (_, own_prefix) in self._GROUPS.items():
+            if own_prefix == prefix and (prefix != "scale" or (name == "index_ppm") == rotary):
+                return getattr(self, name).nominal_of(item) / 1e6
+        raise KeyError(f"no certificate term {term!r}")
+
+
+class StageWristSection(_Section):
+    """The wrist on the carriage: its centre (where the roll and pitch axes cross) from the carriage point, in
+    stage axes (m, nominal)."""
+
+    centre_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
 class CanopenStageSection(_Section):
-    """The XYZ reference stage: one CANopen CiA 402 drive per axis, through python-can (slcan by default)."""
+    """The reference stage: one CANopen CiA 402 drive per axis (the linear x, y, z and the rotary wrist axes),
+    through python-can (slcan by default); ``sync`` for cyclic synchronous streaming, its calibration
+    ``certificate`` and the ``wrist`` on the carriage."""
 
     driver: Literal["canopen"]
     interface: str = "slcan"
@@ -165,6 +311,9 @@ class CanopenStageSection(_Section):
     timeout_s: float = Field(2.0, gt=0)
     sdo_timeout_s: float = Field(0.5, gt=0)
     heartbeat_ms: int = Field(100, ge=0)
+    sync: StageSyncSection = Field(default_factory=StageSyncSection)
+    certificate: StageCertificateSection = Field(default_factory=StageCertificateSection)
+    wrist: StageWristSection = Field(default_factory=StageWristSection)
 
     @field_validator("axes")
     @classmethod
@@ -175,6 +324,18 @@ class CanopenStageSection(_Section):
         if len(set(ids)) != len(ids):
             raise ValueError(f"node ids must be distinct, got {ids}")
         return axes
+
+    @field_validator("sync")
+    @classmethod
+    def _producer_on_the_bus(cls, sync: StageSyncSection, info: ValidationInfo) -> StageSyncSection:
+        nodes = sorted(a.node_id for a in (info.data.get("axes") or {}).values())
+        if sync.producer_node is not None and nodes and sync.producer_node not in nodes:
+            raise ValueError(f"producer_node {sync.producer_node} is none of the axes' nodes {nodes}")
+        return sync
+
+    def sync_producer_node(self) -> int:
+        """The node that produces SYNC (``sync.producer: node``): the one named, else the first axis'."""
+        return self.sync.producer_node or next(iter(self.axes.values())).node_id
 
 
 # ------------------------------------------------------------------------------------------------- cameras
