@@ -228,3 +228,19 @@ def test_report_draws_every_plot_it_has_data_for_and_says_so_for_the_rest() -> N
     assert "No data" in page and "ramp" in page  # the ramp did not run: its plot says so
     assert "Plot failed" in page  # bad data is reported in place, never a crash
     assert "<script" not in page
+
+
+def test_the_decision_rule_passes_fails_or_is_inconclusive_by_the_expanded_uncertainty() -> None:
+    """ISO 14253-1 with a high limit of 1.0 and U = 0.1: 0.85 conforms (0.95 <= 1), 1.15 does not (1.05 > 1), and
+    0.95 and 1.05 cannot be told; an unknown value or uncertainty fails; without U the plain limits apply."""
+    from tiptrack.records.measurements import judge, measurement_from_dict
+
+    assert judge(0.85, None, 1.0, None, 0.1) == "PASS"
+    assert judge(1.15, None, 1.0, None, 0.1) == "FAIL"
+    assert judge(0.95, None, 1.0, None, 0.1) == "INCONCLUSIVE"
+    assert judge(1.05, None, 1.0, None, 0.1) == "INCONCLUSIVE"
+    assert judge(0.5, 0.4, None, None, 0.2) == "INCONCLUSIVE" and judge(0.1, 0.4, None, None, 0.2) == "FAIL"
+    assert judge(float("nan"), None, 1.0, None, 0.1) == "FAIL" and judge(0.5, None, 1.0, None, float("nan")) == "FAIL"
+    assert judge(0.95, None, 1.0, None, None) == "PASS"
+    m = measurement_from_dict({"name": "tip_rms", "value": 0.97, "high": 1.0, "uncertainty": 0.05}, "trial")
+    assert m.outcome == "INCONCLUSIVE" and m.uncertainty == 0.05 and m.to_json()["uncertainty"] == 0.05
