@@ -67,11 +67,6 @@ IMPLEMENTATIONS = [pytest.param(_mip, id="MipImu"), pytest.param(_gx1, id="Gx1Im
 
 # What each implementation is known not to meet, by test: the parameter is marked xfail (strict) in that test only.
 DEVIATIONS: dict[str, dict[str, str]] = {
-    "test_a_rate_that_is_not_a_divisor_of_the_base_rate_is_refused_before_anything_is_sent": {
-        "MipImu": "MipImu.start_stream asks the unit for its base rate (a 9-byte Get Base Rate command) before it "
-                  "refuses a rate that does not divide it: open() does not read the base rate, so a freshly opened "
-                  "driver sends a command before raising DeviceLimitError",
-    },
 }
 
 

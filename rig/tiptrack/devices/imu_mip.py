@@ -79,13 +79,16 @@ class MipImu(SafeOnExit):
 
     # ------------------------------------------------------------------------------------------ life cycle
     def open(self) -> DeviceIdentity:
-        """Quiet the device (idle), check it answers, and read its identity and base rate."""
+        """Quiet the device (idle), check it answers, and read its identity and base rate (so that a stream rate
+        the unit cannot give is refused later before anything is sent)."""
         self._port.discard_input()
         self.transact(mip.set_idle())
         self._port.discard_input()
         self._parser.clear()
         self.ping()
-        return self.identity()
+        identity = self.identity()
+        self.base_rate_hz()
+        return identity
 
     def close(self) -> None:
         self._port.close()
