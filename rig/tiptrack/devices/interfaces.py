@@ -16,6 +16,7 @@ table works in degrees (its controller is set to degrees), the chamber in degC (
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar, runtime_checkable
 
@@ -183,25 +184,98 @@ class Chamber(Protocol):
         """Terminate any profile and set the set point to the safe ambient value."""
 
 
+@dataclass(frozen=True)
+class StageRecord:
+    """What a cyclic synchronous streaming session (``Stage.stream``) recorded, one entry per SYNC, arrays of
+    equal length n: ``sync_index`` (n, int64: 0 for the session's first SYNC, then one per SYNC received),
+    ``sync_t_ns`` (n, int64: the host-side time of each SYNC on the station's clock, when it arrived or, from a
+    host producer, when it was sent), ``positions`` {axis: (n,) float64} (each axis' position actual latched at
+    that SYNC, SI of the axis: m or rad; NaN where its TPDO never came), ``statusword`` {axis: (n,) uint16} (0
+    where missing), ``setpoints`` {axis: (n,) float64} (the set-point that took effect at that SYNC, SI; the
+    drive's position at the start for SYNC 0). Counts: ``missing`` {axis: SYNCs whose TPDO from that axis never
+    came}, ``late`` {axis: TPDOs that came after the next SYNC (their value is kept)}, ``setpoints_late`` (SYNCs
+    whose next set-points were sent after that next SYNC was due). ``period_s`` is the SYNC period."""
+
+    sync_index: np.ndarray
+    sync_t_ns: np.ndarray
+    positions: dict[str, np.ndarray]
+    statusword: dict[str, np.ndarray]
+    setpoints: dict[str, np.ndarray]
+    missing: dict[str, int]
+    late: dict[str, int]
+    setpoints_late: int
+    period_s: float
+
+    def __len__(self) -> int:
+        return int(self.sync_index.shape[0])
+
+    @property
+    def axes(self) -> tuple[str, ...]:
+        return tuple(self.positions)
+
+
+@runtime_checkable
+class StageStream(Protocol):
+    """A running streaming session (``Stage.stream``); a context manager whose exit stops it. ``cycles`` is the
+    number of SYNCs recorded so far."""
+
+    @property
+    def cycles(self) -> int: ...
+
+    def wait(self, cycles: int, timeout_s: float | None = None) -> None:
+        """Wait (on the station's clock) until ``cycles`` SYNCs have been recorded. Raises what stopped the
+        session's set-points meanwhile: DeviceLimitError (a set-point outside the travel or too fast, never
+        sent: the drives hold the last one), DeviceFault (a drive faulted, seen in its TPDO's statusword), or the
+        error the ``setpoints`` callable raised; DeviceTimeout when the SYNCs do not come in time."""
+
+    def record(self) -> StageRecord:
+        """What has been recorded so far (after ``stop``: the whole session)."""
+
+    def stop(self, timeout_s: float | None = None) -> StageRecord:
+        """End the session: the SYNC producer stopped, every streamed drive back in profile position mode
+        (left enabled, where the set-points left it); returns the record. Raises, after all that, what
+        stopped the set-points (as ``wait``)."""
+
+    def __enter__(self) -> StageStream: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+
 @runtime_checkable
 class Stage(Protocol):
-    """A multi-axis linear reference stage (CANopen CiA 402 drives), positions in metres. Axes are named
-    ('x', 'y', 'z'). Implemented in stage_canopen.py."""
+    """The reference stage (CANopen CiA 402 drives, one per axis), in SI: linear axes ('x', 'y', 'z') in metres,
+    rotary wrist axes ('roll', 'pitch') in radians. Implemented in stage_canopen.py.
+
+    Besides the profile-position moves, ``stream`` drives axes in cyclic synchronous position mode: a SYNC every
+    ``period_s``, on each SYNC the set-points for the next one, and every axis' position actual latched at every
+    SYNC (a ``StageRecord``)."""
 
     @property
     def axes(self) -> tuple[str, ...]: ...
 
     def identity(self) -> DeviceIdentity: ...
 
+    def axis_kind(self, axis: str) -> str:
+        """'linear' (metres) or 'rotary' (radians)."""
+
+    def travel(self, axis: str) -> tuple[float, float]:
+        """The travel the host allows (min, max; SI of the axis): the station file's, narrowed by the drive's
+        software limits."""
+
     def enable(self, axis: str) -> None:
         """Walk the drive's state machine to 'operation enabled' (resetting a fault first if there is one)."""
 
     def disable(self, axis: str) -> None: ...
 
-    def move_to(self, axis: str, position_m: float, velocity_m_s: float | None = None) -> None:
-        """Start a profile-position move (limits checked first); returns at once."""
+    def move_to(self, axis: str, position: float, velocity: float | None = None) -> None:
+        """Start a profile-position move to ``position`` (SI of the axis) at ``velocity`` (m/s or rad/s; None:
+        the axis' default); limits checked first (DeviceLimitError, nothing sent); returns at once."""
 
-    def position_m(self, axis: str) -> float: ...
+    def position(self, axis: str) -> float:
+        """The position actual, SI of the axis (m or rad)."""
+
+    def position_m(self, axis: str) -> float:
+        """``position`` of a linear axis, in metres (DeviceLimitError for a rotary one)."""
 
     def target_reached(self, axis: str) -> bool: ...
 
@@ -209,8 +283,19 @@ class Stage(Protocol):
 
     def fault_reset(self, axis: str) -> None: ...
 
+    def stream(self, axes: Sequence[str], setpoints: Callable[[int, float], Mapping[str, float]],
+               period_s: float | None = None) -> StageStream:
+        """Start cyclic synchronous streaming of ``axes`` (each enabled first, then switched to cyclic synchronous
+        position mode) with a SYNC every ``period_s`` (None: the station file's). On SYNC k the driver sends
+        every axis' set-point for SYNC k+1, ``setpoints(k + 1, t_s)`` {axis: position, SI}, ``t_s`` the run time
+        SYNC k+1 is due (SYNC 0's time plus k+1 periods); SYNC 0 holds the drives where they are. ``setpoints``
+        runs on the driver's receiving thread: it must return quickly and not call the stage. Returns once the
+        first SYNC has come (DeviceTimeout if none does). End the trajectory at rest: ``stop`` holds the drives at
+        the last set-point."""
+
     def safe(self) -> None:
-        """Halt every axis and disable its power stage."""
+        """End any streaming session (the drives back in profile position mode), then halt every axis and
+        disable its power stage."""
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,10 @@
-"""The reference XYZ stage: one CANopen CiA 402 drive per axis, driven through the ``canopen`` package on a
-python-can bus (an slcan adapter by default; any python-can interface, e.g. socketcan, on the bench).
+"""The reference stage: one CANopen CiA 402 drive per axis, the linear x, y, z (metres) and the rotary wrist axes
+roll and pitch (radians), driven through the ``canopen`` package on a python-can bus (an slcan adapter by
+default; any python-can interface, e.g. socketcan, on the bench). Positions are SI of the axis on the host and
+counts on the wire (``counts_per_m``, or ``counts_per_rev`` per 2 pi); the travel is checked on the host, in SI,
+before anything is sent.
 
-What the driver does on the wire (all by SDO, no PDO mapping needed):
+What the driver does on the wire, by SDO unless said otherwise:
 
 * opening: NMT start (``000 [01 n]``), heartbeat producer 0x1017, a self-check (0x1000 must be a CiA 402
   device, 0x1008/0x100A/0x1018 identity, 0x1001 error register), the drive's software limits 0x607D
@@ -14,7 +17,45 @@ What the driver does on the wire (all by SDO, no PDO mapping needed):
 * ``target_reached`` / ``wait_reached``: statusword bit 10; a fault bit (3) raises DeviceFault with the
   drive's error code 0x603F (or the last EMCY's);
 * ``fault_reset``: controlword 0x00 then 0x80 (rising edge of bit 7), confirmed by leaving FAULT;
-* ``safe``: quick stop 0x02 (ramp at 0x6085), then disable voltage 0x00, on every axis.
+* ``safe``: any streaming session ended first (below), then quick stop 0x02 (ramp at 0x6085) and disable
+  voltage 0x00 on every axis (and 0x6060 = 1 on a drive a session could not take out of CSP).
+
+``stream`` (cyclic synchronous position mode, CSP), in this order:
+
+1. each streamed axis: enabled as above; its position actual 0x6064 read (inside the travel, or nothing is
+   streamed); RPDO1 and TPDO1 through the canopen package's PDO classes (``node.rpdo[1]``/``node.tpdo[1]``:
+   ``read()`` what the drive has, then unless it is already so ``save()``: COB-ID with bit 31 set, transmission
+   type 1, mapping count 0, the entries, the count, the COB-ID valid): RPDO1 on 0x200+n mapping 0x607A:00
+   (INTEGER32), TPDO1 on 0x180+n mapping 0x6064:00 (INTEGER32) and 0x6041:00 (UNSIGNED16), both synchronous
+   (type 1: the RPDO takes effect at the next SYNC, the TPDO goes out at every SYNC); the interpolation period
+   0x60C2 (sub 1 value, sub 2 index: period = value * 10^index s); 0x607A = the position actual (the drive holds
+   where it is); 0x6060 = 8, confirmed on 0x6061; NMT start;
+2. a receiving thread of the session's own, gated on the station's clock (below);
+3. the SYNC producer: a drive (``sync_producer: node``): 0x1005 = 0x80 (not producing), 0x1006 = the period in
+   us, 0x1005 = 0x40000080 (bit 30: produce); or the host (``host``): a thread that sends SYNC (``080 []``) every
+   period on the station's clock;
+4. on every SYNC k (``080 []`` received, or sent by the host): its host-side time ``clock.now_ns()``, then each
+   axis' set-point for SYNC k+1 as its RPDO (``2nn [counts]``), from ``setpoints(k + 1, t_s)`` (``t_s``: SYNC 0's
+   time plus k+1 periods), checked on the host first (inside the travel, and no faster than the drive's
+   0x607F); SYNC 0 holds every drive where it is. A set-point refused, a drive's statusword out of operation
+   enabled, or the callable's own error stops the set-points (the drives hold the last one) and is raised by
+   the session's ``wait`` and ``stop``;
+5. every TPDO (``18n [position, statusword]``) is the position latched at the last SYNC received; a second
+   TPDO from a drive before the next SYNC while the SYNC before has none means the first was late: it goes to
+   that SYNC (counted ``late``); a SYNC no TPDO of an axis came for is counted ``missing`` (NaN in the record);
+   set-points sent when the next SYNC was already due are counted ``setpoints_late``;
+6. ``stop``: the SYNC producer stopped (0x1005 = 0x80, or the host's thread), a couple of periods for the last
+   TPDOs, each drive back in profile position mode (0x6060 = 1, confirmed on 0x6061; left enabled where the last
+   set-point left it), the ungated receiving thread back; returns the ``StageRecord``.
+
+The gate: the callbacks run in python-can's notifier thread, which reads the bus through ``_ClockedBus``: each
+receive blocks inside ``Clock.waiting``, with "a frame is there to read" as the wait's end, and reads the frame
+outside it. For a session the notifier is replaced by one whose thread gates itself on the clock
+(``Clock.gate``) at its first receive: on the emulated station the world holds while that thread handles a
+frame and steps only while it waits for the next, so the set-points for SYNC k+1 are on the line before the
+world steps to SYNC k+1, however slow the host. At the session's end that thread parks in long sleeps on the
+clock (a gated thread waiting for frames would keep the world attentive at every step; one that ended would
+hold a remote world's gate) and an ungated notifier takes over. On the bench (WallClock) the gate is free.
 
 Every call has a deadline in run time from the station's clock (``timeout_s``, default from the settings;
 tiptrack.devices.deadline, as every driver); each SDO request waits at most ``sdo_timeout_s`` of it (converted
@@ -24,12 +65,14 @@ DeviceTimeout (a late answer to a request already asked again is discarded and t
 a dead port DeviceDisconnected; a drive fault DeviceFault with the error code; a malformed answer
 DeviceProtocolError; a request outside the limits DeviceLimitError before anything is sent. A garbled line
 from the adapter stops python-can's receive thread; the driver notices, counts it, restarts the thread and asks
-again.
+again (a session's gated thread drops the line and goes on).
 
 Wire trace (tiptrack.logs.ExchangeTrace, DEBUG on ``tiptrack.wire.stage``): every SDO request and its answer
 (``node 1 read 0x6041:00 -> 0x1237``, ``node 1 write 0x6040:00 = 0x000F -> ok``, ``... -> abort 0x06020000``,
-``... -> no answer within 0.5 s; asking again``), a run of identical reads (statusword polls) as one line and a
-count; NMT commands, EMCY frames received and heartbeat state changes. Errors are logged at WARNING where they are
+``... -> no answer within 0.5 s; asking again``; the PDO classes' transfers in hex, and a line per PDO
+configured), a run of identical reads (statusword polls) as one line and a count; NMT commands, EMCY frames
+received and heartbeat state changes; a streaming session's start and end (its counts), a line per second of
+SYNCs, and its first late or unexpected TPDOs. Errors are logged at WARNING where they are
 raised (an EMCY with an error code too), retries at INFO.
 """
 
@@ -37,14 +80,19 @@ from __future__ import annotations
 
 import collections
 import logging
+import math
+import select
 import struct
 import threading
-from collections.abc import Callable, Mapping
+import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import can
 import canopen
+import numpy as np
+from canopen.objectdictionary import INTEGER8, INTEGER32, UNSIGNED8, UNSIGNED16, UNSIGNED32, ODRecord, ODVariable
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 
 from tiptrack.clock import Clock
@@ -58,7 +106,7 @@ from tiptrack.devices.errors import (
     DeviceRejected,
     DeviceTimeout,
 )
-from tiptrack.devices.interfaces import DeviceIdentity
+from tiptrack.devices.interfaces import DeviceIdentity, StageRecord
 from tiptrack.logs import ExchangeTrace, logged
 
 logger = logging.getLogger(__name__)
@@ -90,6 +138,12 @@ CW_CHANGE_IMMEDIATELY = 0x20
 CW_FAULT_RESET = 0x80
 
 MODE_PROFILE_POSITION = 1
+MODE_CYCLIC_SYNC_POSITION = 8
+_PARK_S = 60.0  # run time a retired gated thread sleeps at a time (see _ClockedBus)
+SYNC_COB_ID = 0x80  # 0x1005's COB-ID of SYNC
+SYNC_GENERATE = 1 << 30  # 0x1005 bit 30: the node produces SYNC every 0x1006 us
+AXIS_KINDS = ("linear", "rotary")
+_RATE_SUFFIX = {"velocity": "_s", "acceleration": "_s2", "position_window": ""}
 _MAX_STALE_ANSWERS = 3  # per request; beyond that a node answering other objects is a protocol error
 _STALLED = 0.1  # an SDO wait in which less than this share of it passed on the station's clock: a stalled world
 _MAX_STRETCH = 16.0  # the most an SDO wait is stretched (in wall time) while the clock stalls
@@ -118,7 +172,9 @@ def state_of(statusword: int) -> str:
 @dataclass(frozen=True)
 class StageAxisSettings:
     """One axis: its drive's node id, the drive's position scale, the travel the host allows, and the default
-    motion profile."""
+    motion profile. ``kind`` 'linear' (metres: the ``_m`` fields) or 'rotary' (radians: ``counts_per_rev`` and the
+    ``_rad`` fields); the other kind's fields are not used. ``scale``, ``low``, ``high``, ``velocity``,
+    ``acceleration`` and ``position_window`` are the axis' own, in SI of its kind."""
 
     node_id: int
     counts_per_m: float = 1e7
@@ -127,17 +183,56 @@ class StageAxisSettings:
     velocity_m_s: float = 0.02
     acceleration_m_s2: float = 0.2
     position_window_m: float = 2e-6
+    kind: str = "linear"
+    counts_per_rev: float = 4194304.0
+    min_rad: float = math.radians(-35.0)
+    max_rad: float = math.radians(35.0)
+    velocity_rad_s: float = math.radians(90.0)
+    acceleration_rad_s2: float = math.radians(900.0)
+    position_window_rad: float = math.radians(0.001)
 
     def __post_init__(self) -> None:
         if not 1 <= self.node_id <= 127:
             raise ValueError(f"node_id must be 1..127, got {self.node_id!r}")
-        if not self.counts_per_m > 0:
-            raise ValueError(f"counts_per_m must be positive, got {self.counts_per_m!r}")
-        if not self.max_m > self.min_m:
-            raise ValueError(f"max_m must exceed min_m, got {self.min_m!r}..{self.max_m!r}")
-        for name in ("velocity_m_s", "acceleration_m_s2", "position_window_m"):
+        if self.kind not in AXIS_KINDS:
+            raise ValueError(f"kind must be one of {AXIS_KINDS}, got {self.kind!r}")
+        scale, unit = ("counts_per_m", "m") if self.kind == "linear" else ("counts_per_rev", "rad")
+        if not getattr(self, scale) > 0:
+            raise ValueError(f"{scale} must be positive, got {getattr(self, scale)!r}")
+        if not self.high > self.low:
+            raise ValueError(f"max_{unit} must exceed min_{unit}, got {self.low!r}..{self.high!r}")
+        for name in ("velocity", "acceleration", "position_window"):
             if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+                raise ValueError(f"{name}_{unit}{_RATE_SUFFIX[name]} must be positive, got {getattr(self, name)!r}")
+
+    @property
+    def unit(self) -> str:
+        return "m" if self.kind == "linear" else "rad"
+
+    @property
+    def scale(self) -> float:
+        """Counts per SI unit of the axis (per metre, or per radian)."""
+        return self.counts_per_m if self.kind == "linear" else self.counts_per_rev / (2.0 * math.pi)
+
+    @property
+    def low(self) -> float:
+        return self.min_m if self.kind == "linear" else self.min_rad
+
+    @property
+    def high(self) -> float:
+        return self.max_m if self.kind == "linear" else self.max_rad
+
+    @property
+    def velocity(self) -> float:
+        return self.velocity_m_s if self.kind == "linear" else self.velocity_rad_s
+
+    @property
+    def acceleration(self) -> float:
+        return self.acceleration_m_s2 if self.kind == "linear" else self.acceleration_rad_s2
+
+    @property
+    def position_window(self) -> float:
+        return self.position_window_m if self.kind == "linear" else self.position_window_rad
 
 
 @dataclass(frozen=True)
@@ -151,6 +246,9 @@ class CanopenStageSettings:
     sdo_timeout_s: float = 0.5  # run time one SDO request waits for its answer
     heartbeat_ms: int = 100  # asked of every drive (0: off)
     poll_s: float = 0.02  # statusword polling period while waiting
+    sync_period_s: float = 0.004  # the SYNC period of cyclic synchronous streaming (stream's default)
+    sync_producer: str = "node"  # 'node': a drive produces SYNC (0x1005/0x1006); 'host': the driver does
+    sync_producer_node: int | None = None  # the producing drive's node id (None: the first axis')
 
     def __post_init__(self) -> None:
         if not self.port:
@@ -160,17 +258,28 @@ class CanopenStageSettings:
         ids = [a.node_id for a in self.axes.values()]
         if len(set(ids)) != len(ids):
             raise ValueError(f"stage: node ids must be distinct, got {ids}")
-        for name in ("timeout_s", "sdo_timeout_s", "poll_s"):
+        for name in ("timeout_s", "sdo_timeout_s", "poll_s", "sync_period_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"stage: {name} must be positive, got {getattr(self, name)!r}")
+        if self.sync_producer not in ("node", "host"):
+            raise ValueError(f"stage: sync_producer must be 'node' or 'host', got {self.sync_producer!r}")
+        if self.sync_producer_node is not None and self.sync_producer_node not in ids:
+            raise ValueError(f"stage: sync_producer_node {self.sync_producer_node} is none of the axes' nodes {ids}")
+
+    @property
+    def producer_node(self) -> int:
+        """The node that produces SYNC when ``sync_producer`` is 'node'."""
+        return self.sync_producer_node or next(iter(self.axes.values())).node_id
 
 
 @dataclass
 class StageStatistics:
     sdo_requests: int = 0
     sdo_retries: int = 0
-    garbled_lines: int = 0  # receive-thread restarts after an undecodable adapter line
+    garbled_lines: int = 0  # receive-thread restarts after an undecodable adapter line (or lines dropped, below)
     stale_answers: int = 0  # answers to an earlier request, arrived after it was asked again (discarded)
+    streams: int = 0  # cyclic synchronous streaming sessions started
+    unexpected_tpdos: int = 0  # a second TPDO from one drive between two SYNCs with nothing late to explain it
 
 
 @dataclass(frozen=True)
@@ -186,15 +295,170 @@ class _Axis:
     name: str
     settings: StageAxisSettings
     node: canopen.RemoteNode
-    min_m: float
-    max_m: float
-    max_velocity_m_s: float | None = None
+    low: float  # the travel the driver allows (SI): the settings' narrowed by the drive's software limits
+    high: float
+    max_velocity: float | None = None  # the drive's 0x607F (SI per second)
     controlword: int = 0
     profile_velocity_counts: int | None = None
-    target_m: float | None = None
+    target: float | None = None
+    csp: bool = False  # switched to cyclic synchronous position mode and not yet back
     heartbeats: int = 0  # heartbeats received (the receive thread counts them)
     heartbeat_state: int | None = None
     error_code: int | None = None  # the last 0x603F read
+
+
+class _ClockedBus:
+    """The python-can bus the driver's receiving thread (python-can's notifier) reads, with its waits on the
+    station's clock: each ``recv`` blocks inside ``Clock.waiting``, with the frame's arrival as the wait's end
+    (``pending``), and reads the frame outside it.
+
+    A streaming session's receiving thread is gated (``gate_next_receiver``: the next thread to receive gates
+    itself, ``Clock.gate``): on the emulated station the world then holds while it handles a frame (a SYNC: the
+    next set-points sent) and steps only while it waits for the next one. A gated thread that waited for frames
+    after its session would keep the world attentive at every step, so at the session's end it is retired: it
+    parks in long sleeps on the clock (``_park``) until the driver closes, and an ungated thread takes over the
+    bus. On the bench all of it is free (WallClock). Everything else (send, shutdown, the adapter's attributes)
+    is the wrapped bus'."""
+
+    def __init__(self, bus: can.BusABC, clock: Clock, on_garbled: Callable[[BaseException], None] | None = None
+                 ) -> None:
+        self._bus = bus
+        self._clock = clock
+        self._on_garbled = on_garbled
+        self._gate_next = False
+        self.gated_thread: int | None = None  # the receiving thread gated for the present session
+        self._gated: set[int] = set()
+        self._retired: dict[int, threading.Event] = {}  # thread -> set once it has parked
+        self.closed = False  # the driver has closed: parked threads end
+        try:
+            self._fd: int | None = int(bus.fileno())
+        except (NotImplementedError, can.CanError, OSError, ValueError, AttributeError):
+            self._fd = None  # no descriptor to wait on: the bus' own blocking receive, inside waiting()
+        self._queue = getattr(bus, "_queue", None)  # slcan: lines read while it waited for its own answers
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._bus, name)
+
+    def gate_next_receiver(self) -> None:
+        """The next thread to receive gates itself (start it after the previous receiver has stopped)."""
+        self.gated_thread = None
+        self._gate_next = True
+
+    def retire(self, ident: int) -> threading.Event:
+        """The gated thread ``ident`` parks at its next turn (out of any receive); the event says it has."""
+        parked = self._retired.setdefault(ident, threading.Event())
+        if self.gated_thread == ident:
+            self.gated_thread = None
+        return parked
+
+    def pending(self) -> bool:
+        """A frame, or a part of one, is there to be read: the receiving thread's wait is about to end."""
+        if self._queue is not None and self._queue.qsize():
+            return True
+        if self._fd is None:
+            return False
+        try:
+            readable, _, _ = select.select([self._fd], [], [], 0)
+        except (OSError, ValueError):
+            return False  # a closed port: the receive raises on its own
+        return bool(readable)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        me = threading.get_ident()
+        if self._gate_next:
+            self._gate_next = False
+            self._clock.gate()
+            self._gated.add(me)
+            self.gated_thread = me
+        if self._fd is None:
+            if me in self._retired:
+                self._park(me)
+                return None
+            with self._clock.waiting():
+                return self._bus.recv(timeout)
+        end = None if timeout is None else time.monotonic() + timeout
+        while True:
+            if me in self._retired:
+                self._park(me)
+                return None
+            if self.closed:
+                return None
+            if not self.pending():
+                left = None if end is None else end - time.monotonic()
+                if left is not None and left <= 0:
+                    return None
+                try:
+                    with self._clock.waiting(self.pending):
+                        select.select([self._fd], [], [], left)
+                except (OSError, ValueError):
+                    if self.closed:
+                        return None
+                    raise
+                continue  # the retired check before reading
+            try:
+                message = self._bus.recv(0)
+            except (ValueError, IndexError) as error:
+                if me not in self._gated or self._on_garbled is None:
+                    raise  # the notifier stops; the driver restarts it (CanopenStage._check_transport)
+                # a gated thread never ends on a garbled line (a gated thread that ended would hold a remote
+                # world's gate for good): the undecodable line is counted and dropped
+                self._on_garbled(error)
+                message = None
+            if message is not None:
+                return message
+            if end is not None and time.monotonic() >= end:
+                return None
+
+    def _park(self, me: int) -> None:
+        self._retired[me].set()
+        while not self.closed and not getattr(self._clock, "closed", False):
+            self._clock.sleep(_PARK_S)
+
+
+def _variable(name: str, index: int, subindex: int, data_type: int, access: str = "rw") -> ODVariable:
+    variable = ODVariable(name, index, subindex)
+    variable.data_type = data_type
+    variable.access_type = access
+    return variable
+
+
+def _drive_dictionary() -> canopen.ObjectDictionary:
+    """The objects of CiA 301/402 the driver maps into PDOs (RPDO1/TPDO1 communication and mapping records, target
+    and actual position, statusword, and the controlword and modes a drive's default mapping holds), for the
+    canopen package's PDO classes. Every other object the driver reads and writes by index (SDO), untyped."""
+    dictionary = canopen.ObjectDictionary()
+    for communication, mapping, label in ((0x1400, 0x1600, "RPDO1"), (0x1800, 0x1A00, "TPDO1")):
+        record = ODRecord(f"{label} communication parameter", communication)
+        record.add_member(_variable("Highest sub-index supported", communication, 0, UNSIGNED8, "ro"))
+        record.add_member(_variable("COB-ID", communication, 1, UNSIGNED32))
+        record.add_member(_variable("Transmission type", communication, 2, UNSIGNED8))
+        dictionary.add_object(record)
+        record = ODRecord(f"{label} mapping parameter", mapping)
+        record.add_member(_variable("Number of mapped objects", mapping, 0, UNSIGNED8))
+        for k in range(1, 9):
+            record.add_member(_variable(f"Mapped object {k}", mapping, k, UNSIGNED32))
+        dictionary.add_object(record)
+    for index, name, data_type in ((0x6040, "Controlword", UNSIGNED16), (0x6041, "Statusword", UNSIGNED16),
+                                   (0x6060, "Modes of operation", INTEGER8),
+                                   (0x6061, "Modes of operation display", INTEGER8),
+                                   (0x6064, "Position actual value", INTEGER32),
+                                   (0x607A, "Target position", INTEGER32)):
+        dictionary.add_object(_variable(name, index, 0, data_type))
+    return dictionary
+
+
+def _interpolation_period(period_s: float) -> tuple[int, int]:
+    """0x60C2's (value, index): period = value * 10^index s, value 1..255, the largest index that fits."""
+    for index in range(0, -7, -1):
+        value = period_s / 10.0**index
+        if 1 <= round(value) <= 255 and abs(value - round(value)) < 1e-6 * value:
+            return int(round(value)), index
+    raise ValueError(f"a SYNC period of {period_s!r} s is no whole number (1..255) of 1 s .. 1 us")
+
+
+def _frame_bits(data_bytes: int) -> int:
+    """A standard CAN frame's length on the bus with the worst bit stuffing (bits)."""
+    return 47 + 8 * data_bytes + (34 + 8 * data_bytes - 1) // 4
 
 
 class CanopenStage:
@@ -207,28 +471,34 @@ class CanopenStage:
         self.statistics = StageStatistics()
         self._lock = threading.RLock()
         self._emergencies: collections.deque[Emergency] = collections.deque(maxlen=64)
-        self._network = canopen.Network(bus)
-        self._network.NOTIFIER_CYCLE = 0.1  # the receive thread's wait: close() returns within it
         self._device = f"stage {settings.port}"
         self.wire = ExchangeTrace("stage")
+        self._stream: CanopenStageStream | None = None
+        self._sync_thread: _HostSync | None = None  # the host's SYNC producer of the running session
+        self._raw_trace = threading.local()  # .on: trace each SDO transfer (the PDO classes' own)
         try:
             if bus is None:
                 options = {"sleep_after_open": 0} if settings.interface == "slcan" else {}
-                self._network.connect(interface=settings.interface, channel=settings.port,
-                                      bitrate=settings.bitrate, **options)
-            else:
-                self._network.connect()
+                bus = can.Bus(interface=settings.interface, channel=settings.port, bitrate=settings.bitrate,
+                              **options)
+            self._bus = _ClockedBus(bus, clock, self._on_garbled)
+            self._network = canopen.Network(self._bus)
+            self._network.NOTIFIER_CYCLE = 0.1  # the receive thread's wait: close() returns within it
+            self._network.connect()
         except (can.CanError, OSError, ValueError) as error:
             raise logged(logger, DeviceDisconnected(self._device, f"cannot open the CAN adapter: {error}")) from None
         self.wire.event("open %s (%s, %d bit/s)", settings.port, settings.interface, settings.bitrate)
         self._axes: dict[str, _Axis] = {}
         for name, axis_settings in settings.axes.items():
-            node = canopen.RemoteNode(axis_settings.node_id, canopen.ObjectDictionary())
+            node = canopen.RemoteNode(axis_settings.node_id, _drive_dictionary())
             self._network.add_node(node)
+            self._trace_sdo_transfers(node)
             node.emcy.add_callback(lambda error, axis=name: self._on_emcy(axis, error))
-            self._axes[name] = _Axis(name, axis_settings, node, axis_settings.min_m, axis_settings.max_m)
+            self._axes[name] = _Axis(name, axis_settings, node, axis_settings.low, axis_settings.high)
             node.nmt.add_heartbeat_callback(lambda state, axis=name: self._on_heartbeat(axis, state))
+            node.tpdo[1].add_callback(lambda pdo, axis=name: self._on_tpdo(axis, pdo))
             self._wait_for_answers_on_the_clock(node.sdo)
+        self._network.subscribe(SYNC_COB_ID, self._on_sync_frame)
         try:
             budget_s = open_timeout_s or settings.timeout_s
             for name in self._axes:
@@ -249,8 +519,36 @@ class CanopenStage:
 
         sdo.read_response = waiting_read_response
 
+    def _trace_sdo_transfers(self, node: canopen.RemoteNode) -> None:
+        """Each SDO transfer the canopen package's PDO classes make (their read() and save()) on the wire trace,
+        as the driver's own are (``_upload``/``_download`` trace theirs in decoded form)."""
+        sdo, upload, download = node.sdo, node.sdo.upload, node.sdo.download
+
+        def traced_upload(index: int, subindex: int) -> bytes:
+            data = upload(index, subindex)
+            if getattr(self._raw_trace, "on", False):
+                value = int.from_bytes(bytes(data), "little") if len(data) <= 4 else bytes(data).hex(" ")
+                self.wire.exchange(f"node {node.id} read 0x{index:04X}:{subindex:02X}",
+                                   f"0x{value:X}" if isinstance(value, int) else value)
+            return data
+
+        def traced_download(index: int, subindex: int, data: bytes, force_segment: bool = False) -> None:
+            download(index, subindex, data, force_segment)
+            if getattr(self._raw_trace, "on", False):
+                value = int.from_bytes(bytes(data), "little", signed=False)
+                self.wire.exchange(f"node {node.id} write 0x{index:04X}:{subindex:02X} = 0x{value:X}", "ok")
+
+        sdo.upload, sdo.download = traced_upload, traced_download
+
     # ------------------------------------------------------------------------------------------ life cycle
     def close(self) -> None:
+        stream = self._stream
+        if stream is not None and stream.active:
+            try:
+                stream.end(self.settings.timeout_s)
+            except Exception as error:  # noqa: BLE001 - closing: the port goes anyway
+                logger.warning("%s: ending the streaming session on close: %s", self._device, error)
+        self._bus.closed = True  # parked threads end
         self.wire.flush()
         bus = self._network.bus
         try:
@@ -285,8 +583,12 @@ class CanopenStage:
 
     def enable(self, axis: str, timeout_s: float | None = None) -> None:
         """NMT operational, fault reset if needed, then shutdown -> switch on -> enable operation."""
+        self._require_not_streaming(axis)
         with self._lock:
-            budget = self._budget(timeout_s)
+            self._enable(axis, self._budget(timeout_s))
+
+    def _enable(self, axis: str, budget: Deadline) -> None:
+        with self._lock:
             ax = self._axis(axis)
             if ax.node.nmt.state != "OPERATIONAL":
                 self._configure(axis, budget)
@@ -294,6 +596,7 @@ class CanopenStage:
                 self._fault_reset(axis, budget)
             if self._upload(axis, 0x6061, 0, "<b", budget) != MODE_PROFILE_POSITION:
                 self._download(axis, 0x6060, 0, "<b", MODE_PROFILE_POSITION, budget)
+            ax.csp = False
             path = {
                 "SWITCH ON DISABLED": CW_SHUTDOWN,
                 "READY TO SWITCH ON": CW_SWITCH_ON,
@@ -306,7 +609,7 @@ class CanopenStage:
                 statusword = self._statusword(axis, budget)
                 state = state_of(statusword)
                 if state == "OPERATION ENABLED":
-                    ax.target_m = None
+                    ax.target = None
                     return
                 if state == "FAULT":
                     raise self._fault_error(axis, budget, "faulted while being enabled")
@@ -323,23 +626,39 @@ class CanopenStage:
         with self._lock:
             budget = self._budget(timeout_s)
             self._controlword(axis, CW_SHUTDOWN, budget)
-            self._axis(axis).target_m = None
+            self._axis(axis).target = None
 
-    def move_to(self, axis: str, position_m: float, velocity_m_s: float | None = None,
-                timeout_s: float | None = None) -> None:
-        """Start a profile-position move to ``position_m``; returns once the drive acknowledged the set-point."""
+    def axis_kind(self, axis: str) -> str:
+        """'linear' (metres) or 'rotary' (radians)."""
+        return self._axis(axis).settings.kind
+
+    def travel(self, axis: str) -> tuple[float, float]:
+        """The travel the driver allows (SI of the axis): the settings' narrowed by the drive's software limits."""
+        ax = self._axis(axis)
+        return ax.low, ax.high
+
+    def move_to(self, axis: str, position: float, velocity: float | None = None, timeout_s: float | None = None,
+                *, velocity_m_s: float | None = None) -> None:
+        """Start a profile-position move to ``position`` (SI of the axis: m or rad) at ``velocity`` (m/s or rad/s;
+        ``velocity_m_s`` is its older name, for linear axes); returns once the drive acknowledged the set-point."""
+        if velocity_m_s is not None:
+            if velocity is not None:
+                raise TypeError("give velocity or velocity_m_s, not both")
+            self._require_linear(axis, "velocity_m_s")
+            velocity = velocity_m_s
         with self._lock:
             ax = self._axis(axis)
-            self._check_limits(ax, position_m, velocity_m_s)
+            self._check_limits(ax, position, velocity)
+            self._require_not_streaming(axis)
             budget = self._budget(timeout_s)
             self._require_enabled(axis, budget)
-            c = ax.settings.counts_per_m
-            velocity = velocity_m_s if velocity_m_s is not None else ax.settings.velocity_m_s
+            c = ax.settings.scale
+            velocity = velocity if velocity is not None else ax.settings.velocity
             velocity_counts = max(1, int(round(velocity * c)))
             if velocity_counts != ax.profile_velocity_counts:
                 self._download(axis, 0x6081, 0, "<I", velocity_counts, budget)
                 ax.profile_velocity_counts = velocity_counts
-            self._download(axis, 0x607A, 0, "<i", int(round(position_m * c)), budget)
+            self._download(axis, 0x607A, 0, "<i", int(round(position * c)), budget)
             if ax.controlword & CW_NEW_SETPOINT:
                 self._controlword(axis, CW_ENABLE_OPERATION, budget)
             self._controlword(axis, CW_ENABLE_OPERATION | CW_NEW_SETPOINT | CW_CHANGE_IMMEDIATELY, budget)
@@ -351,13 +670,19 @@ class CanopenStage:
                     self._name(axis), f"set-point not acknowledged within {budget.seconds:g} s "
                     f"(statusword 0x{statusword:04X})"))
             self._controlword(axis, CW_ENABLE_OPERATION, budget)
-            ax.target_m = position_m
+            ax.target = position
 
-    def position_m(self, axis: str, timeout_s: float | None = None) -> float:
+    def position(self, axis: str, timeout_s: float | None = None) -> float:
+        """The position actual 0x6064, SI of the axis (m or rad)."""
         with self._lock:
             ax = self._axis(axis)
             counts = self._upload(axis, 0x6064, 0, "<i", self._budget(timeout_s))
-            return counts / ax.settings.counts_per_m
+            return counts / ax.settings.scale
+
+    def position_m(self, axis: str, timeout_s: float | None = None) -> float:
+        """``position`` of a linear axis (m); DeviceLimitError for a rotary one."""
+        self._require_linear(axis, "position_m")
+        return self.position(axis, timeout_s)
 
     def target_reached(self, axis: str, timeout_s: float | None = None) -> bool:
         with self._lock:
@@ -383,9 +708,9 @@ class CanopenStage:
             raise logged(logger, DeviceFault(self._name(axis), f"left operation during the move (state {state})",
                                              code=statusword))
         if not ended:
-            target = self._axis(axis).target_m
-            raise logged(logger, DeviceTimeout(self._name(axis), f"target {target!r} m not reached within "
-                                               f"{budget.seconds:g} s"))
+            ax = self._axis(axis)
+            raise logged(logger, DeviceTimeout(self._name(axis), f"target {ax.target!r} {ax.settings.unit} not "
+                                               f"reached within {budget.seconds:g} s"))
 
     def fault_reset(self, axis: str, timeout_s: float | None = None) -> None:
         """Reset a drive fault (rising edge of controlword bit 7); the drive is then switch-on disabled.
@@ -393,9 +718,207 @@ class CanopenStage:
         with self._lock:
             self._fault_reset(axis, self._budget(timeout_s))
 
+    # --------------------------------------------------------------------------------- streaming (CSP)
+    def stream(self, axes: Sequence[str], setpoints: Callable[[int, float], Mapping[str, float]],
+               period_s: float | None = None, timeout_s: float | None = None) -> CanopenStageStream:
+        """Cyclic synchronous position streaming of ``axes`` with a SYNC every ``period_s`` (None: the settings'
+        ``sync_period_s``); see the module text for what goes on the wire. On SYNC k the driver sends each axis'
+        set-point for SYNC k+1, ``setpoints(k + 1, t_s)`` {axis: position SI}, ``t_s`` the run time SYNC k+1 is
+        due; SYNC 0 holds every drive where it is. Returns, once the first SYNC has come, the running session
+        (a context manager; ``stop()`` ends it and returns the record). ``timeout_s`` bounds each step of the
+        set-up (each axis' configuration, the SYNC producer's start, the first SYNC)."""
+        names = tuple(axes)
+        if not names or len(set(names)) != len(names):
+            raise ValueError(f"stream needs distinct axes, got {list(names)}")
+        for name in names:
+            self._axis(name)
+        period = self.settings.sync_period_s if period_s is None else float(period_s)
+        try:
+            interpolation = _interpolation_period(period) if period > 0 else None
+        except ValueError:
+            interpolation = None
+        period_us = int(round(period * 1e6))
+        if interpolation is None or abs(period_us * 1e-6 - period) > 1e-9:
+            raise logged(logger, DeviceLimitError(self._device, f"a SYNC period of {period!r} s is not a whole "
+                                                  "number of microseconds (0x1006) and of 1..255 units of 10^-k s "
+                                                  "(0x60C2)"))
+        bits = _frame_bits(0) + len(names) * (_frame_bits(4) + _frame_bits(6))  # SYNC, then an RPDO and a TPDO each
+        load = bits / period / self.settings.bitrate
+        if load > 1.0:
+            raise logged(logger, DeviceLimitError(self._device, f"{len(names)} axes every {period * 1e3:g} ms need "
+                                                  f"{bits / period / 1e3:.0f} kbit/s with the worst bit stuffing, "
+                                                  f"more than the bus' {self.settings.bitrate / 1e3:g} kbit/s"))
+        if load > 0.7:
+            logger.warning("%s: streaming %d axes every %g ms loads the bus to %.0f %% at worst", self._device,
+                           len(names), period * 1e3, 100 * load)
+        current = self._stream
+        if current is not None and current.running:
+            raise logged(logger, DeviceRejected(self._device, "a streaming session is running; stop it first"))
+        session = CanopenStageStream(self, names, setpoints, period)
+        self._stream = session
+        self.statistics.streams += 1
+        session.start(interpolation, period_us, timeout_s)
+        return session
+
+    def _enter_csp(self, axis: str, interpolation: tuple[int, int], budget: Deadline) -> int:
+        """Enable the drive, map RPDO1 (target) and TPDO1 (position actual, statusword) with transmission type 1,
+        the interpolation period, the target at the position actual, then mode 8 (confirmed on 0x6061) and NMT
+        operational. Returns the position actual (counts) the drive holds until the first set-point."""
+        with self._lock:
+            self._enable(axis, budget)
+            ax = self._axis(axis)
+            n = ax.settings.node_id
+            counts = int(self._upload(axis, 0x6064, 0, "<i", budget))
+            position = counts / ax.settings.scale
+            if not ax.low <= position <= ax.high:
+                raise logged(logger, DeviceLimitError(self._name(axis), f"the drive is at {position:g} "
+                                                      f"{ax.settings.unit}, outside the travel {ax.low:g}.."
+                                                      f"{ax.high:g}: not streamed"))
+            self._configure_pdo(axis, ax.node.rpdo[1], 0x200, ((0x607A, 0),), budget)
+            self._configure_pdo(axis, ax.node.tpdo[1], 0x180, ((0x6064, 0), (0x6041, 0)), budget)
+            self._download(axis, 0x60C2, 1, "<B", interpolation[0], budget)
+            self._download(axis, 0x60C2, 2, "<b", interpolation[1], budget)
+            self._download(axis, 0x607A, 0, "<i", counts, budget)  # CSP starts where the drive is
+            ax.csp = True  # from here on the session's end (or safe()) puts the drive back in profile position
+            self._download(axis, 0x6060, 0, "<b", MODE_CYCLIC_SYNC_POSITION, budget)
+            mode = self._upload(axis, 0x6061, 0, "<b", budget)
+            if mode != MODE_CYCLIC_SYNC_POSITION:
+                raise logged(logger, DeviceRejected(self._name(axis), f"not in cyclic synchronous position mode "
+                                                    f"(0x6061 = {mode})", code=mode))
+            self.wire.event("node %d NMT start remote node (0x01)", n)
+            try:
+                ax.node.nmt.send_command(0x01)
+            except can.CanError as error:
+                raise logged(logger, DeviceDisconnected(self._name(axis), f"NMT start failed: {error}")) from None
+            ax.node.rpdo[1].map[0].raw = counts
+            ax.target = None
+            return counts
+
+    def _configure_pdo(self, axis: str, pdo: Any, cob_base: int, entries: tuple[tuple[int, int], ...],
+                       budget: Deadline) -> None:
+        """One PDO through the canopen package's PDO classes: ``read()`` what the drive has, then (unless it is
+        already so) ``save()`` the COB-ID ``cob_base`` + node, transmission type 1 (synchronous, every SYNC),
+        enabled, mapping ``entries``: CiA 301's order (COB-ID with bit 31 set, transmission type, mapping count
+        0, the entries, the count, the COB-ID valid)."""
+        node = self._axis(axis).settings.node_id
+        label = "RPDO1" if cob_base == 0x200 else "TPDO1"
+        mapped = ", ".join(f"0x{index:04X}:{sub:02X}" for index, sub in entries)
+        request = f"node {node} {label}: COB-ID 0x{cob_base + node:03X}, transmission type 1, maps {mapped}"
+
+        def configure(_sdo: Any) -> bool:
+            self._raw_trace.on = True
+            try:
+                pdo.read()
+                found = (pdo.cob_id, pdo.enabled, pdo.trans_type, [(v.index, v.subindex, v.length) for v in pdo.map])
+                pdo.clear()
+                for index, subindex in entries:
+                    if pdo.add_variable(index, subindex) is None:
+                        raise ValueError(f"0x{index:04X}:{subindex:02X} is not in the driver's object dictionary")
+                pdo.cob_id, pdo.trans_type, pdo.enabled = cob_base + node, 1, True
+                wanted = (pdo.cob_id, pdo.enabled, pdo.trans_type, [(v.index, v.subindex, v.length) for v in pdo.map])
+                if wanted == found:
+                    return False
+                pdo.save()
+                return True
+            finally:
+                self._raw_trace.on = False
+
+        saved = self._sdo(axis, budget, f"configuring {label}", configure, request)
+        self.wire.exchange(request, "saved" if saved else "already so")
+
+    def _leave_csp(self, axis: str, budget: Deadline) -> None:
+        """Back to profile position mode (0x6060 = 1, confirmed on 0x6061); the drive stays enabled, where the last
+        set-point left it."""
+        with self._lock:
+            ax = self._axis(axis)
+            self._download(axis, 0x6060, 0, "<b", MODE_PROFILE_POSITION, budget)
+            mode = self._upload(axis, 0x6061, 0, "<b", budget)
+            if mode != MODE_PROFILE_POSITION:
+                raise logged(logger, DeviceRejected(self._name(axis), f"still in mode {mode} after 0x6060 = 1",
+                                                    code=mode))
+            ax.csp, ax.target = False, None
+
+    def _start_sync(self, session: CanopenStageStream, period_us: int, budget: Deadline) -> None:
+        if self.settings.sync_producer == "host":
+            session.listen()
+            self._sync_thread = _HostSync(self, session)
+            return
+        axis = self._axis_of_node(self.settings.producer_node)
+        with self._lock:
+            self._download(axis, 0x1005, 0, "<I", SYNC_COB_ID, budget)  # not producing while the period changes
+            self._download(axis, 0x1006, 0, "<I", period_us, budget)
+            session.listen()
+            self._download(axis, 0x1005, 0, "<I", SYNC_COB_ID | SYNC_GENERATE, budget)
+
+    def _stop_sync(self, session: CanopenStageStream, budget: Deadline) -> None:
+        if self.settings.sync_producer == "host":
+            if self._sync_thread is not None:
+                self._sync_thread.end(budget)
+                self._sync_thread = None
+            return
+        axis = self._axis_of_node(self.settings.producer_node)
+        with self._lock:
+            self._download(axis, 0x1005, 0, "<I", SYNC_COB_ID, budget)
+
+    def _take_gated_receiver(self, budget: Deadline) -> None:
+        """A receiving thread of the session's own, gated: the present one stopped (joined: out of any receive),
+        a new notifier whose thread gates itself at its first receive."""
+        network = self._network
+        if network.notifier is not None:
+            network.notifier.stop(1.0)
+        self._bus.gate_next_receiver()
+        network.notifier = can.Notifier(network.bus, network.listeners, network.NOTIFIER_CYCLE)
+        while self._bus.gated_thread is None:
+            if not self._sleep(budget):
+                raise logged(logger, DeviceTimeout(self._device, "the receiving thread did not take the gate"))
+
+    def _release_gated_receiver(self, budget: Deadline) -> None:
+        """The session's gated receiving thread parked (out of any receive), an ungated one in its place."""
+        ident = self._bus.gated_thread
+        network = self._network
+        if ident is None or network.notifier is None:
+            return
+        parked = self._bus.retire(ident)
+        readers = [r for r in getattr(network.notifier, "_readers", []) if isinstance(r, threading.Thread)]
+        while not parked.is_set() and any(r.is_alive() for r in readers):
+            if not self._sleep(budget):
+                raise logged(logger, DeviceTimeout(self._device, "the session's receiving thread did not park"))
+        network.notifier.stop(0.0)  # its thread parked: no join
+        network.notifier = can.Notifier(network.bus, network.listeners, network.NOTIFIER_CYCLE)
+
+    def _axis_of_node(self, node_id: int) -> str:
+        for name, ax in self._axes.items():
+            if ax.settings.node_id == node_id:
+                return name
+        raise logged(logger, DeviceLimitError(self._device, f"no axis on node {node_id} (the SYNC producer)"))
+
+    def _on_sync_frame(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """A SYNC on the bus (the receiving thread): its host-side time is the clock's now."""
+        t_ns = self.clock.now_ns()
+        session = self._stream
+        if session is not None and self.settings.sync_producer == "node":
+            session.on_sync(t_ns)
+
+    def _on_tpdo(self, axis: str, pdo: Any) -> None:
+        session = self._stream
+        if session is not None:
+            session.on_tpdo(axis, pdo)
+
+    def _on_garbled(self, error: BaseException) -> None:
+        self.statistics.garbled_lines += 1
+        logger.info("%s: garbled adapter line (%s) dropped", self._device, error)
+
     def safe(self, timeout_s: float | None = None) -> None:
-        """Quick stop, then disable voltage, on every axis; tries them all, then raises the first failure."""
+        """End a streaming session (SYNC production stopped, the drives back in profile position mode), then quick
+        stop and disable voltage on every axis, and profile position mode on any drive still in cyclic synchronous
+        mode; tries them all, then raises the first failure."""
         first: DeviceError | None = None
+        stream = self._stream
+        if stream is not None and stream.active:
+            try:
+                stream.end(timeout_s)
+            except DeviceError as error:
+                first = error
         for axis in self._axes:
             try:
                 with self._lock:
@@ -409,7 +932,10 @@ class CanopenStage:
                             if self._upload(axis, 0x606C, 0, "<i", budget) == 0 or not self._sleep(budget):
                                 break
                     self._controlword(axis, CW_DISABLE_VOLTAGE, budget)
-                    self._axis(axis).target_m = None
+                    self._axis(axis).target = None
+                    if self._axis(axis).csp:  # a session that could not end: never leave a drive in CSP
+                        self._download(axis, 0x6060, 0, "<b", MODE_PROFILE_POSITION, budget)
+                        self._axis(axis).csp = False
             except DeviceError as error:
                 first = first or error
         if first is not None:
@@ -437,9 +963,9 @@ class CanopenStage:
             return bytes(self._upload(axis, index, subindex, "raw", self._budget(timeout_s)))
 
     def limits_m(self, axis: str) -> tuple[float, float]:
-        """The travel the driver allows: the host's settings narrowed by the drive's software limits."""
-        ax = self._axis(axis)
-        return ax.min_m, ax.max_m
+        """``travel`` of a linear axis (m)."""
+        self._require_linear(axis, "limits_m")
+        return self.travel(axis)
 
     @property
     def emergencies(self) -> list[Emergency]:
@@ -487,20 +1013,32 @@ class CanopenStage:
                 return emergency.code or None
         return None
 
-    def _check_limits(self, ax: _Axis, position_m: float, velocity_m_s: float | None) -> None:
-        if not ax.min_m <= position_m <= ax.max_m:
-            raise logged(logger, DeviceLimitError(self._name(ax.name), f"target {position_m!r} m outside the travel "
-                                   f"{ax.min_m:g}..{ax.max_m:g} m; nothing was sent"))
-        if velocity_m_s is not None:
-            top = ax.max_velocity_m_s
-            if not velocity_m_s > 0 or (top is not None and velocity_m_s > top):
-                raise logged(logger, DeviceLimitError(self._name(ax.name), f"velocity {velocity_m_s!r} m/s outside "
-                                                      f"0..{top} m/s; nothing was sent"))
+    def _check_limits(self, ax: _Axis, position: float, velocity: float | None) -> None:
+        unit = ax.settings.unit
+        if not ax.low <= position <= ax.high:  # also refuses NaN
+            raise logged(logger, DeviceLimitError(self._name(ax.name), f"target {position!r} {unit} outside the "
+                                                  f"travel {ax.low:g}..{ax.high:g} {unit}; nothing was sent"))
+        if velocity is not None:
+            top = ax.max_velocity
+            if not velocity > 0 or (top is not None and velocity > top):
+                raise logged(logger, DeviceLimitError(self._name(ax.name), f"velocity {velocity!r} {unit}/s outside "
+                                                      f"0..{top} {unit}/s; nothing was sent"))
+
+    def _require_not_streaming(self, axis: str) -> None:
+        stream = self._stream
+        if stream is not None and stream.running and axis in stream.axes:
+            raise logged(logger, DeviceRejected(self._name(axis), "streaming (cyclic synchronous position mode); "
+                                                "stop the session first"))
+
+    def _require_linear(self, axis: str, what: str) -> None:
+        if self._axis(axis).settings.kind != "linear":
+            raise logged(logger, DeviceLimitError(self._name(axis), f"{what} is for linear axes; {axis} is rotary "
+                                                  "(radians: position, travel, move_to's velocity)"))
 
     def _configure(self, axis: str, budget: Deadline) -> None:
         """NMT start, heartbeat, self-check, limits and profile position mode for one drive."""
         ax = self._axis(axis)
-        c = ax.settings.counts_per_m
+        c = ax.settings.scale
         self._check_transport(axis)
         device_type = self._upload(axis, 0x1000, 0, "<I", budget)
         if device_type & 0xFFFF != 402:
@@ -517,15 +1055,17 @@ class CanopenStage:
             self._wait_heartbeat(axis, seen, budget)
         low = self._upload(axis, 0x607D, 1, "<i", budget) / c
         high = self._upload(axis, 0x607D, 2, "<i", budget) / c
-        ax.min_m, ax.max_m = max(ax.settings.min_m, low), min(ax.settings.max_m, high)
-        if not ax.max_m > ax.min_m:
+        ax.low, ax.high = max(ax.settings.low, low), min(ax.settings.high, high)
+        unit = ax.settings.unit
+        if not ax.high > ax.low:
             raise logged(logger, DeviceLimitError(
-                self._name(axis), f"the drive's limits {low:g}..{high:g} m leave no travel inside the host's "
-                f"{ax.settings.min_m:g}..{ax.settings.max_m:g} m"))
-        ax.max_velocity_m_s = self._upload(axis, 0x607F, 0, "<I", budget) / c
+                self._name(axis), f"the drive's limits {low:g}..{high:g} {unit} leave no travel inside the host's "
+                f"{ax.settings.low:g}..{ax.settings.high:g} {unit}"))
+        ax.max_velocity = self._upload(axis, 0x607F, 0, "<I", budget) / c
         self._download(axis, 0x6060, 0, "<b", MODE_PROFILE_POSITION, budget)
-        self._download(axis, 0x6067, 0, "<I", max(1, int(round(ax.settings.position_window_m * c))), budget)
-        acceleration = max(1, int(round(ax.settings.acceleration_m_s2 * c)))
+        ax.csp = False
+        self._download(axis, 0x6067, 0, "<I", max(1, int(round(ax.settings.position_window * c))), budget)
+        acceleration = max(1, int(round(ax.settings.acceleration * c)))
         self._download(axis, 0x6083, 0, "<I", acceleration, budget)
         self._download(axis, 0x6084, 0, "<I", acceleration, budget)
         ax.profile_velocity_counts = None
@@ -589,7 +1129,7 @@ class CanopenStage:
         if not cleared:
             raise self._fault_error(axis, budget, f"fault persists after reset ({budget.seconds:g} s)")
         ax = self._axis(axis)
-        ax.target_m, ax.error_code = None, None
+        ax.target, ax.error_code = None, None
 
     def _wait_state_change(self, axis: str, state: str, budget: Deadline) -> bool:
         return self._poll(axis, budget, lambda sw: state_of(sw) != state)[1]
@@ -732,3 +1272,361 @@ class CanopenStage:
         payload = struct.pack(fmt, value)
         self._sdo(axis, budget, what, lambda sdo: sdo.download(index, subindex, payload), request)
         self.wire.exchange(request, "ok")
+
+
+# ------------------------------------------------------------------------------------ the streaming session
+_TRACE_EVENTS = 10  # late and unexpected TPDOs traced one by one; beyond that only the session's summary
+
+
+class CanopenStageStream:
+    """A cyclic synchronous streaming session of a CanopenStage (the ``StageStream`` interface): made and started
+    by ``CanopenStage.stream``. ``on_sync`` and ``on_tpdo`` run on the driver's receiving thread (or the host's
+    SYNC producer); everything else on the caller's."""
+
+    def __init__(self, stage: CanopenStage, axes: tuple[str, ...],
+                 setpoints: Callable[[int, float], Mapping[str, float]], period_s: float) -> None:
+        self._stage = stage
+        self._clock = stage.clock
+        self.axes = axes
+        self.period_s = period_s
+        self.period_ns = int(round(period_s * 1e9))
+        self._setpoints = setpoints
+        self._lock = threading.Lock()
+        self.active = False  # drives (possibly) in CSP under this session: end() has work to do
+        self.listening = False  # SYNCs and TPDOs are recorded
+        self._sending = False  # set-points are sent on each SYNC
+        self._gated_receiver = False  # the session has its own gated receiving thread (released at the end)
+        self._final: StageRecord | None = None
+        self._error: BaseException | None = None
+        self._settings = {a: stage._axis(a).settings for a in axes}
+        self._limits = {a: (stage._axis(a).low, stage._axis(a).high, stage._axis(a).max_velocity) for a in axes}
+        self._sync_t: list[int] = []
+        self._positions: dict[str, list[float]] = {a: [] for a in axes}
+        self._statusword: dict[str, list[int]] = {a: [] for a in axes}
+        self._got: dict[str, list[bool]] = {a: [] for a in axes}
+        self._in_effect: dict[str, list[float]] = {a: [] for a in axes}
+        self._next: dict[str, int] = {}  # counts: the set-point each drive takes at the next SYNC
+        self._late = {a: 0 for a in axes}
+        self._setpoints_late = 0
+        self._events = 0  # traced late/unexpected TPDOs
+        self._trace_every = max(1, int(round(1.0 / period_s)))  # a progress line per second of SYNCs
+
+    @property
+    def running(self) -> bool:
+        """Started and not yet ended."""
+        return self.active and self._final is None
+
+    # --- the StageStream interface ---
+    @property
+    def cycles(self) -> int:
+        return len(self._sync_t)
+
+    def wait(self, cycles: int, timeout_s: float | None = None) -> None:
+        seconds = timeout_s if timeout_s is not None else (
+            2.0 * max(0, cycles - self.cycles) * self.period_s + self._stage.settings.timeout_s)
+        budget = Deadline(self._clock, seconds)
+        while True:
+            self._raise_error()
+            have = self.cycles
+            if have >= cycles:
+                return
+            if not self.listening:
+                raise logged(logger, DeviceRejected(self._stage._device, "the streaming session has ended"))
+            if budget.expired:
+                raise logged(logger, DeviceTimeout(self._stage._device, f"{have} of {cycles} SYNCs within "
+                                                   f"{budget.seconds:g} s"))
+            left = budget.run_remaining_s()
+            if left > 0:
+                self._clock.sleep(min(max(cycles - have, 1) * self.period_s, left))
+            else:
+                budget.wait()
+
+    def record(self) -> StageRecord:
+        if self._final is not None:
+            return self._final
+        return self._record(final=False)
+
+    def stop(self, timeout_s: float | None = None) -> StageRecord:
+        record = self.end(timeout_s)
+        self._raise_error()
+        return record
+
+    def __enter__(self) -> CanopenStageStream:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is None:
+            self.stop()
+            return
+        try:  # the block's own error is the one to see
+            self.end()
+        except DeviceError as error:
+            logger.warning("%s: ending the streaming session after an error: %s", self._stage._device, error)
+
+    # --- start and end (the caller's thread) ---
+    def start(self, interpolation: tuple[int, int], period_us: int, timeout_s: float | None) -> None:
+        stage = self._stage
+        self.active = True
+        stage.wire.event("stream start: axes %s, SYNC every %g ms by %s", ",".join(self.axes), self.period_s * 1e3,
+                         f"node {stage.settings.producer_node}" if stage.settings.sync_producer == "node" else "host")
+        try:
+            for axis in self.axes:
+                counts = stage._enter_csp(axis, interpolation, stage._budget(timeout_s))
+                self._next[axis] = counts
+            budget = stage._budget(timeout_s)
+            self._gated_receiver = True
+            stage._take_gated_receiver(budget)
+            self._sending = True
+            stage._start_sync(self, period_us, budget)
+            budget = stage._budget(timeout_s)
+            while self.cycles == 0:
+                self._raise_error()
+                if not stage._sleep(budget):
+                    raise logged(logger, DeviceTimeout(stage._device, f"no SYNC within {budget.seconds:g} s of "
+                                                       "starting the producer"))
+        except BaseException:
+            try:
+                self.end(timeout_s)
+            except DeviceError as error:
+                logger.warning("%s: ending a session that failed to start: %s", stage._device, error)
+            raise
+
+    def listen(self) -> None:
+        self.listening = True
+
+    def end(self, timeout_s: float | None = None) -> StageRecord:
+        """Stop the SYNC producer, take the last SYNC's TPDOs, put every drive back in profile position mode;
+        every step is tried, then the first failure raised. What stopped the set-points is not raised (stop)."""
+        if self._final is not None:
+            return self._final
+        stage = self._stage
+        self._sending = False
+        first: DeviceError | None = None
+        try:
+            stage._stop_sync(self, stage._budget(timeout_s))
+        except DeviceError as error:
+            first = error
+        if self.listening and self._sync_t:  # the last SYNC's TPDOs, a couple of periods at most
+            budget = Deadline(self._clock, max(2.0 * self.period_s, stage.settings.poll_s))
+            while not all(self._got[a][-1] for a in self.axes) and stage._sleep(budget):
+                pass
+        self.listening = False
+        for axis in self.axes:
+            if stage._axis(axis).csp:
+                try:
+                    stage._leave_csp(axis, stage._budget(timeout_s))
+                except DeviceError as error:
+                    first = first or error
+        if self._gated_receiver:
+            try:
+                stage._release_gated_receiver(stage._budget(timeout_s))
+            except DeviceError as error:
+                first = first or error
+            self._gated_receiver = False
+        self.active = any(stage._axis(a).csp for a in self.axes)  # still in CSP: safe() tries again
+        self._final = self._record(final=True)
+        record = self._final
+        stage.wire.event("stream end: %d SYNCs, missing %s, late %s, set-points late %d", len(record),
+                         record.missing, record.late, record.setpoints_late)
+        if first is not None:
+            raise first
+        return record
+
+    # --- the receiving thread ---
+    def on_sync(self, t_ns: int) -> None:
+        """SYNC k has come (or been sent) at ``t_ns``: record it, then send the set-points for SYNC k+1."""
+        k = self.open_cycle(t_ns)
+        if k is not None:
+            self.send_setpoints(k, t_ns)
+
+    def open_cycle(self, t_ns: int) -> int | None:
+        """Record SYNC k at ``t_ns`` (its TPDOs belong to it from now on); returns k (None: not listening). A
+        host producer opens the cycle before it sends the SYNC, so that no TPDO can come before."""
+        with self._lock:
+            if not self.listening:
+                return None
+            k = len(self._sync_t)
+            self._sync_t.append(t_ns)
+            for axis in self.axes:
+                self._positions[axis].append(math.nan)
+                self._statusword[axis].append(0)
+                self._got[axis].append(False)
+                self._in_effect[axis].append(self._next[axis] / self._settings[axis].scale)
+        wire = self._stage.wire
+        if k % self._trace_every == 0 and wire.enabled():
+            wire.event("stream: SYNC %d at %.6f s", k, t_ns * 1e-9)
+        return k
+
+    def send_setpoints(self, k: int, t_ns: int) -> None:
+        """The set-points for SYNC k+1, as RPDOs (they take effect at that SYNC)."""
+        with self._lock:
+            sending = self._sending and self._error is None
+            t0 = self._sync_t[0]
+        if not sending:
+            return
+        t_next_s = (t0 + (k + 1) * self.period_ns) * 1e-9
+        try:
+            targets = self._setpoints(k + 1, t_next_s)
+            counts = self._check(k + 1, targets)
+        except Exception as error:  # noqa: BLE001 - the caller's callable: its error ends the set-points
+            self.fail(error)
+            return
+        try:
+            for axis in self.axes:
+                pdo = self._stage._axis(axis).node.rpdo[1]
+                pdo.map[0].raw = counts[axis]
+                pdo.transmit()
+        except (can.CanError, OSError, ValueError) as error:
+            self.fail(DeviceDisconnected(self._stage._device, f"sending the set-points for SYNC {k + 1}: {error}"))
+            return
+        late = self._clock.now_ns() - t_ns >= self.period_ns
+        with self._lock:
+            self._next.update(counts)
+            if late:
+                self._setpoints_late += 1
+
+    def _check(self, index: int, targets: Mapping[str, float]) -> dict[str, int]:
+        counts: dict[str, int] = {}
+        for axis in self.axes:
+            settings = self._settings[axis]
+            low, high, top = self._limits[axis]
+            unit = settings.unit
+            if axis not in targets:
+                raise ValueError(f"setpoints({index}, ...) gave no set-point for axis {axis}")
+            value = float(targets[axis])
+            if not low <= value <= high:
+                raise DeviceLimitError(self._stage._name(axis), f"set-point {value!r} {unit} for SYNC {index} "
+                                       f"outside the travel {low:g}..{high:g} {unit}; not sent (the drives hold "
+                                       "the last set-point)")
+            step = abs(value - self._next[axis] / settings.scale)
+            if top is not None and step > top * self.period_s * (1 + 1e-9):
+                raise DeviceLimitError(self._stage._name(axis), f"set-point for SYNC {index} {step:g} {unit} from "
+                                       f"the last: faster than the drive's {top:g} {unit}/s; not sent (the "
+                                       "drives hold the last set-point)")
+            counts[axis] = int(round(value * settings.scale))
+        return counts
+
+    def on_tpdo(self, axis: str, pdo: Any) -> None:
+        if axis not in self._positions:
+            return
+        try:
+            counts, statusword = int(pdo.map[0].raw), int(pdo.map[1].raw)
+        except (IndexError, ValueError, struct.error):
+            with self._lock:
+                self._stage.statistics.unexpected_tpdos += 1
+            return
+        event = ""
+        with self._lock:
+            if not self.listening or not self._sync_t:
+                return
+            c = len(self._sync_t) - 1
+            got, positions, words = self._got[axis], self._positions[axis], self._statusword[axis]
+            if got[c] and c >= 1 and not got[c - 1]:  # the one taken for this SYNC was the last one's, late
+                positions[c - 1], words[c - 1], got[c - 1] = positions[c], words[c], True
+                got[c] = False
+                self._late[axis] += 1
+                event = f"stream: {axis}'s TPDO for SYNC {c - 1} came after SYNC {c}"
+            if got[c]:
+                self._stage.statistics.unexpected_tpdos += 1
+                event = f"stream: a second TPDO from {axis} after SYNC {c}, dropped"
+            else:
+                positions[c], words[c], got[c] = counts / self._settings[axis].scale, statusword, True
+            traced = bool(event) and self._events < _TRACE_EVENTS
+            self._events += bool(event)
+        if traced:
+            self._stage.wire.event("%s", event)
+        if statusword & SW_FAULT or state_of(statusword) != "OPERATION ENABLED":
+            code = self._stage._last_emergency_code(axis)
+            state = state_of(statusword)
+            self.fail(DeviceFault(self._stage._name(axis), f"{state} while streaming (statusword 0x{statusword:04X}"
+                                  f", SYNC {c})" + (f", error code 0x{code:04X}" if code else ""), code=code))
+
+    def fail(self, error: BaseException) -> None:
+        """What stops the set-points (the drives hold the last one): raised by wait() and stop()."""
+        with self._lock:
+            first = self._error is None
+            if first:
+                self._error = error
+            self._sending = False
+        if first:
+            logger.warning("%s: streaming set-points stopped: %s", self._stage._device, error)
+
+    # --- internals ---
+    def _raise_error(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+    def _record(self, final: bool) -> StageRecord:
+        with self._lock:
+            n = len(self._sync_t)
+            closed = n if final else max(0, n - 1)  # the last SYNC's TPDOs may be on their way
+            return StageRecord(
+                sync_index=np.arange(n, dtype=np.int64),
+                sync_t_ns=np.array(self._sync_t, dtype=np.int64),
+                positions={a: np.array(self._positions[a], dtype=np.float64) for a in self.axes},
+                statusword={a: np.array(self._statusword[a], dtype=np.uint16) for a in self.axes},
+                setpoints={a: np.array(self._in_effect[a], dtype=np.float64) for a in self.axes},
+                missing={a: int(closed - sum(self._got[a][:closed])) for a in self.axes},
+                late=dict(self._late),
+                setpoints_late=self._setpoints_late,
+                period_s=self.period_s,
+            )
+
+
+class _HostSync:
+    """The host as SYNC producer (``sync_producer: host``), one thread per session, gated on the station's clock
+    like the receiving thread: a SYNC (canopen's SyncProducer.transmit) every period on the station's clock, its
+    host-side time taken as it is sent (the cycle opened first, so that no TPDO can come before it), the next
+    set-points right after. At the session's end the thread parks in long sleeps on the clock until the driver
+    closes (a gated thread that ended would hold a remote world's gate, one that waited would keep the world
+    attentive)."""
+
+    def __init__(self, stage: CanopenStage, session: CanopenStageStream) -> None:
+        self._stage = stage
+        self._clock = stage.clock
+        self._session = session
+        self._ending = False
+        self.producing = True
+        self._thread = threading.Thread(target=self._run, name=f"{stage._device} SYNC producer", daemon=True)
+        self._thread.start()
+
+    def end(self, budget: Deadline) -> None:
+        """Stop producing; returns once the thread has (it sleeps a period at most)."""
+        self._ending = True
+        while self.producing and self._thread.is_alive():
+            if not self._stage._sleep(budget):
+                raise logged(logger, DeviceTimeout(self._stage._device, "the host's SYNC producer did not stop"))
+
+    def _run(self) -> None:
+        self._clock.gate()
+        try:
+            self._produce()
+        finally:
+            self.producing = False
+        bus = self._stage._bus
+        while not bus.closed and not getattr(self._clock, "closed", False):
+            self._clock.sleep(_PARK_S)
+
+    def _produce(self) -> None:
+        session, clock = self._session, self._clock
+        period_ns = session.period_ns
+        due_ns = clock.now_ns() + period_ns
+        while not self._ending:
+            delay = due_ns - clock.now_ns()
+            if delay > 0:
+                clock.sleep(delay * 1e-9)
+            if self._ending:
+                return
+            t_ns = clock.now_ns()
+            k = session.open_cycle(t_ns)
+            try:
+                self._stage._network.sync.transmit()
+            except (can.CanError, OSError, ValueError, IndexError) as error:
+                session.fail(DeviceDisconnected(self._stage._device, f"sending SYNC: {error}"))
+                return
+            if k is not None:
+                session.send_setpoints(k, t_ns)
+            due_ns += period_ns
+            behind = clock.now_ns() - due_ns
+            if behind > period_ns:  # the host fell behind by more than a period (the bench): the next SYNC at once
+                due_ns += (behind // period_ns) * period_ns

@@ -164,11 +164,23 @@ def _chamber_driver(section: WatlowF4Section, port: str, clock: Clock) -> Watlow
 
 
 def _stage_settings(section: CanopenStageSection, port: str) -> CanopenStageSettings:
-    axes = {name: StageAxisSettings(a.node_id, a.counts_per_m, a.min_m, a.max_m, a.velocity_m_s,
-                                    a.acceleration_m_s2, a.position_window_m) for name, a in section.axes.items()}
+    """The driver's settings from the station file's stage section, in SI (a rotary axis' degrees in radians)."""
+
+    def axis(a: Any) -> StageAxisSettings:  # a StageAxisSection, complete for its kind (the file's validation)
+        if a.kind == "rotary":
+            return StageAxisSettings(a.node_id, kind="rotary", counts_per_rev=float(a.counts_per_rev),
+                                     min_rad=math.radians(a.min_deg), max_rad=math.radians(a.max_deg),
+                                     velocity_rad_s=math.radians(a.velocity_deg_s),
+                                     acceleration_rad_s2=math.radians(a.acceleration_deg_s2),
+                                     position_window_rad=math.radians(a.position_window_deg))
+        return StageAxisSettings(a.node_id, a.counts_per_m, a.min_m, a.max_m, a.velocity_m_s, a.acceleration_m_s2,
+                                 a.position_window_m)
+
+    axes = {name: axis(a) for name, a in section.axes.items()}
     return CanopenStageSettings(port=port, axes=axes, interface=section.interface, bitrate=section.bitrate,
                                 timeout_s=section.timeout_s, sdo_timeout_s=section.sdo_timeout_s,
-                                heartbeat_ms=section.heartbeat_ms)
+                                heartbeat_ms=section.heartbeat_ms, sync_period_s=section.sync.period_ms / 1e3,
+                                sync_producer=section.sync.producer, sync_producer_node=section.sync_producer_node())
 
 
 def _open_cameras(config: StationConfig, endpoint: dict[str, Any] | None, clock: Clock) -> Any:
