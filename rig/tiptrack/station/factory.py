@@ -168,11 +168,12 @@ def _stage_settings(section: CanopenStageSection, port: str) -> CanopenStageSett
 
     def axis(a: Any) -> StageAxisSettings:  # a StageAxisSection, complete for its kind (the file's validation)
         if a.kind == "rotary":
+            rad = np.radians
             return StageAxisSettings(a.node_id, kind="rotary", counts_per_rev=float(a.counts_per_rev),
-                                     min_rad=math.radians(a.min_deg), max_rad=math.radians(a.max_deg),
-                                     velocity_rad_s=math.radians(a.velocity_deg_s),
-                                     acceleration_rad_s2=math.radians(a.acceleration_deg_s2),
-                                     position_window_rad=math.radians(a.position_window_deg))
+                                     min_rad=float(rad(a.min_deg)), max_rad=float(rad(a.max_deg)),
+                                     velocity_rad_s=float(rad(a.velocity_deg_s)),
+                                     acceleration_rad_s2=float(rad(a.acceleration_deg_s2)),
+                                     position_window_rad=float(rad(a.position_window_deg)))
         return StageAxisSettings(a.node_id, a.counts_per_m, a.min_m, a.max_m, a.velocity_m_s, a.acceleration_m_s2,
                                  a.position_window_m)
 
