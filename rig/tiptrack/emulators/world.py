@@ -26,6 +26,13 @@ every endpoint, and a table calibration a fifth of the host/world hand-overs. Wh
 command takes effect on a step boundary (the harness' ``clock.sleep`` wakes there), and a CANopen drive at rest
 sends its heartbeat once per long step rather than at its producer period.
 
+**Shorter steps when a component's next event comes sooner.** A limit between 0 and the fine step (exclusive)
+is the time to that component's next event, e.g. a CANopen drive that produces SYNC (the time to its next SYNC)
+or streams set-points (to the next multiple of its interpolation period): the step is then the shortest such
+limit, exactly, paced or not, whatever the long step. While the stage streams at 250 Hz the world therefore steps
+every 4 ms, on the SYNCs (a component without ``max_step_ns`` gets these short steps too); once nobody asks for
+them, the steps are the fine or long ones again.
+
 Nor while a sleeper is due: a thread whose ``clock.sleep`` has ended in simulated time holds the world until it
 has resumed (SimulatedClock.waiter_overdue), so a starved host's poll loop does not see the world run on between
 two polls. Time does not pass while a request is in flight. Before each step the world thread waits (in wall time, at
@@ -78,6 +85,7 @@ class World:
         self.step_ns = step_ns
         self.quiet_step_ns = quiet_step_ns
         self.long_steps = 0  # diagnostics: how many long steps were taken
+        self.short_steps = 0  # diagnostics: how many steps shorter than the fine one (see "Shorter steps")
         self._activities: list[Callable[[], bool]] = []
         self.lock = threading.RLock()
         self._components: list[Component] = []
@@ -135,18 +143,22 @@ class World:
                 self._activities.remove(max_step_ns)
 
     def _step_size_ns(self, t_ns: int) -> int:
-        """The longest step every component and activity allows now (see "Longer steps"; lock held)."""
+        """The longest step every component and activity allows now (see "Longer steps" and "Shorter steps";
+        lock held)."""
         fine, longest = self.step_ns, self.quiet_step_ns
+        limits = [getattr(c, "max_step_ns", None) for c in self._components]
+        values = [None if limit is None else limit() for limit in (*limits, *self._activities)]
+        shorter = [value for value in values if value is not None and 0 < value < fine]
+        if shorter:  # a component's next event comes before the fine step would end: the step ends on it
+            return min(shorter)
         if longest is None or longest == fine or self.clock.speed is not None:
             # paced to a speed factor the world gains nothing from long steps, and a jump of a whole long step
             # takes up to its wall equivalent off a host's run-time deadline (stage SDO writes timed out at 10x)
             return fine
         allowed = longest
-        limits = [getattr(c, "max_step_ns", None) for c in self._components]
-        for limit in (*limits, *self._activities):
+        for limit, value in zip((*limits, *self._activities), values):
             if limit is None:
                 return fine
-            value = limit()
             if value is not None:
                 allowed = min(allowed, value)
                 if allowed <= fine:
@@ -205,8 +217,10 @@ class World:
             for c in self._components:
                 c.step(t, dt)
             listeners = tuple(self._listeners)
-        if dt != self.step_ns:
+        if dt > self.step_ns:
             self.long_steps += 1  # any step longer than the fine one
+        elif dt < self.step_ns:
+            self.short_steps += 1
         now = self.clock.advance(dt)
         for listener in listeners:
             listener(now)
