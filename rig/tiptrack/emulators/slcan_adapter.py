@@ -32,6 +32,24 @@ connected and the sender's bit rate matches the bus: otherwise the frame gets no
 adapter reports through the error flags. The pty stays usable across client sessions (the adapter holds the
 slave side open itself); :meth:`SlcanAdapter.unplug` closes it, as pulling the USB plug would.
 Frames from the bus are not forwarded while the channel is closed.
+
+**Timing on the bus.** A sender that says when it sends (``transmit(..., at_ns=)``: the drives their simulated
+time, the adapter the clock's) gets its frame on the bus in order: it starts when both it is sent and the bus is
+free, and lasts its bits at the bus' bit rate, ``47 + 8 n`` bits for n data bytes plus the worst-case stuffing
+(one bit in five of the 34 + 8 n stuffed ones: ``(34 + 8 n - 1) // 4``; 67 + 8 n and 54 + 8 n for a 29-bit
+frame), while SYNCs pass (outside streaming a frame starts when it is sent: a host's exchanges take no simulated
+time, and a burst of them must not leave a backlog). The frame then carries ``queued_ns`` (when it was sent) and
+``t_ns`` (when its last bit is on the bus).
+Frames are delivered one after the other in that order, also those a station sends while it handles one (a
+drive's TPDO in answer to a SYNC follows the SYNC everywhere). The receiving drives act at once (a SYNC at its
+producer's instant; a synchronous RPDO counts for a SYNC only if its ``t_ns`` is not after it). Towards the host
+the adapter keeps the order and, while SYNCs pass (a producer has announced its period, or the last two SYNCs
+were less than two of their intervals ago), hands a frame over once the clock has come within one SYNC period
+of its ``t_ns``: the world steps on the SYNCs, so the host sees the SYNC of instant T and the frames that follow
+it on the bus within the period at T, never before the clock reads T, and a frame the bus could not carry by
+T + period (an overloaded bit rate) only with the next SYNC or after it. At 1 Mbit/s a SYNC takes 56 us, a
+TPDO of 6 bytes 114 us and an RPDO of 4 bytes 93 us: five axes' cycle is 1.09 ms of a 4 ms period. Outside
+streaming every frame is handed over at once, as without the timing.
 """
 
 from __future__ import annotations
@@ -39,7 +57,7 @@ from __future__ import annotations
 import collections
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from tiptrack.emulators.pty_endpoint import PtyEndpoint
 from tiptrack.emulators.sim_clock import SimulatedClock
@@ -66,6 +84,8 @@ class CanFrame:
     extended: bool = False
     remote: bool = False
     dlc: int = -1  # for remote frames; data frames take len(data)
+    queued_ns: int | None = field(default=None, compare=False)  # when its sender sent it (timed senders)
+    t_ns: int | None = field(default=None, compare=False)  # when its last bit was on the bus (timed senders)
 
     def __post_init__(self) -> None:
         limit = 0x1FFFFFFF if self.extended else 0x7FF
@@ -78,19 +98,34 @@ class CanFrame:
     def length(self) -> int:
         return self.dlc if self.remote else len(self.data)
 
+    @property
+    def bits(self) -> int:
+        """Its length on the bus with the worst-case bit stuffing (the module text)."""
+        data_bits = 0 if self.remote else 8 * len(self.data)
+        fixed, stuffed = (67, 54) if self.extended else (47, 34)
+        return fixed + data_bits + (stuffed + data_bits - 1) // 4
+
 
 Receiver = Callable[[CanFrame], None]
+SYNC_COB_ID = 0x80  # CiA 301's default COB-ID of SYNC, which the bus watches for its timing
 
 
 class VirtualCanBus:
-    """A CAN segment: every attached station receives every frame another station sends."""
+    """A CAN segment: every attached station receives every frame another station sends, in the order sent (the
+    module text, "Timing on the bus")."""
 
-    def __init__(self, bitrate: int = 500_000) -> None:
+    def __init__(self, bitrate: int = 500_000, sync_cob_id: int = SYNC_COB_ID) -> None:
         self.bitrate = bitrate
+        self.sync_cob_id = sync_cob_id
         self.cable_connected = True
         self._lock = threading.RLock()
         self._stations: list[Receiver] = []
         self.frames_delivered = 0
+        self.busy_until_ns = 0  # the end of the last timed frame
+        self._deliveries: collections.deque[tuple[CanFrame, list[Receiver]]] = collections.deque()
+        self._delivering = False
+        self._syncs: collections.deque[int] = collections.deque(maxlen=2)  # the last SYNCs' instants
+        self._producers: dict[object, int] = {}  # who announced a SYNC period (ns)
 
     def attach(self, receiver: Receiver) -> None:
         with self._lock:
@@ -100,15 +135,68 @@ class VirtualCanBus:
         with self._lock:
             self._stations = [s for s in self._stations if s != receiver]
 
-    def transmit(self, frame: CanFrame, sender: Receiver | None, bitrate: int | None = None) -> bool:
-        """Send ``frame`` from ``sender``; True if it was acknowledged (some other station received it)."""
+    def frame_ns(self, frame: CanFrame) -> int:
+        """How long ``frame`` occupies the bus."""
+        return int(round(frame.bits * 1e9 / self.bitrate))
+
+    def announce_sync(self, producer: object, period_ns: int | None) -> None:
+        """A SYNC producer on the bus (a drive) says its period (None: it stopped)."""
+        with self._lock:
+            if period_ns:
+                self._producers[producer] = int(period_ns)
+            else:
+                self._producers.pop(producer, None)
+
+    def release_horizon_ns(self, now_ns: int) -> int | None:
+        """How far beyond ``now_ns`` a frame's end may lie for the host to have it now: one SYNC period while
+        SYNCs pass, None (at once) otherwise (the module text)."""
+        with self._lock:
+            if self._producers:
+                return min(self._producers.values())
+            if len(self._syncs) < 2:
+                return None
+            interval = self._syncs[1] - self._syncs[0]
+            if interval <= 0 or now_ns - self._syncs[1] > 2 * interval:
+                return None
+            return interval
+
+    def transmit(self, frame: CanFrame, sender: Receiver | None, bitrate: int | None = None,
+                 at_ns: int | None = None) -> bool:
+        """Send ``frame`` from ``sender`` (at simulated time ``at_ns``, when the sender knows it); True if it was
+        acknowledged (some other station received it)."""
         if not self.cable_connected or (bitrate is not None and bitrate != self.bitrate):
             return False
         with self._lock:
             others = [s for s in self._stations if s != sender]  # == : bound methods are new objects
-        for station in others:
-            station(frame)
-        self.frames_delivered += 1
+            if at_ns is not None:
+                # Frames queue behind each other only while SYNCs pass: outside streaming a host's exchanges take
+                # no simulated time (the world holds while a request is in flight), so a burst of them at one
+                # instant must not pile up a backlog that a stream started next would inherit.
+                queued = self.release_horizon_ns(int(at_ns)) is not None
+                start = max(int(at_ns), self.busy_until_ns) if queued else int(at_ns)
+                self.busy_until_ns = start + self.frame_ns(frame)
+                frame = replace(frame, queued_ns=int(at_ns), t_ns=self.busy_until_ns)
+                if frame.can_id == self.sync_cob_id and not frame.extended and not frame.remote:
+                    self._syncs.append(int(at_ns))
+            self._deliveries.append((frame, others))
+            if self._delivering:  # sent while a frame is being delivered: it follows that one
+                return bool(others)
+            self._delivering = True
+        try:
+            while True:
+                with self._lock:
+                    if not self._deliveries:
+                        self._delivering = False
+                        break
+                    queued, receivers = self._deliveries.popleft()
+                for station in receivers:
+                    station(queued)
+                self.frames_delivered += 1
+        except BaseException:
+            with self._lock:
+                self._deliveries.clear()
+                self._delivering = False
+            raise
         return bool(others)
 
 
@@ -180,6 +268,10 @@ class SlcanAdapterState:
     timestamps: bool = False
     flags: int = 0
     stats: AdapterStats = field(default_factory=AdapterStats)
+    clock: SimulatedClock | None = None  # when the frames it sends go on the bus (None: untimed)
+
+    def now_ns(self) -> int | None:
+        return self.clock.now_ns() if self.clock is not None else None
 
     def handle(self, line: bytes, station: Receiver | None) -> bytes:
         """Answer one command line (without its CR)."""
@@ -222,7 +314,7 @@ class SlcanAdapterState:
                 return BELL
             frame = parse_frame_command(line)
             self.stats.frames_to_bus += 1
-            if not self.bus.transmit(frame, station, self.bitrate):
+            if not self.bus.transmit(frame, station, self.bitrate, at_ns=self.now_ns()):
                 self.stats.unacknowledged += 1
                 self.flags |= FLAG_ERROR_PASSIVE | FLAG_BUS_ERROR | FLAG_ERROR_WARNING
             return (b"Z" if frame.extended else b"z") + OK
@@ -255,18 +347,20 @@ class SlcanAdapter:
     Two kinds of fault: on the serial line between adapter and host, the endpoint's ``faults``
     (DropBytes, GarbleBytes, DelayBytes, Disconnect); on the CAN side, whole frames lost or corrupted on their way
     to the host (``drop_to_host``, ``garble_to_host``). Frames the bus delivers while a command is being handled
-    (the drives' answers) follow the command's own answer; frames from other threads (heartbeats, EMCY from
-    the world thread) wait in an outbox that the endpoint thread empties when woken."""
+    (the drives' answers) follow the command's own answer; frames from other threads (heartbeats, EMCY, SYNC
+    and TPDOs from the world thread) wait in an outbox that the endpoint thread empties when woken, in order and,
+    while SYNCs pass, each once the clock has come within a SYNC period of its end on the bus (the module
+    text; ``after_step`` wakes the endpoint when the world's clock has moved on and frames wait)."""
 
     def __init__(self, bus: VirtualCanBus, clock: SimulatedClock, lock: threading.RLock | None = None,
                  bitrate: int | None = None) -> None:
         self.bus = bus
         self.clock = clock
-        self.state = SlcanAdapterState(bus=bus, bitrate=bitrate or bus.bitrate)
+        self.state = SlcanAdapterState(bus=bus, bitrate=bitrate or bus.bitrate, clock=clock)
         self._lock = lock or threading.RLock()
         self.endpoint: PtyEndpoint | None = None
         self._pending = bytearray()
-        self._outbox: collections.deque[bytes] = collections.deque()
+        self._outbox: collections.deque[tuple[int | None, bytes]] = collections.deque()  # (end on the bus, line)
         self._host_drop = 0  # fault injection: frames to the host to lose
         self._host_garble = 0  # fault injection: frames to the host to corrupt
         bus.attach(self._from_bus)
@@ -324,8 +418,27 @@ class SlcanAdapter:
             endpoint.send(BELL)
 
     def on_tick(self, endpoint: PtyEndpoint) -> None:
-        while self._outbox:
-            endpoint.send(self._outbox.popleft())
+        while self._outbox and self._due(self._outbox[0][0]):
+            endpoint.send(self._outbox.popleft()[1])
+
+    def _due(self, end_ns: int | None) -> bool:
+        """A frame that ends on the bus at ``end_ns`` may go to the host now (the module text)."""
+        if end_ns is None:
+            return True
+        now = self.clock.now_ns()
+        horizon = self.bus.release_horizon_ns(now)
+        return horizon is None or end_ns <= now + horizon
+
+    @property
+    def holding(self) -> bool:
+        """Frames from the bus wait for the clock before they go to the host."""
+        return bool(self._outbox)
+
+    def after_step(self, now_ns: int) -> None:
+        """A world listener: the clock has moved on; frames that waited for it go now."""
+        endpoint = self.endpoint
+        if self._outbox and endpoint is not None:
+            endpoint.wake()
 
     def _from_bus(self, frame: CanFrame) -> None:
         if not self.state.is_open:
@@ -335,12 +448,13 @@ class SlcanAdapter:
             self._host_drop -= 1
             self.stats.frames_dropped += 1
             return
-        line = format_frame(frame, self.clock.now_ns() // 1_000_000 if self.state.timestamps else None)
+        stamp = frame.t_ns if frame.t_ns is not None else self.clock.now_ns()
+        line = format_frame(frame, stamp // 1_000_000 if self.state.timestamps else None)
         if self._host_garble > 0 and len(line) > 6:
             self._host_garble -= 1
             line = line[:5] + b"G" + line[6:]
         self.stats.frames_to_host += 1
-        self._outbox.append(line)
+        self._outbox.append((frame.t_ns, line))
         endpoint = self.endpoint
         if endpoint is not None and threading.current_thread() is not endpoint._thread:  # noqa: SLF001
             endpoint.wake()
