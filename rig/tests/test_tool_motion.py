@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from tiptrack.emulators.imu_physics import ImuErrorConfig, ImuPhysics, ImuPhysicsConfig
-from tiptrack.emulators.stage_physics import StagePhysics
+from tiptrack.emulators.stage_geometry import StageGeometrySpec
+from tiptrack.emulators.stage_physics import StagePhysics, StageSpec, wrist_axes
 from tiptrack.emulators.tool_motion import (
     Oscillation,
     ToolGeometry,
@@ -31,7 +32,7 @@ def _skew_part(m: np.ndarray) -> np.ndarray:
 
 
 def _check_derivatives(tool: ToolMotion, times: np.ndarray, h: float = 1e-5, tol_rate: float = 1e-6,
-                       tol_accel: float = 1e-5) -> None:
+                       tol_accel: float = 1e-5, big: float = 2e-4) -> None:
     pose = tool.pose(times)
     before, after = tool.pose(times - h), tool.pose(times + h)
     # C^T dC/dt = [omega x]
@@ -47,7 +48,7 @@ def _check_derivatives(tool: ToolMotion, times: np.ndarray, h: float = 1e-5, tol
     p0, v0, a0 = pose.imu_point(r)
     pm, _, _ = before.imu_point(r)
     pp, _, _ = after.imu_point(r)
-    big = 2e-4  # inside one of the stage's 1 ms pieces of constant acceleration
+    # ``big``: inside one of the stage's pieces of constant acceleration (1 ms for the carriage, 0.2 ms the wrist's)
     pmm, _, _ = tool.pose(times - big).imu_point(r)
     ppp, _, _ = tool.pose(times + big).imu_point(r)
     a_fd = (ppp - 2 * p0 + pmm) / big**2
@@ -96,16 +97,27 @@ def test_the_stage_track_is_the_stage_truth_and_its_derivatives_are_exact() -> N
     assert np.max(np.abs(v0)) > 0.05  # it moved
 
 
-def test_stage_pose_derivatives_with_wobble_and_tremor() -> None:
-    stage = _stage_with_moves()
-    tool = ToolMotion(ToolMotionConfig(), stage=stage)
-    tool.mount("stage", 0.0, seed=3)
-    times = np.arange(500, 2900, 61) * 1e-3 + 0.5e-3
-    _check_derivatives(tool, times, tol_accel=1e-4)
+def test_stage_pose_derivatives_with_the_wrist_moving() -> None:
+    """The stage mount has no program of its own: the carriage and the wrist's drives move the tool (clamped with
+    its tip off the wrist centre and its body turned), through the true stage's kinematics."""
+    stage = StagePhysics(StageSpec(axes=wrist_axes(), geometry=StageGeometrySpec(
+        sigma={"angular": 1e-5, "wobble": 1e-5, "rotary_offset": 5e-6, "squareness": 1e-5}, seed=3,
+        wrist_offset_m=(0.0, 0.01, 0.04))))
+    for name, target, speed in (("x", 0.20, 0.1), ("y", 0.10, 0.1), ("z", 0.18, 0.1), ("roll", 0.4, 0.3),
+                                ("pitch", -0.3, 0.25)):
+        axis = stage.axis(name)
+        axis.set_enabled(True)
+        axis.command_move(target, speed, 2 * speed, 2 * speed)
+    for k in range(60):
+        stage.step(k * 50_000_000, 50_000_000)
+    tool = ToolMotion(ToolMotionConfig(geometry=ToolGeometry.drawn(3)), stage=stage)
+    tool.mount("stage", 0.0)
+    times = np.arange(100, 1800, 61) * 1e-3 + 0.1e-3  # inside the wrist's 0.2 ms pieces, while it turns
+    _check_derivatives(tool, times, tol_accel=1e-4, big=5e-5)
     pose = tool.pose(times)
-    carriage, _, _ = stage.track.sample(times)
-    tremor = pose.tip_n - tool.config.placement.to_nav(carriage)
-    assert 0.0 < np.max(np.abs(tremor)) <= 0.2e-3 + 1e-12  # the tip is the carriage plus the tremor
+    assert np.degrees(np.max(np.linalg.norm(pose.omega_b, axis=1))) > 15.0  # the wrist turns it
+    with pytest.raises(ValueError, match="no wrist program"):
+        tool.mount("stage", 3.0, program=WristProgram.hand(3))
 
 
 def _imu(tool: ToolMotion | None, table: TurntablePhysics | None = None) -> ImuPhysics:
@@ -122,9 +134,8 @@ def test_true_increments_on_the_moving_stage_integrate_the_carriage_exactly() ->
     axis = stage.axis("x")
     axis.set_enabled(True)
     axis.command_move(0.25, 0.1, 1.0, 1.0)
-    still = WristProgram(base_euler_rad=(0.0, 0.0, 0.0))
     tool = ToolMotion(ToolMotionConfig(), stage=stage)
-    tool.mount("stage", 0.0, program=still)
+    tool.mount("stage", 0.0)  # clamped in a wrist that the XYZ stage lacks: level, the tip on the carriage
     imu = _imu(tool)
     queue = imu.subscribe()
     step = 50_000_000

@@ -124,10 +124,14 @@ class Backdoor:
                     "true_rate_rad_s": (batch.true_dtheta[-1] / batch.dt_s).tolist() if batch is not None else None,
                 }
             if self.stage is not None:
+                # the linear axes in metres, every axis in SI with its kind, the drawn geometric errors, the stage's
+                # true placement in nav (the tool's world's) and the wrist's true pose (EmulatedStage.truth)
+                placement = getattr(getattr(self.tool, "config", None), "placement", None)
                 out["stage"] = {
                     "position_m": self.stage.truth_m(),
                     "drive_state": {axis: drive.state.name for axis, drive in self.stage.drives.items()},
                     "nmt_state": {axis: drive.nmt_state for axis, drive in self.stage.drives.items()},
+                    **self.stage.truth(placement),
                 }
             if self.cameras is not None:
                 out["cameras"] = self.cameras.truth()

@@ -14,8 +14,8 @@ the operator aborts; ``ignore``: no answer, the prompt times out). The actions:
 * ``mount_imu``: the IMU turned on its fixture on the table's inner platform (``ImuPhysics.remount``) and the
   tool's table pose with it (``ToolMotion.remount_on_table``).
 * ``move_tool`` to ``table`` (in the IMU fixture, out of the cameras' view), ``pivot`` (the tip in the divot,
-  the tool upright and still) or ``stage`` (in the stage's holder; its wrist actuator's hand-like wobble and
-  tremor, after 2 s still, tool_motion.WristProgram.hand).
+  the tool upright and still) or ``stage`` (clamped in the stage's wrist: from then on it moves only as the
+  stage's drives move it, tool_motion.py "Kinematics on the stage").
 * ``seat_tool`` at ``pivot``: still for 2 s from the answer, then the pivoting program (a hand pivoting a pen,
   tool_motion.WristProgram.pivoting).
 * ``scan_serial``: the label on the tool in the world; ``confirm``: done.
@@ -36,7 +36,7 @@ from tiptrack.emulators.world import World
 
 ACTIONS = ("mount_imu", "move_tool", "seat_tool", "scan_serial", "confirm")
 BEHAVIOURS = ("answer", "abort", "ignore")
-STILL_S = 2.0  # the tool is held still this long after a move to the stage or a seat in the divot
+STILL_S = 2.0  # the tool is held still this long after a seat in the divot
 
 
 class BenchHands:
@@ -101,7 +101,7 @@ class BenchHands:
         elif place == "pivot":
             self.tool.mount("pivot", now, program=WristProgram())  # still: no oscillation
         elif place == "stage":
-            self.tool.mount("stage", now, program=WristProgram.hand(self.seed, static_s=STILL_S, ramp_s=1.0))
+            self.tool.mount("stage", now)  # clamped in the wrist: the drives move it
         else:
             raise ValueError(f"move_tool: unknown place {place!r}; choose table, pivot or stage")
         self._show(place != "table")

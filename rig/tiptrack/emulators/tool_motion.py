@@ -10,36 +10,52 @@ marker centred on the tip and the retro-reflective shaft marker ``shaft_marker_d
 
 * ``table`` — on the two-axis rate table inside the chamber. The IMU's kinematics are the table's
   (imu_physics.py keeps that code path unchanged); the pose here is only for the truth.
-* ``stage`` — on the reference XYZ stage in view of the cameras, held by a **wrist actuator** on the carriage:
-  a three-axis remote-centre-of-motion gimbal (voice-coil driven, like a hexapod tremor simulator) whose
-  remote centre is the stylus tip, plus a three-axis voice-coil translation stage under it. It rocks the tool
-  about its tip with a slow hand-like wobble (default ±5° per Euler angle, 0.1–0.6 Hz) and physiological
-  tremor (2.5–17 Hz, ±0.1° and ±0.2 mm per axis, as core/sim/tremor.hpp), so that the attitude is observable
-  and the tip path is the carriage's plus the tremor. The carriage position comes from the stage physics
-  (stage_physics.py), which follows the profile moves the harness commands through the CANopen drives; its
-  recorded sub-steps (``StageTrack``) are exactly piecewise quadratic, so position, velocity and acceleration
-  are exact at any instant.
-* ``pivot`` — the tip seated in a divot (a conical seat on a block fixed to the parked carriage); the same
-  wrist actuator pivots the tool about its tip: a cone of the tool axis plus roll and pitch swings and a turn
-  about the axis (default ±20°/±12°/±12°/±30°, 0.5–0.9 Hz, as a hand pivots a pen). The tip does not move; the tip calibration
-  recovers the lever arm from this motion.
+* ``stage`` — clamped in the reference stage's wrist, in view of the cameras. The tool moves only because the
+  stage's drives move it: the carriage (x, y, z) and the wrist's roll and pitch, whatever the harness commands
+  through the CANopen drives (profile moves, or the set-points it streams in cyclic synchronous mode). The
+  pose is the true stage's forward kinematics (stage_geometry.py: the shared chain with the stage's drawn
+  geometric errors) at the axes' true positions, which stage_physics.py records as exact piecewise-quadratic
+  tracks (``StageTrack``), so position, rate and acceleration are exact at any instant. The clamp holds the tip
+  at ``tip_w_m`` in wrist axes (a few tenths of a millimetre from the wrist centre) and the body frame at
+  ``R_W_b = diag(1, -1, -1) exp([mount_error_rad]x)``: nominally body x along the wrist's x and body z (the
+  tool axis, towards the tip) along the wrist's -z, so at roll = pitch = 0 the tool points down into the
+  workspace; both drawn per tool (``ToolGeometry.drawn``).
+* ``pivot`` — the tip seated in a divot (a conical seat on a block fixed to the parked carriage); a wrist
+  actuator pivots the tool about its tip (``WristProgram.pivoting``): a cone of the tool axis plus roll and pitch
+  swings and a turn about the axis (default ±20°/±12°/±12°/±30°, 0.5–0.9 Hz, as a hand pivots a pen). The tip
+  does not move; the tip calibration recovers the lever arm from this motion. The program starts from rest at
+  the mount time: ``static_s`` at the base attitude (for levelling), then a quintic smoothstep envelope over
+  ``ramp_s`` brings the oscillation in (C2, so the IMU sees no jump).
 
-Each program starts from rest at the mount time: ``static_s`` at the base attitude (for levelling), then a
-quintic smoothstep envelope over ``ramp_s`` brings the oscillation in (C2, so the IMU sees no jump).
-
-**Kinematics** (``pose``): attitude ``C_nb = C_base · Rz(psi) Ry(theta) Rx(phi)`` with the program's Euler
-angles; with ``s = sin``, ``c = cos``
+**Kinematics at the pivot** (``pose``): attitude ``C_nb = C_base · Rz(psi) Ry(theta) Rx(phi)`` with the
+program's Euler angles; with ``s = sin``, ``c = cos``
 
     omega_b = [phi' - psi' s(theta),  theta' c(phi) + psi' s(phi) c(theta),  -theta' s(phi) + psi' c(phi) c(theta)]
 
-and its exact time derivative (``_omega_dot``). The tip position ``p_P`` (stage: carriage mapped to nav plus
-the translation tremor; pivot: the divot), the IMU point ``p_A = p_P - C r`` and, since ``C' = C [omega x]``,
+and its exact time derivative (``_omega_dot``).
+
+**Kinematics on the stage**: with the stage frame in nav ``(o, R)`` (the placement), the true wrist from
+stage_geometry.py (its centre ``W0(t)`` with two derivatives, ``R_S_W(t)`` with its body rate ``omega_W`` and
+``omega_W'`` in wrist axes) and the clamp ``(t_W, R_W_b)``,
+
+    C_nb = R R_S_W R_W_b,     omega_b = R_W_b^T omega_W,     omega_b' = R_W_b^T omega_W'
+    p_P  = o + R (W0 + R_S_W t_W),   p_P' = R (W0' + R_S_W (omega_W x t_W)),
+    p_P'' = R (W0'' + R_S_W (omega_W' x t_W + omega_W x (omega_W x t_W)))
+
+(``R`` and ``R_W_b`` are constant, so they only carry the rates into body axes). With the nominal stage
+(R_S_W = Rx(q_r) Ry(q_p)) the wrist's body rate reduces to ``omega_W = Ry(q_p)^T (q_r', 0, 0) + (0, q_p', 0)``
+= ``(q_r' cos q_p, q_p', q_r' sin q_p)`` and ``omega_W' = (q_r'' cos q_p - q_r' q_p' sin q_p, q_p'',
+q_r'' sin q_p + q_r' q_p' cos q_p)``; the wobble and the carriage tilt add their small rotations by the
+composition rule of stage_geometry.py, exactly.
+
+**The IMU point** on any mount: the tip position ``p_P``, the IMU point ``p_A = p_P - C r`` and, since
+``C' = C [omega x]``,
 
     a_A = a_P - C (omega' x r + omega x (omega x r)),     f_b = C^T (a_A - g_n),    g_n = [0, 0, g]
 
 which is thesis eq. 2.23 solved for the accelerometer. imu_physics.py integrates rate and specific force over
-each sample interval by two-point Gauss-Legendre on sub-intervals no longer than ``quadrature_step_s`` (the
-stage's 1 ms sub-steps, so every piece of constant carriage acceleration is integrated exactly).
+each sample interval by two-point Gauss-Legendre on sub-intervals no longer than ``quadrature_step_s`` (on the
+stage its finest sub-step, so every piece of constant axis acceleration is integrated on its own).
 
 **Truth for the cameras and the trials**: ``pose_source(t_s) -> (C_nb (n,3,3), p_tip_n (n,3))`` — the body
 attitude and the *tip* position (the convention of core/sim trajectories and render_tool_motion.hpp:
@@ -57,11 +73,16 @@ from typing import Any
 
 import numpy as np
 
+from tiptrack.emulators.stage_geometry import small_rotation
 from tiptrack.emulators.stage_physics import StagePhysics
 from tiptrack.frames import StagePlacement, euler_zyx_matrix, matrix_to_quaternion
 from tiptrack.tool_drawing import DRAWING
 
 MOUNTS = ("table", "stage", "pivot")
+LINEAR_AXES = ("x", "y", "z")
+WRIST_R_W_B = np.diag([1.0, -1.0, -1.0])  # the clamp's nominal body frame in wrist axes: body z along wrist -z
+CLAMP_TIP_SIGMA_M = 0.2e-3  # the tip's place in the clamp, per wrist axis: a few tenths of a mm off the centre
+CLAMP_MOUNT_SIGMA_RAD = 2e-3  # the clamp's turn of the body frame, per axis: a few mrad
 
 
 # ------------------------------------------------------------------------------------------ the tool itself
@@ -73,19 +94,40 @@ class ToolGeometry:
     tip_offset_b: tuple[float, float, float] = DRAWING.tip_offset_b
     shaft_marker_distance_m: float = DRAWING.shaft_marker_distance_m
     imu_to_shaft_marker_m: float = DRAWING.imu_to_shaft_marker_m
+    tip_w_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # in the stage's wrist clamp: the tip, wrist axes
+    mount_error_rad: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the clamp's turn: R_W_b = WRIST_R_W_B exp([.]x)
 
     @classmethod
-    def drawn(cls, seed: int, lateral_sigma_m: float = 0.5e-3) -> ToolGeometry:
+    def drawn(cls, seed: int, lateral_sigma_m: float = 0.5e-3, clamp_tip_sigma_m: float = CLAMP_TIP_SIGMA_M,
+              clamp_mount_sigma_rad: float = CLAMP_MOUNT_SIGMA_RAD) -> ToolGeometry:
         """A tool as built: the IMU board a little off the tool axis (seeded, ``lateral_sigma_m`` per axis).
         Along the axis the stylus is the drawing's 0.150 m (the rendered pen's marker spacing is fixed at
-        0.12 m, and the shaft marker sits on the housing 0.030 m from the IMU origin)."""
+        0.12 m, and the shaft marker sits on the housing 0.030 m from the IMU origin). In the stage's wrist clamp
+        its tip sits ``clamp_tip_sigma_m`` per axis off the wrist centre and its body frame is turned by
+        ``clamp_mount_sigma_rad`` per axis (a stream of its own, so the lever arm is as before)."""
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7001]))
         dx, dy = rng.normal(0.0, lateral_sigma_m, 2)
-        return cls(tip_offset_b=(float(dx), float(dy), DRAWING.tip_offset_b[2]))
+        clamp = np.random.default_rng(np.random.SeedSequence([seed, 0x7003]))
+        tip_w = clamp.normal(0.0, clamp_tip_sigma_m, 3)
+        turn = clamp.normal(0.0, clamp_mount_sigma_rad, 3)
+        return cls(tip_offset_b=(float(dx), float(dy), DRAWING.tip_offset_b[2]),
+                   tip_w_m=tuple(float(v) for v in tip_w),  # type: ignore[arg-type]
+                   mount_error_rad=tuple(float(v) for v in turn))  # type: ignore[arg-type]
 
     @property
     def r_b(self) -> np.ndarray:
         return np.asarray(self.tip_offset_b, dtype=float)
+
+    @property
+    def tip_w(self) -> np.ndarray:
+        return np.asarray(self.tip_w_m, dtype=float)
+
+    @property
+    def r_w_b(self) -> np.ndarray:
+        """The body frame in wrist axes, as clamped."""
+        zero = np.zeros((1, 3))
+        turn = small_rotation(np.asarray(self.mount_error_rad, dtype=float)[None], zero, zero).r[0]
+        return WRIST_R_W_B @ turn
 
     @property
     def shaft_marker_b(self) -> np.ndarray:
@@ -147,9 +189,9 @@ def _smoothstep(t_s: np.ndarray, start_s: float, ramp_s: float) -> tuple[np.ndar
 
 @dataclass(frozen=True)
 class WristProgram:
-    """What the wrist actuator does: Euler-angle oscillation (roll, pitch, yaw about the tip, rad) and a
-    translation of the tip (nav axes, m), both faded in after ``static_s`` over ``ramp_s`` from the mount time;
-    ``base_euler_rad`` (roll, pitch, yaw, z-y-x) is the attitude at rest."""
+    """What the hand at the pivot does (the ``pivot`` mount): Euler-angle oscillation (roll, pitch, yaw about the
+    tip, rad) and a translation of the tip (nav axes, m; unused in the divot), both faded in after ``static_s``
+    over ``ramp_s`` from the mount time; ``base_euler_rad`` (roll, pitch, yaw, z-y-x) is the attitude at rest."""
 
     attitude: Oscillation = field(default_factory=Oscillation.none)
     position: Oscillation = field(default_factory=Oscillation.none)
@@ -162,7 +204,9 @@ class WristProgram:
              tremor_attitude_rad: float = math.radians(0.1), tremor_position_m: float = 0.2e-3,
              tremor_hz: tuple[float, float] = (2.5, 17.0), base_euler_rad: tuple[float, float, float] = (
                  math.radians(15.0), 0.0, 0.0), static_s: float = 0.0, ramp_s: float = 1.0) -> WristProgram:
-        """The stage mount's default: slow hand-like wobble plus physiological tremor."""
+        """Slow hand-like wobble plus physiological tremor (default ±5° at 0.1-0.6 Hz, tremor 2.5-17 Hz, ±0.1°
+        and ±0.2 mm per axis, as core/sim/tremor.hpp): a motion a test may give the pivot mount, or a trajectory
+        for the stage's drives to follow (the stage mount itself has no program)."""
         rng = np.random.default_rng(np.random.SeedSequence([seed, 0x7002]))
         attitude = Oscillation.random(rng, wobble_rad, *wobble_hz) + Oscillation.random(rng, tremor_attitude_rad,
                                                                                          *tremor_hz)
@@ -297,9 +341,10 @@ class ToolMotion:
             self.config = replace(self.config, geometry=geometry)
 
     def mount(self, kind: str, t_s: float, program: WristProgram | None = None, seed: int = 1) -> None:
-        """Mount the tool at simulated time ``t_s``: ``table``, ``stage`` (default program: hand wobble and
-        tremor drawn from ``seed``) or ``pivot`` (default: the pivoting program; the divot is on the carriage
-        where it is now, so the stage must stay parked while pivoting)."""
+        """Mount the tool at simulated time ``t_s``: ``table``, ``stage`` (clamped in the wrist: it moves only
+        with the stage's drives, so no program) or ``pivot`` (default: the pivoting program; the divot is on the
+        carriage where it is now, so the stage must stay parked while pivoting). ``seed`` is kept for callers of
+        the former wrist programs; it draws nothing."""
         if kind not in MOUNTS:
             raise ValueError(f"unknown mount {kind!r}; choose one of {', '.join(MOUNTS)}")
         with self._lock:
@@ -308,7 +353,9 @@ class ToolMotion:
             elif kind == "stage":
                 if self.stage is None:
                     raise ValueError("the world has no stage to mount the tool on")
-                mount = _Mount("stage", t_s, program or WristProgram.hand(seed))
+                if program is not None:
+                    raise ValueError("on the stage the tool moves only with the stage's drives: no wrist program")
+                mount = _Mount("stage", t_s, WristProgram())
             else:
                 divot = self._carriage_n(np.array([t_s]))[0] if self.stage is not None else np.asarray(
                     self.config.table_centre_n, float)
@@ -320,6 +367,9 @@ class ToolMotion:
     # ------------------------------------------------------------------------------------------- queries
     @property
     def quadrature_step_s(self) -> float:
+        """The IMU's quadrature sub-interval: on the stage no longer than its finest sub-step (the wrist's)."""
+        if self._mount.kind == "stage" and self.stage is not None:
+            return min(self.config.quadrature_step_s, self.stage.finest_substep_s)
         return self.config.quadrature_step_s
 
     def available_until_s(self) -> float:
@@ -330,11 +380,40 @@ class ToolMotion:
 
     def _carriage_n(self, t_s: np.ndarray) -> np.ndarray:
         assert self.stage is not None
+        axes = tuple(a for a in LINEAR_AXES if a in self.stage.axes)
         try:
-            x, _, _ = self.stage.track.sample(t_s)
+            x, _, _ = self.stage.track.sample(t_s, axes)
         except ValueError:  # nothing recorded yet: where the carriage is
-            x = np.tile([a.position_m for a in self.stage.axes.values()], (t_s.shape[0], 1))
+            x = np.tile([self.stage.axes[a].position for a in axes], (t_s.shape[0], 1))
         return self.config.placement.to_nav(x)
+
+    def _stage_tracks(self, t: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Every stage axis' position, velocity and acceleration at ``t`` (where it is, at rest, before the
+        stage has recorded any motion)."""
+        assert self.stage is not None
+        tracks = {}
+        for name, axis in self.stage.axes.items():
+            try:
+                tracks[name] = self.stage.track.sample_axis(name, t)
+            except ValueError:
+                zero = np.zeros(t.shape[0])
+                tracks[name] = (np.full(t.shape[0], axis.position), zero, zero.copy())
+        return tracks
+
+    def _stage_pose(self, t: np.ndarray) -> ToolPose:
+        """The module text's "Kinematics on the stage"."""
+        assert self.stage is not None
+        wrist = self.stage.geometry.motion(self._stage_tracks(t))
+        geometry = self.geometry
+        r_w_b = geometry.r_w_b
+        tip, tip_v, tip_a = wrist.point(geometry.tip_w)
+        placement = self.config.placement
+        r_ns = np.asarray(placement.r_nav_stage, dtype=float)
+        c_nb = np.einsum("ij,njk,kl->nil", r_ns, wrist.rotation.r, r_w_b)
+        omega_b = wrist.rotation.omega @ r_w_b  # rows: R_W_b^T omega_W
+        omega_dot_b = wrist.rotation.omega_dot @ r_w_b
+        return ToolPose(t, c_nb, omega_b, omega_dot_b, placement.to_nav(tip), placement.vector_to_nav(tip_v),
+                        placement.vector_to_nav(tip_a))
 
     def pose(self, t_s: np.ndarray) -> ToolPose:
         """Exact kinematics at the times ``t_s`` (s) for the active mount."""
@@ -343,20 +422,16 @@ class ToolMotion:
             m = self._mount
             if m.kind == "table":
                 return self._table_pose(t)
+            if m.kind == "stage":
+                return self._stage_pose(t)
             e, ed, edd, d, dd, ddd = m.program.evaluate(t, m.t0_s)
             base = euler_zyx_matrix(np.asarray(m.program.base_euler_rad, float)[None])[0]
             c = base[None] @ euler_zyx_matrix(e)
             omega = _omega(e, ed)
             omega_dot = _omega_dot(e, ed, edd)
-            if m.kind == "stage":
-                assert self.stage is not None
-                x, v, a = self.stage.track.sample(t)
-                placement = self.config.placement
-                p, pv, pa = placement.to_nav(x) + d, placement.vector_to_nav(v) + dd, placement.vector_to_nav(a) + ddd
-            else:
-                assert m.divot_n is not None
-                p = np.broadcast_to(m.divot_n, e.shape).copy()
-                pv, pa = np.zeros_like(p), np.zeros_like(p)
+            assert m.divot_n is not None
+            p = np.broadcast_to(m.divot_n, e.shape).copy()
+            pv, pa = np.zeros_like(p), np.zeros_like(p)
             return ToolPose(t, c, omega, omega_dot, p, pv, pa)
 
     def _table_pose(self, t: np.ndarray) -> ToolPose:
@@ -415,6 +490,8 @@ class ToolMotion:
                 "tip_offset_b": self.geometry.r_b.copy(),
                 "shaft_marker_distance_m": self.geometry.shaft_marker_distance_m,
                 "divot_n": None if m.divot_n is None else m.divot_n.copy(),
+                "tip_w": self.geometry.tip_w.copy(),
+                "r_w_b": self.geometry.r_w_b,
             }
 
     def truth_now(self, t_s: float) -> dict[str, Any]:
@@ -431,6 +508,8 @@ class ToolMotion:
             "tip_offset_b": out["tip_offset_b"].tolist(),
             "shaft_marker_distance_m": out["shaft_marker_distance_m"],
             "divot_n": None if out["divot_n"] is None else out["divot_n"].tolist(),
+            "tip_w": out["tip_w"].tolist(),
+            "r_w_b": out["r_w_b"].tolist(),
         }
 
     # ------------------------------------------------------------------------------------- IMU kinematics
