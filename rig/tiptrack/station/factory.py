@@ -9,6 +9,7 @@ closes the drivers and stops the world.
 
 from __future__ import annotations
 
+import math
 import threading
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -25,7 +26,7 @@ from tiptrack.devices.interfaces import CameraSet, DeviceIdentity, Fixture, Oper
 from tiptrack.devices.stage_canopen import CanopenStage, CanopenStageSettings, StageAxisSettings, state_of
 from tiptrack.devices.watlow_f4 import ChamberLimits, WatlowF4Chamber, WatlowF4Config
 from tiptrack.emulators.backdoor import InProcessChannel
-from tiptrack.emulators.canopen_node402 import DriveSettings
+from tiptrack.emulators.canopen_node402 import DriveSettings, RotaryDriveSettings
 from tiptrack.emulators.chamber_physics import ChamberSpec
 from tiptrack.emulators.emulated_stage import StageEmulatorConfig
 from tiptrack.emulators.emulated_station import EmulatedStation, EmulatedStationSpec, camera_support
@@ -33,11 +34,13 @@ from tiptrack.emulators.faults import Fault
 from tiptrack.emulators.imu_mip_server import MipDeviceConfig
 from tiptrack.emulators.imu_physics import ImuPhysicsConfig
 from tiptrack.emulators.serial_bench import SerialBenchConfig
-from tiptrack.emulators.stage_physics import AxisSpec, StageSpec
+from tiptrack.emulators.stage_geometry import StageGeometrySpec
+from tiptrack.emulators.stage_physics import AxisSpec, RotaryAxisSpec, StageSpec
 from tiptrack.emulators.turntable_physics import TableAxisSpec
 from tiptrack.emulators.world import World
 from tiptrack.errors import InputError, TipTrackError
 from tiptrack.frames import StagePlacement
+from tiptrack.stage_kinematics import certificate_terms
 from tiptrack.operators import EmulatedOperator, OperatorChoice, OperatorFixture, TerminalOperator, parse_operator
 from tiptrack.operators.emulated import PersonAtEmulatedStation
 from tiptrack.operators.recording import PromptLog, RecordingOperator
@@ -100,6 +103,46 @@ def stage_placement(config: StationConfig) -> StagePlacement:
                           r_nav_stage=tuple(tuple(float(v) for v in row) for row in section.rotation))
 
 
+def _stage_emulator(section: CanopenStageSection, seed: int) -> StageEmulatorConfig:
+    """The emulated stage of a station file's stage section: each axis with its node id, travel, scale and (if
+    given) its servo's bandwidth; the bus' bit rate; the SYNC period its producing drive has by default; the true
+    stage's geometry drawn (with the world's ``seed``) within the certificate, with the wrist's centre offset.
+    A linear axis keeps the emulator's own limits (its maximum velocity and acceleration, which the file's
+    profile defaults stay below); a rotary axis' velocity and acceleration are its limits."""
+    axes: dict[str, AxisSpec | RotaryAxisSpec] = {}
+    drives: dict[str, DriveSettings | RotaryDriveSettings] = {}
+    for name, a in section.axes.items():
+        bandwidth = {"servo_natural_frequency_hz": a.bandwidth_hz} if a.bandwidth_hz is not None else {}
+        if a.kind == "rotary":
+            axes[name] = RotaryAxisSpec(travel_min_rad=math.radians(a.min_deg), travel_max_rad=math.radians(a.max_deg),
+                                        max_velocity_rad_s=math.radians(a.velocity_deg_s),
+                                        max_acceleration_rad_s2=math.radians(a.acceleration_deg_s2),
+                                        start_rad=min(max(0.0, math.radians(a.min_deg)), math.radians(a.max_deg)),
+                                        **bandwidth)
+            drives[name] = RotaryDriveSettings(counts_per_rev=float(a.counts_per_rev),
+                                               interpolation_period_s=section.sync.period_ms / 1e3)
+        else:
+            axes[name] = AxisSpec(travel_min_m=float(a.min_m), travel_max_m=float(a.max_m),
+                                  start_m=min(max(0.0, float(a.min_m)), float(a.max_m)), **bandwidth)
+            drives[name] = DriveSettings(counts_per_m=float(a.counts_per_m),
+                                         interpolation_period_s=section.sync.period_ms / 1e3)
+    linear = {a.counts_per_m for a in section.axes.values() if a.kind == "linear"}
+    certificate = section.certificate
+    names = [t.name for t in certificate_terms({})]
+    geometry = StageGeometrySpec(sigma=certificate.sigma_si(), nominal={n: certificate.nominal_si(n) for n in names},
+                                 wrist_offset_m=tuple(float(v) for v in section.wrist.centre_offset_m), seed=seed)
+    producer = section.sync.producer_node if section.sync.producer == "node" else None
+    return StageEmulatorConfig(
+        node_ids={name: a.node_id for name, a in section.axes.items()},
+        bitrate=section.bitrate,
+        physics=StageSpec(axes=axes, geometry=geometry),
+        drive=DriveSettings(counts_per_m=float(linear.pop())) if len(linear) == 1 else DriveSettings(),
+        axis_drives=drives,
+        sync_period_s=section.sync.period_ms / 1e3,
+        sync_producer_node=producer,
+    )
+
+
 def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = None,
                   overrides: EmulatorOverrides | None = None, tool_serial: str = "") -> EmulatedStationSpec:
     """The emulated world a station file describes (its devices' addresses, node ids, the rig, where the stage
@@ -119,14 +162,7 @@ def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = No
     )
     stage: StageEmulatorConfig | None = o.stage
     if stage is None and config.stage is not None:
-        axes = config.stage.axes
-        counts = {a.counts_per_m for a in axes.values()}
-        stage = StageEmulatorConfig(
-            node_ids={name: a.node_id for name, a in axes.items()},
-            bitrate=config.stage.bitrate,
-            physics=StageSpec(axes={name: AxisSpec() for name in axes}),
-            drive=DriveSettings(counts_per_m=counts.pop()) if len(counts) == 1 else DriveSettings(),
-        )
+        stage = _stage_emulator(config.stage, seed)
     serve_cameras = config.cameras is not None and config.emulator.serve_cameras and camera_support()
     geometry = None
     if serve_cameras and config.geometry.rig is not None:  # a calibration file's rig is not rendered (yet)

@@ -26,11 +26,25 @@ chamber:
 stage:
   driver: canopen
   interface: slcan
-  bitrate: 500000
+  bitrate: 1000000        # 250 Hz x (SYNC + 5 RPDO + 5 TPDO): 1.1 ms of each 4 ms SYNC period at 1 Mbit/s
   axes:
     x: {node_id: 1, min_m: 0.0, max_m: 0.3}
     y: {node_id: 2, min_m: 0.0, max_m: 0.3}
     z: {node_id: 3, min_m: 0.0, max_m: 0.3}
+    roll: {node_id: 4, kind: rotary, counts_per_rev: 4194304, min_deg: -35, max_deg: 35, velocity_deg_s: 90,
+           acceleration_deg_s2: 900, bandwidth_hz: 40}      # the wrist: roll about the stage's x axis,
+    pitch: {node_id: 5, kind: rotary, counts_per_rev: 4194304, min_deg: -35, max_deg: 35, velocity_deg_s: 90,
+            acceleration_deg_s2: 900, bandwidth_hz: 40}     # then pitch about the rolled y axis
+  sync: {period_ms: 4, producer: node, producer_node: 1}    # cyclic synchronous streaming: x's drive makes SYNC
+  certificate:              # the stage's calibration certificate: what is left after the maker's corrections (k=1)
+    positioning_ppm: {nominal: 0, sigma: 5}
+    straightness_um: {nominal: 0, sigma: 1}
+    squareness_urad: {nominal: 0, sigma: 10}
+    angular_urad: {nominal: 0, sigma: 10}
+    index_ppm: {nominal: 0, sigma: 20}
+    wobble_urad: {nominal: 0, sigma: 10}
+    axis_offset_um: {nominal: 0, sigma: 5}
+  wrist: {centre_offset_m: [0.0, 0.0, 0.0]}                # where roll and pitch cross, from the carriage point
 
 cameras:
   driver: aravis         # addresses come from the emulated cameras when they are served
