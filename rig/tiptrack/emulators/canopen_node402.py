@@ -416,7 +416,7 @@ class RotaryDriveSettings:
     following_error_timeout_ms: int = 20
     interpolation_period_s: float = 0.004  # 0x60C2's default: the station's SYNC period
     vendor_id: int = 0x00000000
-    product_code: int = 0x04020002
+    product_code: int = 0x04020001  # the same drive model as the linear axes', another encoder
     revision: int = 0x00010000
 
     kind = "rotary"
