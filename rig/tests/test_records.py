@@ -1,13 +1,9 @@
-"""The production run's records: measurement outcomes, crash-safe raw files (with a real kill -9 of a writer),
-the signed calibration file and its refusals, the atomic record, the results database and the report."""
+"""The production run's records: measurement outcomes, the signed calibration file and its refusals, the atomic
+record, the results database and the report (the raw streams: test_raw_streams.py)."""
 
 from __future__ import annotations
 
 import json
-import signal
-import subprocess
-import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +13,6 @@ import yaml
 from tiptrack.errors import InputError
 from tiptrack.records.calibration_file import build_document, load_calibration, write_calibration
 from tiptrack.records.measurements import judge, measurement_from_dict
-from tiptrack.records.raw import RawStore, read_stream
 from tiptrack.records.record import PhaseEntry, RunRecord, close_stale, load_record
 from tiptrack.records.report import render_report
 from tiptrack.records.results_db import runs_of, store_run
@@ -49,54 +44,6 @@ def test_a_measurement_without_a_name_or_with_a_bad_limit_is_refused() -> None:
         measurement_from_dict({"name": "x", "value": 1.0, "high": "lots"}, "p")
     m = measurement_from_dict({"name": "x", "value": np.float32(2.0), "unit": "mm", "high": 1.0}, "p")
     assert m.outcome == "FAIL" and m.value == 2.0 and m.phase == "p"
-
-
-# ---------------------------------------------------------------------------------------------- raw data
-def test_raw_frames_read_back_and_a_torn_tail_is_ignored(tmp_path: Path) -> None:
-    store = RawStore(tmp_path / "raw")
-    for k in range(5):
-        store.append("p/imu", t_ns=np.arange(10, dtype=np.int64) + 10 * k, dtheta=np.full((10, 3), float(k)))
-    store.event("p/steps", index=0, target_c=25.0)
-    store.close()
-    path = tmp_path / "raw" / "p" / "imu.ttraw"
-    stream = read_stream(path)
-    assert len(stream) == 50 and stream.frames == 5 and stream.torn_bytes == 0
-    assert np.array_equal(stream.columns["t_ns"], np.arange(50)) and stream.columns["dtheta"][-1, 2] == 4.0
-    assert read_stream(tmp_path / "raw" / "p" / "steps.ttraw").events == [{"index": 0, "target_c": 25.0}]
-    whole = path.read_bytes()
-    path.write_bytes(whole[:-7])  # a write cut short
-    torn = read_stream(path)
-    assert len(torn) == 40 and torn.torn_bytes > 0
-    damaged = bytearray(whole)
-    damaged[len(whole) // 2] ^= 0xFF  # a flipped bit inside frame 3: reading stops before it
-    path.write_bytes(bytes(damaged))
-    assert len(read_stream(path)) < 50
-
-
-WRITER = textwrap.dedent("""
-    import sys, numpy as np
-    from tiptrack.records.raw import RawStore
-    store = RawStore(__import__("pathlib").Path(sys.argv[1]))
-    k = 0
-    while True:
-        store.append("imu", t_ns=np.arange(100, dtype=np.int64) + 100 * k, dtheta=np.random.rand(100, 3))
-        k += 1
-        print(k, flush=True)
-""")
-
-
-def test_raw_data_survives_kill_9_of_the_writer(tmp_path: Path) -> None:
-    writer = subprocess.Popen([sys.executable, "-c", WRITER, str(tmp_path / "raw")], stdout=subprocess.PIPE, text=True)
-    assert writer.stdout is not None
-    acknowledged = 0
-    while acknowledged < 200:
-        acknowledged = int(writer.stdout.readline())
-    writer.send_signal(signal.SIGKILL)
-    writer.wait(timeout=10)
-    stream = read_stream(tmp_path / "raw" / "imu.ttraw")
-    assert stream.frames >= acknowledged  # every append that returned is there, whole
-    assert np.array_equal(stream.columns["t_ns"], np.arange(100 * stream.frames))
-    assert stream.torn_bytes == 0  # one write per frame: a kill cannot split it
 
 
 # ---------------------------------------------------------------------------------------- calibration file

@@ -1,27 +1,20 @@
-"""Raw device data, written crash-safe as it arrives: append-only framed files under ``raw/``.
+"""Raw device data, written crash-safe as it arrives: one append-only Arrow IPC stream per stream under ``raw/``.
 
-One file per stream (``raw/<phase>/<stream>.ttraw``; a stream name may contain ``/``). Each ``append`` writes one
-self-describing frame with a single ``write`` on an ``O_APPEND`` descriptor (no user-space buffer, so a kill -9
-loses nothing that was appended), and the file is fsynced at least once a second of wall time while data
-arrives (and on close), so that a power cut loses at most the last second. The reader stops at the first
-incomplete or corrupt frame (a torn tail) and says how many bytes it ignored.
-
-Frame layout (little-endian)::
-
-    b"TTRF" | u32 header_length | u64 payload_length | u32 crc32(header + payload) | header | payload
-
-``header`` is UTF-8 JSON: ``{"kind": "data", "stream": name, "columns": [[name, dtype, shape], ...]}`` (``shape`` per frame, first
-axis = samples) or ``{"kind": "event", ...fields}`` with an empty payload; ``payload`` is the columns' C-order
-bytes one after the other.
+One file per stream (``raw/<phase>/<stream>.arrows``; a stream name may contain ``/``), in the format of
+tiptrack.records.raw_arrow: the schema with the first append, one record batch per append, JSON events in a
+stream of their own. Each ``append`` is written to the OS before it returns (one ``write``, no user-space
+buffer), so a kill -9 loses nothing that was appended; each file is fsynced at least once a second of wall time
+while data arrives, before a checkpoint and on close, so that a power cut loses at most about the last second.
+``read_stream`` reads every whole batch and reports the bytes of a torn last message; a damaged middle is an
+error naming the file and the byte offset. Runs recorded before, in ``.ttraw`` files (tiptrack.records.raw_legacy),
+still read: ``read_stream`` picks the reader by the suffix.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import struct
 import time
-import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,154 +22,125 @@ from typing import Any
 import numpy as np
 
 from tiptrack.errors import InputError
+from tiptrack.records.raw_arrow import (EVENT_COLUMN, EVENTS, SUFFIX, ArrowStreamFile, data_batch, event_batch,
+                                        column_values, scan_stream)
+from tiptrack.records.raw_legacy import SUFFIX as LEGACY_SUFFIX
+from tiptrack.records.raw_legacy import read_ttraw
 
-MAGIC = b"TTRF"
-_PREFIX = struct.Struct("<4sIQI")
-SUFFIX = ".ttraw"
 FSYNC_INTERVAL_S = 1.0
 
 
 def _safe_stream_path(root: Path, stream: str) -> Path:
     """A stream name -> its file: each '/'-separated part keeps letters, digits, '-', '_' and '.', any other
-    character becomes '_' (the frame headers keep the name as given)."""
+    character becomes '_' (the stream's schema keeps the name as given)."""
     parts = ["".join(c if c.isalnum() or c in "-_." else "_" for c in p) for p in stream.split("/") if p.strip()]
     if not parts or any(p in (".", "..") for p in parts):
         raise InputError("not a usable stream name", where="raw stream", value=stream)
     return root.joinpath(*parts[:-1], parts[-1] + SUFFIX)
 
 
-class _AppendFile:
-    def __init__(self, path: Path) -> None:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self.path = path
-        self.fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-        self.dirty = False
-        self.last_sync = time.monotonic()
-
-    def write(self, frame: bytes) -> None:
-        view = memoryview(frame)
-        while view:
-            written = os.write(self.fd, view)
-            view = view[written:]
-        self.dirty = True
-
-    def sync(self) -> None:
-        if self.dirty:
-            os.fsync(self.fd)
-            self.dirty = False
-        self.last_sync = time.monotonic()
-
-    def close(self) -> None:
-        self.sync()
-        os.close(self.fd)
-
-
-def encode_frame(header: dict[str, Any], payload: bytes = b"") -> bytes:
-    header_bytes = json.dumps(header, separators=(",", ":")).encode()
-    crc = zlib.crc32(payload, zlib.crc32(header_bytes))
-    return _PREFIX.pack(MAGIC, len(header_bytes), len(payload), crc) + header_bytes + payload
-
-
 class RawStore:
-    """The run's raw folder. ``append``/``event`` are safe to call from one thread at a time."""
+    """The run's raw folder. ``append``/``event`` are safe to call from one thread at a time. A stream that
+    already has a file (a resumed run) is continued. ``clock`` (seconds) times the fsyncs."""
 
-    def __init__(self, root: Path) -> None:
+    def __init__(self, root: Path, *, fsync_interval_s: float = FSYNC_INTERVAL_S,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.root = root
         root.mkdir(parents=True, exist_ok=True)
-        self._files: dict[str, _AppendFile] = {}
+        self.fsync_interval_s = fsync_interval_s
+        self._clock = clock
+        self._files: dict[str, ArrowStreamFile] = {}
+        self._last_sync: dict[str, float] = {}
 
-    def _file(self, stream: str) -> _AppendFile:
+    def _file(self, stream: str) -> ArrowStreamFile:
         handle = self._files.get(stream)
         if handle is None:
-            handle = self._files[stream] = _AppendFile(_safe_stream_path(self.root, stream))
+            handle = self._files[stream] = ArrowStreamFile(_safe_stream_path(self.root, stream), stream)
+            self._last_sync[stream] = self._clock()
         return handle
 
     def append(self, stream: str, **columns: Any) -> None:
-        """Append columns to ``stream`` as one frame. Columns normally share their first axis (samples); each is
-        stored with its own shape, and read back concatenated column by column."""
-        if not columns:
-            raise InputError("append needs at least one column", where=f"raw stream {stream!r}")
-        arrays = {name: np.ascontiguousarray(value) for name, value in columns.items()}
-        for name, a in arrays.items():
-            if a.dtype.hasobject:
-                raise InputError("object arrays cannot be stored", where=f"raw stream {stream!r} column {name!r}")
-        header = {"kind": "data", "stream": stream,
-                  "columns": [[name, a.dtype.str, list(a.shape) or [1]] for name, a in arrays.items()]}
-        payload = b"".join(a.tobytes() for a in arrays.values())
-        self._write(stream, encode_frame(header, payload))
+        """Append columns to ``stream`` as one record batch (the rows: see tiptrack.records.raw_arrow)."""
+        handle = self._file(stream)
+        self._write(stream, handle, data_batch(stream, columns, handle.schema))
 
     def event(self, stream: str, **fields: Any) -> None:
-        """Append a small JSON event (e.g. a step boundary) to ``stream``."""
-        self._write(stream, encode_frame({"kind": "event", "stream": stream, **fields}))
-
-    def _write(self, stream: str, frame: bytes) -> None:
+        """Append a small JSON event (e.g. a step boundary) to ``stream``, a stream of events only."""
         handle = self._file(stream)
-        handle.write(frame)
-        if time.monotonic() - handle.last_sync >= FSYNC_INTERVAL_S:
+        self._write(stream, handle, event_batch(stream, fields, handle.schema))
+
+    def _write(self, stream: str, handle: ArrowStreamFile, batch: Any) -> None:
+        handle.append(batch)
+        now = self._clock()
+        if now - self._last_sync[stream] >= self.fsync_interval_s:
             handle.sync()
+            self._last_sync[stream] = now
 
     def sync(self) -> None:
-        for handle in self._files.values():
+        now = self._clock()
+        for stream, handle in self._files.items():
             handle.sync()
+            self._last_sync[stream] = now
 
     def close(self) -> None:
         for handle in self._files.values():
             handle.close()
         self._files.clear()
+        self._last_sync.clear()
 
 
 @dataclass
 class RawStream:
-    """A stream read back: its data columns concatenated over frames, its events, and what was ignored."""
+    """A stream read back: its data columns concatenated over appends (``(rows, *row shape)`` each), its events,
+    how many appends read back whole (``frames``: record batches, or a legacy file's frames) and the bytes after
+    the last whole one (a write cut short by a crash or a power cut), ignored."""
 
     path: Path
     columns: dict[str, np.ndarray] = field(default_factory=dict)
     events: list[dict[str, Any]] = field(default_factory=list)
     frames: int = 0
-    torn_bytes: int = 0  # bytes after the last whole frame (a write cut short by a crash), ignored
+    torn_bytes: int = 0
 
     def __len__(self) -> int:
         return 0 if not self.columns else int(next(iter(self.columns.values())).shape[0])
 
 
 def read_stream(path: Path) -> RawStream:
-    """Read a ``.ttraw`` file up to its last whole frame."""
-    data = Path(path).read_bytes()
-    out = RawStream(path=Path(path))
-    parts: dict[str, list[np.ndarray]] = {}
-    offset = 0
-    while offset + _PREFIX.size <= len(data):
-        magic, header_length, payload_length, crc = _PREFIX.unpack_from(data, offset)
-        start = offset + _PREFIX.size
-        end = start + header_length + payload_length
-        if magic != MAGIC or end > len(data):
-            break
-        header_bytes = data[start:start + header_length]
-        payload = data[start + header_length:end]
-        if zlib.crc32(payload, zlib.crc32(header_bytes)) != crc:
-            break
-        header = json.loads(header_bytes)
-        if header.get("kind") == "event":
-            out.events.append({k: v for k, v in header.items() if k not in ("kind", "stream")})
-        else:
-            position = 0
-            for name, dtype, shape in header["columns"]:
-                array_type = np.dtype(dtype)
-                count = int(np.prod(shape)) if shape else 1
-                size = count * array_type.itemsize
-                parts.setdefault(name, []).append(
-                    np.frombuffer(payload, dtype=array_type, count=count, offset=position).reshape(shape))
-                position += size
-        out.frames += 1
-        offset = end
-    out.torn_bytes = len(data) - offset
-    out.columns = {name: np.concatenate(chunks) for name, chunks in parts.items()}
+    """Read a raw stream up to its last whole append: an ``.arrows`` file, or a ``.ttraw`` one of an older run.
+    A torn tail is reported in ``torn_bytes``; a damaged middle of an ``.arrows`` file raises
+    tiptrack.records.raw_arrow.CorruptStreamError (an InputError) naming the file and the offset."""
+    path = Path(path)
+    if path.suffix == LEGACY_SUFFIX:
+        legacy = read_ttraw(path)
+        return RawStream(path=path, columns=legacy.columns, events=legacy.events, frames=legacy.frames,
+                         torn_bytes=legacy.torn_bytes)
+    if path.suffix != SUFFIX:
+        raise InputError(f"not a raw stream (a {SUFFIX} or {LEGACY_SUFFIX} file)", where=str(path))
+    scanned = scan_stream(path)
+    out = RawStream(path=path, frames=len(scanned.batches), torn_bytes=scanned.torn_bytes)
+    if scanned.schema is None:
+        return out
+    if scanned.kind == EVENTS:
+        texts = column_values([b.column(EVENT_COLUMN) for b in scanned.batches], scanned.schema.field(EVENT_COLUMN).type)
+        out.events = [json.loads(text) for text in texts]
+    else:
+        out.columns = {f.name: column_values([b.column(f.name) for b in scanned.batches], f.type)
+                       for f in scanned.schema}
     return out
 
 
 def list_streams(root: Path) -> dict[str, Path]:
-    """Stream name -> file, for every ``.ttraw`` under ``root``."""
-    return {str(p.relative_to(root).with_suffix("")): p for p in sorted(Path(root).rglob("*" + SUFFIX))}
+    """Stream name -> file, for every raw stream under ``root`` (``.arrows``, and ``.ttraw`` of older runs). A
+    stream with both (a run recorded before and resumed after the change of format) lists its ``.ttraw`` file
+    under its name plus ``.ttraw``."""
+    root = Path(root)
+    streams: dict[str, Path] = {}
+    for path in sorted(root.rglob("*" + SUFFIX)):
+        streams[str(path.relative_to(root).with_suffix(""))] = path
+    for path in sorted(root.rglob("*" + LEGACY_SUFFIX)):
+        name = str(path.relative_to(root).with_suffix(""))
+        streams[name + LEGACY_SUFFIX if name in streams else name] = path
+    return dict(sorted(streams.items()))
 
 
 class PhaseSink:
