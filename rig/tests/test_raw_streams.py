@@ -1,6 +1,7 @@
 """The run's raw streams (tiptrack.records.raw): Arrow IPC streams that pyarrow and polars read without TipTrack's
 code, every append back whole after a real kill -9 of the writer, a torn tail reported, a corrupt middle named by
-file and offset, the fsync policy, a resumed stream continued as one stream, the older ``.ttraw`` files still read."""
+file and offset, the fsync policy, a resumed stream continued as one stream, the older ``.ttraw`` files still read,
+and the HDF5 export for MATLAB."""
 
 from __future__ import annotations
 
@@ -16,10 +17,12 @@ import time
 import zlib
 from pathlib import Path
 
+import h5py
 import numpy as np
 import polars as pl
 import pyarrow as pa
 import pytest
+from typer.testing import CliRunner
 
 from tiptrack.errors import InputError
 from tiptrack.records import raw_arrow
@@ -395,3 +398,35 @@ def test_the_ttraw_files_of_older_runs_still_read(tmp_path: Path) -> None:
                        "p/imu": raw / "p" / "imu.ttraw"}
     with pytest.raises(InputError, match="not a raw stream"):
         read_stream(raw / "p" / "imu.txt")
+
+
+# -------------------------------------------------------------------------------------------- HDF5
+def test_export_raw_writes_a_group_per_phase_and_a_dataset_per_column(tmp_path: Path) -> None:
+    from tiptrack.cli import app
+
+    store = RawStore(tmp_path / "TT-000005" / "raw")
+    sink = PhaseSink(store, "table_check", tmp_path / "c.json")
+    for k in range(2):
+        sink.append("imu", t_ns=np.arange(5, dtype=np.int64) + 5 * k, dtheta=np.full((5, 3), float(k)),
+                    ok=np.array([True, False, True, True, False]), label=np.array(["x"] * 5))
+    sink.event("steps", index=0, target_c=25.0)
+    store.event("_run/phases", phase="table_check", event="start")
+    store.close()
+    torn = tmp_path / "TT-000005" / "raw" / "table_check" / "imu.arrows"
+    torn.write_bytes(torn.read_bytes()[:-8] + b"\xff\xff\xff\xff\x10")  # a kill after a few bytes of an append
+    out = tmp_path / "out" / "run.h5"
+    result = CliRunner().invoke(app, ["export-raw", str(tmp_path / "TT-000005"), "--hdf5", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "3 streams, 10 rows, 2 events" in result.output and "table_check/imu: 5 torn bytes" in result.output
+    with h5py.File(out, "r") as h5:
+        assert h5.attrs["format"] == "tiptrack-raw-hdf5/1" and h5.attrs["streams"] == 3
+        imu = h5["table_check/imu"]
+        assert imu.attrs["rows"] == 10 and imu.attrs["frames"] == 2 and imu.attrs["torn_bytes"] == 5
+        assert imu["t_ns"][:].tolist() == list(range(10)) and imu["dtheta"].shape == (10, 3)
+        assert imu["ok"].dtype == np.uint8 and imu["ok"].attrs["logical"] == 1 and imu["ok"][:3].tolist() == [1, 0, 1]
+        assert imu["label"].asstr()[0] == "x"
+        assert json.loads(h5["table_check/steps/events"].asstr()[0]) == {"index": 0, "target_c": 25.0}
+        assert h5["_run/phases"].attrs["kind"] == "events"
+    assert not out.with_name("run.h5.partial").exists()
+    result = CliRunner().invoke(app, ["export-raw", str(tmp_path), "--hdf5", str(out)])
+    assert result.exit_code != 0 and "no raw/ folder" in str(result.exception)

@@ -8,6 +8,7 @@ import typer
 
 from tiptrack import __version__
 from tiptrack.commands import allan, calibrate_cameras, emulate, imu_sim, nav_sim, sim_trial
+from tiptrack.commands import export_raw
 from tiptrack.commands import run as run_command
 from tiptrack.errors import TipTrackError
 from tiptrack.logs import console_logging
@@ -20,7 +21,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-for command_module in (imu_sim, allan, nav_sim, calibrate_cameras, sim_trial, run_command, emulate):
+for command_module in (imu_sim, allan, nav_sim, calibrate_cameras, sim_trial, run_command, emulate, export_raw):
     command_module.register(app)
 
 
