@@ -631,7 +631,7 @@ class Node402:
         for k in range(1, MAX_MAPPED + 1):
             default = entries[k - 1] if k <= len(entries) else 0
             records.append(OdEntry(mapping, k, f"Application object {k}", UNSIGNED32, "rw", default,
-                                   on_write=lambda v, k=k: self._on_mapping_entry(direction, int(v)),
+                                   on_write=lambda v: self._on_mapping_entry(direction, int(v)),
                                    after_write=changed))
         od.add_compound(mapping, f"{label} mapping parameter", "RECORD", records)
 
