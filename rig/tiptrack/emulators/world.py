@@ -12,6 +12,13 @@ samples that fall inside a step as one batch. A long soak therefore costs a few 
 sample. Commands that endpoints apply between steps take effect at the current clock time, i.e. on the step
 boundary.
 
+**Shorter steps when a component's next event comes sooner.** A limit between 0 and the fine step (exclusive)
+is the time to that component's next event, e.g. a CANopen drive that produces SYNC (the time to its next SYNC)
+or streams set-points (to the next multiple of its interpolation period): the step is then the shortest such
+limit, exactly, paced or not, whatever the long step. While the stage streams at 250 Hz the world therefore steps
+every 4 ms, on the SYNCs (a component without ``max_step_ns`` gets these short steps too); once nobody asks for
+them, the steps are the fine or long ones again.
+
 **Longer steps when nothing needs the fine one.** With ``quiet_step_ns`` set (the emulated station: 1 s),
 and the clock unpaced (``speed=None``; a paced world keeps the fine step), each step is as long as every
 component and activity allows: ``max_step_ns()`` on a component, or a callable
@@ -25,13 +32,6 @@ step. A thermal soak's dwell thus costs a few calls per simulated second instead
 every endpoint, and a table calibration a fifth of the host/world hand-overs. What a longer step changes: a
 command takes effect on a step boundary (the harness' ``clock.sleep`` wakes there), and a CANopen drive at rest
 sends its heartbeat once per long step rather than at its producer period.
-
-**Shorter steps when a component's next event comes sooner.** A limit between 0 and the fine step (exclusive)
-is the time to that component's next event, e.g. a CANopen drive that produces SYNC (the time to its next SYNC)
-or streams set-points (to the next multiple of its interpolation period): the step is then the shortest such
-limit, exactly, paced or not, whatever the long step. While the stage streams at 250 Hz the world therefore steps
-every 4 ms, on the SYNCs (a component without ``max_step_ns`` gets these short steps too); once nobody asks for
-them, the steps are the fine or long ones again.
 
 Nor while a sleeper is due: a thread whose ``clock.sleep`` has ended in simulated time holds the world until it
 has resumed (SimulatedClock.waiter_overdue), so a starved host's poll loop does not see the world run on between
