@@ -216,8 +216,9 @@ class StageRecord:
 
 @runtime_checkable
 class StageStream(Protocol):
-    """A running streaming session (``Stage.stream``); a context manager whose exit stops it. ``cycles`` is the
-    number of SYNCs recorded so far."""
+    """A running streaming session (``Stage.stream``); a context manager whose exit stops it (and raises what
+    stopped the set-points, unless ``wait`` or ``stop`` in the block already has). ``cycles`` is the number of
+    SYNCs recorded so far."""
 
     @property
     def cycles(self) -> int: ...

@@ -81,6 +81,8 @@ from __future__ import annotations
 import collections
 import logging
 import math
+import os
+import re
 import select
 import struct
 import threading
@@ -93,6 +95,7 @@ import can
 import canopen
 import numpy as np
 from canopen.objectdictionary import INTEGER8, INTEGER32, UNSIGNED8, UNSIGNED16, UNSIGNED32, ODRecord, ODVariable
+from can.interfaces.slcan import slcanBus
 from canopen.sdo.exceptions import SdoAbortedError, SdoCommunicationError
 
 from tiptrack.clock import Clock
@@ -312,6 +315,12 @@ class _ClockedBus:
     station's clock: each ``recv`` blocks inside ``Clock.waiting``, with the frame's arrival as the wait's end
     (``pending``), and reads the frame outside it.
 
+    On an slcan adapter the wrapper reads the port itself, whatever is there in one read, and parses the frame
+    lines as python-can's slcan interface does (``t``/``T`` data, ``r``/``R`` remote frames; other lines, the
+    adapter's answers, ignored; an undecodable one raises ValueError, as there): python-can's reader takes a
+    system call per byte, a third of a millisecond per frame. ``send_batch`` writes several frames in one write
+    (a SYNC's set-points), without python-can's drain after each.
+
     A streaming session's receiving thread is gated (``gate_next_receiver``: the next thread to receive gates
     itself, ``Clock.gate``): on the emulated station the world then holds while it handles a frame (a SYNC: the
     next set-points sent) and steps only while it waits for the next one. A gated thread that waited for frames
@@ -326,6 +335,7 @@ class _ClockedBus:
         self._clock = clock
         self._on_garbled = on_garbled
         self._gate_next = False
+        self._took_gate = threading.Event()
         self.gated_thread: int | None = None  # the receiving thread gated for the present session
         self._gated: set[int] = set()
         self._retired: dict[int, threading.Event] = {}  # thread -> set once it has parked
@@ -335,14 +345,20 @@ class _ClockedBus:
         except (NotImplementedError, can.CanError, OSError, ValueError, AttributeError):
             self._fd = None  # no descriptor to wait on: the bus' own blocking receive, inside waiting()
         self._queue = getattr(bus, "_queue", None)  # slcan: lines read while it waited for its own answers
+        self._port = bus.serialPortOrig if isinstance(bus, slcanBus) and self._fd is not None else None
+        self._partial = bytearray(getattr(bus, "_buffer", b"")) if self._port is not None else bytearray()
+        self._frames: collections.deque[can.Message] = collections.deque()  # parsed, not yet received
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._bus, name)
 
-    def gate_next_receiver(self) -> None:
-        """The next thread to receive gates itself (start it after the previous receiver has stopped)."""
+    def gate_next_receiver(self) -> threading.Event:
+        """The next thread to receive gates itself (start it after the previous receiver has stopped); the event
+        says it has."""
         self.gated_thread = None
+        self._took_gate = threading.Event()
         self._gate_next = True
+        return self._took_gate
 
     def retire(self, ident: int) -> threading.Event:
         """The gated thread ``ident`` parks at its next turn (out of any receive); the event says it has."""
@@ -353,7 +369,7 @@ class _ClockedBus:
 
     def pending(self) -> bool:
         """A frame, or a part of one, is there to be read: the receiving thread's wait is about to end."""
-        if self._queue is not None and self._queue.qsize():
+        if self._frames or (self._queue is not None and self._queue.qsize()):
             return True
         if self._fd is None:
             return False
@@ -370,6 +386,7 @@ class _ClockedBus:
             self._clock.gate()
             self._gated.add(me)
             self.gated_thread = me
+            self._took_gate.set()
         if self._fd is None:
             if me in self._retired:
                 self._park(me)
@@ -396,7 +413,7 @@ class _ClockedBus:
                     raise
                 continue  # the retired check before reading
             try:
-                message = self._bus.recv(0)
+                message = self._bus.recv(0) if self._port is None else self._read_slcan()
             except (ValueError, IndexError) as error:
                 if me not in self._gated or self._on_garbled is None:
                     raise  # the notifier stops; the driver restarts it (CanopenStage._check_transport)
@@ -409,10 +426,75 @@ class _ClockedBus:
             if end is not None and time.monotonic() >= end:
                 return None
 
+    def _read_slcan(self) -> can.Message | None:
+        """The next frame from the adapter's port: what has been parsed, else whatever the port has, parsed."""
+        if not self._frames:
+            try:
+                chunk = os.read(self._fd, 4096)  # type: ignore[arg-type]
+            except BlockingIOError:
+                return None
+            except OSError as error:
+                raise can.CanOperationError(f"Could not read from serial device: {error}") from error
+            if not chunk:
+                raise can.CanOperationError("Could not read from serial device: end of file")
+            self._partial.extend(chunk)
+            lines = _SLCAN_TERMINATOR.split(bytes(self._partial))
+            self._partial = bytearray(lines.pop())  # the part after the last terminator
+            undecodable: Exception | None = None
+            for line in lines:
+                try:
+                    frame = _slcan_frame(line)
+                except (ValueError, IndexError) as error:
+                    undecodable = undecodable or error
+                    continue
+                if frame is not None:
+                    self._frames.append(frame)
+            if undecodable is not None:  # the frames after it are kept for the next receive
+                raise undecodable
+        return self._frames.popleft() if self._frames else None
+
+    def send_batch(self, messages: Sequence[can.Message]) -> None:
+        """Several data frames at once (one write on an slcan adapter)."""
+        if self._port is None:
+            for message in messages:
+                self._bus.send(message)
+            return
+        text = b"".join(b"t%03X%d%s\r" % (m.arbitration_id, m.dlc, bytes(m.data).hex().upper().encode())
+                        for m in messages)
+        try:
+            self._port.write(text)
+        except (OSError, ValueError) as error:  # pyserial's SerialException is an OSError
+            raise can.CanOperationError(f"Could not write to serial device: {error}") from error
+
     def _park(self, me: int) -> None:
         self._retired[me].set()
         while not self.closed and not getattr(self._clock, "closed", False):
             self._clock.sleep(_PARK_S)
+
+
+_SLCAN_TERMINATOR = re.compile(rb"[\r\a]")
+
+
+def _slcan_frame(line: bytes) -> can.Message | None:
+    """A frame line of an slcan adapter (python-can's slcan parsing, for the frame kinds a CANopen bus carries);
+    None for a line that is no frame (the adapter's answers)."""
+    kind = line[:1]
+    if kind in (b"t", b"r"):
+        ident, dlc, start = int(line[1:4], 16), int(line[4:5]), 5
+    elif kind in (b"T", b"R"):
+        ident, dlc, start = int(line[1:9], 16), int(line[9:10]), 10
+    else:
+        return None
+    extended, remote = kind in (b"T", b"R"), kind in (b"r", b"R")
+    data = None if remote else bytearray.fromhex(line[start:start + 2 * dlc].decode("ascii"))
+    return can.Message(arbitration_id=ident, is_extended_id=extended, timestamp=time.time(), is_remote_frame=remote,
+                       dlc=dlc, data=data)
+
+
+def _handover_wall_s(clock: Clock, budget: Deadline) -> float:
+    """Wall time to wait for a receiving thread to start or to park (it is out of its receive within the
+    notifier's 0.1 s cycle, given a CPU)."""
+    return max(2.0, clock.wall_timeout(budget.seconds))
 
 
 def _variable(name: str, index: int, subindex: int, data_type: int, access: str = "rw") -> ODVariable:
@@ -866,11 +948,12 @@ class CanopenStage:
         network = self._network
         if network.notifier is not None:
             network.notifier.stop(1.0)
-        self._bus.gate_next_receiver()
+        took_gate = self._bus.gate_next_receiver()
         network.notifier = can.Notifier(network.bus, network.listeners, network.NOTIFIER_CYCLE)
-        while self._bus.gated_thread is None:
-            if not self._sleep(budget):
-                raise logged(logger, DeviceTimeout(self._device, "the receiving thread did not take the gate"))
+        # in wall time, the world held by the caller's thread: the hand-over takes no run time, however long the
+        # new thread takes to start (the session then starts at the same run time on any machine)
+        if not took_gate.wait(_handover_wall_s(self.clock, budget)):
+            raise logged(logger, DeviceTimeout(self._device, "the receiving thread did not take the gate"))
 
     def _release_gated_receiver(self, budget: Deadline) -> None:
         """The session's gated receiving thread parked (out of any receive), an ungated one in its place."""
@@ -880,8 +963,9 @@ class CanopenStage:
             return
         parked = self._bus.retire(ident)
         readers = [r for r in getattr(network.notifier, "_readers", []) if isinstance(r, threading.Thread)]
-        while not parked.is_set() and any(r.is_alive() for r in readers):
-            if not self._sleep(budget):
+        end = time.monotonic() + _handover_wall_s(self.clock, budget)
+        while not parked.wait(0.01) and any(r.is_alive() for r in readers):  # in wall time, as above
+            if time.monotonic() > end:
                 raise logged(logger, DeviceTimeout(self._device, "the session's receiving thread did not park"))
         network.notifier.stop(0.0)  # its thread parked: no join
         network.notifier = can.Notifier(network.bus, network.listeners, network.NOTIFIER_CYCLE)
@@ -1292,12 +1376,14 @@ class CanopenStageStream:
         self.period_ns = int(round(period_s * 1e9))
         self._setpoints = setpoints
         self._lock = threading.Lock()
+        self._recorded = threading.Condition(self._lock)  # notified at each SYNC recorded and on a failure
         self.active = False  # drives (possibly) in CSP under this session: end() has work to do
         self.listening = False  # SYNCs and TPDOs are recorded
         self._sending = False  # set-points are sent on each SYNC
         self._gated_receiver = False  # the session has its own gated receiving thread (released at the end)
         self._final: StageRecord | None = None
         self._error: BaseException | None = None
+        self._error_raised = False  # wait() or stop() has raised it to the caller
         self._settings = {a: stage._axis(a).settings for a in axes}
         self._limits = {a: (stage._axis(a).low, stage._axis(a).high, stage._axis(a).max_velocity) for a in axes}
         self._sync_t: list[int] = []
@@ -1324,22 +1410,32 @@ class CanopenStageStream:
     def wait(self, cycles: int, timeout_s: float | None = None) -> None:
         seconds = timeout_s if timeout_s is not None else (
             2.0 * max(0, cycles - self.cycles) * self.period_s + self._stage.settings.timeout_s)
-        budget = Deadline(self._clock, seconds)
-        while True:
+        self._raise_error()
+        if not self._await_cycles(cycles, Deadline(self._clock, seconds)):
             self._raise_error()
-            have = self.cycles
-            if have >= cycles:
-                return
             if not self.listening:
                 raise logged(logger, DeviceRejected(self._stage._device, "the streaming session has ended"))
-            if budget.expired:
-                raise logged(logger, DeviceTimeout(self._stage._device, f"{have} of {cycles} SYNCs within "
-                                                   f"{budget.seconds:g} s"))
-            left = budget.run_remaining_s()
-            if left > 0:
-                self._clock.sleep(min(max(cycles - have, 1) * self.period_s, left))
-            else:
-                budget.wait()
+            raise logged(logger, DeviceTimeout(self._stage._device, f"{self.cycles} of {cycles} SYNCs within "
+                                               f"{seconds:g} s"))
+        self._raise_error()
+
+    def _await_cycles(self, cycles: int, budget: Deadline) -> bool:
+        """Wait for the device (Clock.waiting) until ``cycles`` SYNCs are recorded: woken by the SYNC that makes
+        them, at its own time on the emulated station (a sleep could wake at that time before or after the
+        receiving thread has recorded that SYNC). False when the deadline passes first, the session stops
+        listening, or its set-points stop."""
+
+        def done() -> bool:
+            return len(self._sync_t) >= cycles or not self.listening or self._error is not None
+
+        with self._recorded:
+            while not done():
+                wait = budget.remaining()
+                if wait <= 0:
+                    return False
+                with self._clock.waiting(done):
+                    self._recorded.wait(min(wait, 0.05))
+        return len(self._sync_t) >= cycles
 
     def record(self) -> StageRecord:
         if self._final is not None:
@@ -1356,7 +1452,9 @@ class CanopenStageStream:
 
     def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
         if exc_type is None:
-            self.stop()
+            self.end()
+            if not self._error_raised:  # what stopped the set-points, unless the block has seen it already
+                self._raise_error()
             return
         try:  # the block's own error is the one to see
             self.end()
@@ -1379,11 +1477,10 @@ class CanopenStageStream:
             self._sending = True
             stage._start_sync(self, period_us, budget)
             budget = stage._budget(timeout_s)
-            while self.cycles == 0:
+            if not self._await_cycles(1, budget):
                 self._raise_error()
-                if not stage._sleep(budget):
-                    raise logged(logger, DeviceTimeout(stage._device, f"no SYNC within {budget.seconds:g} s of "
-                                                       "starting the producer"))
+                raise logged(logger, DeviceTimeout(stage._device, f"no SYNC within {budget.seconds:g} s of "
+                                                   "starting the producer"))
         except BaseException:
             try:
                 self.end(timeout_s)
@@ -1410,7 +1507,9 @@ class CanopenStageStream:
             budget = Deadline(self._clock, max(2.0 * self.period_s, stage.settings.poll_s))
             while not all(self._got[a][-1] for a in self.axes) and stage._sleep(budget):
                 pass
-        self.listening = False
+        with self._recorded:
+            self.listening = False
+            self._recorded.notify_all()
         for axis in self.axes:
             if stage._axis(axis).csp:
                 try:
@@ -1447,6 +1546,7 @@ class CanopenStageStream:
                 return None
             k = len(self._sync_t)
             self._sync_t.append(t_ns)
+            self._recorded.notify_all()
             for axis in self.axes:
                 self._positions[axis].append(math.nan)
                 self._statusword[axis].append(0)
@@ -1472,10 +1572,14 @@ class CanopenStageStream:
             self.fail(error)
             return
         try:
+            frames = []
             for axis in self.axes:
                 pdo = self._stage._axis(axis).node.rpdo[1]
-                pdo.map[0].raw = counts[axis]
-                pdo.transmit()
+                pdo.map[0].raw = counts[axis]  # the canopen PDO's own encoding of its mapping
+                frames.append(can.Message(arbitration_id=pdo.cob_id, data=bytes(pdo.data), is_extended_id=False))
+            network = self._stage._network
+            with network.send_lock:  # canopen's, so that an SDO request from another thread does not interleave
+                self._stage._bus.send_batch(frames)
         except (can.CanError, OSError, ValueError) as error:
             self.fail(DeviceDisconnected(self._stage._device, f"sending the set-points for SYNC {k + 1}: {error}"))
             return
@@ -1548,12 +1652,14 @@ class CanopenStageStream:
             if first:
                 self._error = error
             self._sending = False
+            self._recorded.notify_all()
         if first:
             logger.warning("%s: streaming set-points stopped: %s", self._stage._device, error)
 
     # --- internals ---
     def _raise_error(self) -> None:
         if self._error is not None:
+            self._error_raised = True
             raise self._error
 
     def _record(self, final: bool) -> StageRecord:
