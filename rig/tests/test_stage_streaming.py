@@ -148,7 +148,7 @@ def test_rotary_axes_move_and_read_back_in_radians(rig: Rig) -> None:
     with pytest.raises(DeviceLimitError, match="rotary"):
         stage.position_m("roll")
     with pytest.raises(DeviceLimitError, match="rotary"):
-        stage.move_to("roll", 0.0, velocity_m_s=0.01)
+        stage.limits_m("pitch")
 
 
 def test_limits_are_refused_before_anything_is_sent(rig: Rig) -> None:

@@ -722,11 +722,11 @@ class CanopenStage:
     def move_to(self, axis: str, position: float, velocity: float | None = None, timeout_s: float | None = None,
                 *, velocity_m_s: float | None = None) -> None:
         """Start a profile-position move to ``position`` (SI of the axis: m or rad) at ``velocity`` (m/s or rad/s;
-        ``velocity_m_s`` is its older name, for linear axes); returns once the drive acknowledged the set-point."""
+        ``velocity_m_s`` is its older name, kept for today's callers: the axis' SI velocity whatever its kind);
+        returns once the drive acknowledged the set-point."""
         if velocity_m_s is not None:
             if velocity is not None:
                 raise TypeError("give velocity or velocity_m_s, not both")
-            self._require_linear(axis, "velocity_m_s")
             velocity = velocity_m_s
         with self._lock:
             ax = self._axis(axis)
