@@ -411,15 +411,16 @@ def test_export_raw_writes_a_group_per_phase_and_a_dataset_per_column(tmp_path: 
                     ok=np.array([True, False, True, True, False]), label=np.array(["x"] * 5))
     sink.event("steps", index=0, target_c=25.0)
     store.event("_run/phases", phase="table_check", event="start")
+    sink.append("planar@20fps/stage", sync_t_ns=np.arange(2, dtype=np.int64), position_x=np.zeros(2))
     store.close()
     torn = tmp_path / "TT-000005" / "raw" / "table_check" / "imu.arrows"
     torn.write_bytes(torn.read_bytes()[:-8] + b"\xff\xff\xff\xff\x10")  # a kill after a few bytes of an append
     out = tmp_path / "out" / "run.h5"
     result = CliRunner().invoke(app, ["export-raw", str(tmp_path / "TT-000005"), "--hdf5", str(out)])
     assert result.exit_code == 0, result.output
-    assert "3 streams, 10 rows, 2 events" in result.output and "table_check/imu: 5 torn bytes" in result.output
+    assert "4 streams, 12 rows, 2 events" in result.output and "table_check/imu: 5 torn bytes" in result.output
     with h5py.File(out, "r") as h5:
-        assert h5.attrs["format"] == "tiptrack-raw-hdf5/1" and h5.attrs["streams"] == 3
+        assert h5.attrs["format"] == "tiptrack-raw-hdf5/1" and h5.attrs["streams"] == 4
         imu = h5["table_check/imu"]
         assert imu.attrs["rows"] == 10 and imu.attrs["frames"] == 2 and imu.attrs["torn_bytes"] == 5
         assert imu["t_ns"][:].tolist() == list(range(10)) and imu["dtheta"].shape == (10, 3)
@@ -427,6 +428,8 @@ def test_export_raw_writes_a_group_per_phase_and_a_dataset_per_column(tmp_path: 
         assert imu["label"].asstr()[0] == "x"
         assert json.loads(h5["table_check/steps/events"].asstr()[0]) == {"index": 0, "target_c": 25.0}
         assert h5["_run/phases"].attrs["kind"] == "events"
+        stage = h5["table_check/planar_20fps/stage"]  # named as its file, the name as recorded an attribute
+        assert stage.attrs["stream"] == "table_check/planar@20fps/stage" and stage["position_x"].shape == (2,)
     assert not out.with_name("run.h5.partial").exists()
     result = CliRunner().invoke(app, ["export-raw", str(tmp_path), "--hdf5", str(out)])
     assert result.exit_code != 0 and "no raw/ folder" in str(result.exception)

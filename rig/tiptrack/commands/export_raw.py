@@ -4,9 +4,11 @@ Layout (the conventions of tiptrack.h5io: a ``format`` attribute on ``/``, one d
 = samples)::
 
     /                        attributes: format = tiptrack-raw-hdf5/1, source (the run folder), streams
-    /<phase>/<stream>/       one group per phase, and in it one per stream (a stream name's '/' nest further);
-                             attributes: stream (its name), file (under raw/), kind (data or events), frames
-                             (appends read back whole), rows, torn_bytes (a torn tail's bytes, not exported)
+    /<phase>/<stream>/       one group per phase, and in it one per stream, named as its file under raw/ (a
+                             stream name's '/' nest further; characters other than letters, digits, '-', '_'
+                             and '.' are '_'); attributes: stream (its name as recorded), file (under raw/),
+                             kind (data or events), frames (appends read back whole), rows, torn_bytes (a torn
+                             tail's bytes, not exported)
     /<phase>/<stream>/<column>   a data stream's column as recorded: (rows,) or (rows, 3), (rows, 3, 3), ...
     /<phase>/<stream>/events     an event stream's events: (n,) variable-length UTF-8, one JSON object each
 
@@ -24,11 +26,13 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import pyarrow as pa
 import typer
 
 from tiptrack.errors import InputError
 from tiptrack.outputs import prepare_output
 from tiptrack.records.raw import list_streams, read_stream
+from tiptrack.records.raw_arrow import KEY_STREAM, SUFFIX
 
 FORMAT = "tiptrack-raw-hdf5/1"
 
@@ -55,6 +59,17 @@ def _write_column(group: h5py.Group, name: str, values: np.ndarray) -> None:
     dataset.attrs.update(attributes)
 
 
+def _recorded_name(path: Path, listed: str) -> str:
+    """The stream's name as the procedure gave it (an Arrow stream's schema keeps it), else its listed name."""
+    if path.suffix != SUFFIX:
+        return listed
+    try:
+        with pa.ipc.open_stream(pa.OSFile(str(path))) as reader:
+            return (reader.schema.metadata or {}).get(KEY_STREAM, listed.encode()).decode()
+    except (pa.ArrowException, OSError):
+        return listed  # read_stream has reported on the file already
+
+
 def export_hdf5(run_folder: Path, out: Path) -> list[ExportedStream]:
     """Write every raw stream of ``run_folder`` (DIR/SERIAL) to ``out``; written to a temporary name and renamed,
     so a failed export leaves no partial file."""
@@ -77,7 +92,7 @@ def export_hdf5(run_folder: Path, out: Path) -> list[ExportedStream]:
                 except (TypeError, ValueError) as error:
                     raise InputError(f"stream {name!r} collides with a column of another stream ({error})",
                                      where=str(path)) from None
-                group.attrs.update({"stream": name, "file": str(path.relative_to(raw)),
+                group.attrs.update({"stream": _recorded_name(path, name), "file": str(path.relative_to(raw)),
                                     "kind": "events" if stream.events and not stream.columns else "data",
                                     "frames": stream.frames, "rows": len(stream), "torn_bytes": stream.torn_bytes})
                 for column, values in stream.columns.items():
