@@ -23,8 +23,9 @@ What any Arrow reader (pyarrow, polars, DuckDB, pandas through pyarrow) sees:
   Arrow's buffer order (absent buffers skipped): the Arrow format has no checksum of its own.
 
 Crash safety: an append is one ``write`` to an ``O_APPEND`` descriptor (no user-space buffer) before it returns,
-so a kill -9 loses nothing that was appended; the store (tiptrack.records.raw) decides when to fsync. A new
-file's folder entries are fsynced when the file is created, so that the file itself survives a power cut.
+so a kill -9 loses nothing that was appended (a kill during a large ``write`` can cut that append short: a torn
+tail); the store (tiptrack.records.raw) decides when to fsync. A new file's folder entries are fsynced when the
+file is created, so that the file itself survives a power cut.
 
 Reading (:func:`scan_stream`) walks the stream message by message with the encapsulated-message framing of the
 Arrow format (continuation marker, metadata length, ``Message`` flatbuffer whose ``bodyLength`` gives the body).
