@@ -119,7 +119,7 @@ def test_run_drives_the_station_and_writes_every_output(tiptrack_command: list[s
     log = (folder / "run.log").read_text()
     assert "phase table_check PASS" in log and "tiptrack.wire.turntable" in log
     # raw: 4 s of IMU at 50 Hz, read back whole
-    imu = read_stream(folder / "raw" / "table_check" / "imu.ttraw")
+    imu = read_stream(folder / "raw" / "table_check" / "imu.arrows")
     assert len(imu) == 200 and imu.torn_bytes == 0 and imu.columns["dtheta"].shape == (200, 3)
     # report: one self-contained file
     report = (folder / "report.html").read_text()
@@ -268,7 +268,7 @@ def _killed_then_resumed(tiptrack_command: list[str], tmp_path: Path, folder: Pa
     steps = phase(record, "chamber_steps")
     assert steps["outcome"] == "PASS" and steps["resumed_from_checkpoint"] and steps["attempts"] == 2
     assert phase(record, "self_check")["attempts"] == 1  # completed phases are kept, not run again
-    events = read_stream(folder / "raw" / "chamber_steps" / "steps.ttraw").events
+    events = read_stream(folder / "raw" / "chamber_steps" / "steps.arrows").events
     assert [e["index"] for e in events] == [0, 1, 2]  # each step done once: resumed after the last completed one
     rows = runs_of(f"sqlite:///{tmp_path / 'results.sqlite'}", SERIAL)
     assert len(rows) == 1 and rows[0]["outcome"] == "PASS" and rows[0]["attempts"] == 2

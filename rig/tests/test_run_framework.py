@@ -71,7 +71,7 @@ def test_the_soak_step_results_become_the_phase_checkpoint(tmp_path: Path) -> No
     assert state == {"steps": [{"name": "soak -20C", "temperature_c": -19.9, "gyro_bias": [1e-3, 0.0, -1e-3],
                                 "start_s": 10.0}]}
     store.close()
-    assert len(read_stream(tmp_path / "raw" / "thermal_soak" / "soak -20C".replace(" ", "_") / "X_0.ttraw")) == 3
+    assert len(read_stream(tmp_path / "raw" / "thermal_soak" / "soak -20C".replace(" ", "_") / "X_0.arrows")) == 3
 
 
 def test_abort_signals_raise_in_the_main_thread_and_wait_while_shielded() -> None:
