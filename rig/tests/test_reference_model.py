@@ -102,14 +102,68 @@ def test_the_registration_recovers_a_known_placement_and_mount_within_its_sigma(
         rng = np.random.default_rng(100 + draw)
         truth = _truth(rng)
         fit = fit_registration(kinematics, _poses(kinematics, truth, rng), _nominal())
-        estimate = fit.registration
-        error = np.concatenate([
-            _rotation_vector(truth.r_nav_stage.T @ estimate.r_nav_stage), estimate.origin_n - truth.origin_n,
-            estimate.tip_w - truth.tip_w, _rotation_vector(truth.r_w_b.T @ estimate.r_w_b)])
-        zs.append(error / fit.sigma)
+        zs.append(_corrections_error(truth, fit.registration) / fit.sigma)
         assert fit.reduced_chi2 == pytest.approx(1.0, abs=0.3)
     rms = float(np.sqrt(np.mean(np.asarray(zs) ** 2)))
     assert abs(rms - 1.0) < 3 * 0.053, rms
+
+
+def _corrections_error(truth: Registration, estimate: Registration) -> np.ndarray:
+    return np.concatenate([
+        _rotation_vector(truth.r_nav_stage.T @ estimate.r_nav_stage), estimate.origin_n - truth.origin_n,
+        estimate.tip_w - truth.tip_w, _rotation_vector(truth.r_w_b.T @ estimate.r_w_b)])
+
+
+def test_a_pose_the_cameras_saw_badly_is_named_and_left_out() -> None:
+    """One pose's tip 0.9 mm off (as the emulated cameras gave at one wrist angle: a marker seen badly): the robust
+    fit names it and lands where the clean poses put it; the plain fit is pulled several times further."""
+    kinematics = StageKinematics()
+    rng = np.random.default_rng(41)
+    truth = _truth(rng)
+    poses = _poses(kinematics, truth, rng)
+    clean = fit_registration(kinematics, poses, _nominal())
+    bad = list(poses)
+    p = bad[9]
+    bad[9] = StaticPose(p.positions, p.tip_n + np.array([-0.22e-3, -0.51e-3, -0.70e-3]), p.tip_covariance, p.axis_n,
+                        p.axis_covariance, p.force_b, p.force_covariance)
+    robust = fit_registration(kinematics, bad, _nominal())
+    plain = fit_registration(kinematics, bad, _nominal(), robust=False)
+    assert robust.rejected == (9,)
+    assert clean.rejected == ()
+
+    def moved(a: Registration, b: Registration) -> float:  # RMS over the workspace the poses span
+        q = {axis: np.array([p.positions[axis] for p in poses]) for axis in poses[0].positions}
+        d = reference_pose(kinematics, q, a).tip_n - reference_pose(kinematics, q, b).tip_n
+        return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+
+    assert moved(plain.registration, clean.registration) > 3 * moved(robust.registration, clean.registration)
+
+
+def test_a_tracker_with_a_static_error_over_its_workspace_gets_an_honest_registration_sigma() -> None:
+    """The tracker's tips carry a smooth error over the workspace (40 um, its cameras' calibration) that the
+    noise of a pose's mean (5 um) does not show. The fit's tracker term finds it (within a factor of 1.6), no pose
+    is rejected, and over 15 draws the corrections' z-scores have an RMS below 1.3 (without the term, the noise
+    alone would make it several)."""
+    kinematics = StageKinematics()
+    zs, terms = [], []
+    for draw in range(15):
+        rng = np.random.default_rng(300 + draw)
+        truth = _truth(rng)
+        poses = _poses(kinematics, truth, rng, tip_sigma=5e-6)
+        centres, phases = rng.uniform(0.05, 0.25, size=(3, 3)), rng.uniform(0, 2 * np.pi, size=3)
+        biased = []
+        for pose in poses:
+            where = np.array([pose.positions[a] for a in ("x", "y", "z")])
+            bias = 40e-6 * np.sin(2 * np.pi * np.linalg.norm(where - centres, axis=1) / 0.2 + phases)
+            biased.append(StaticPose(pose.positions, pose.tip_n + bias, pose.tip_covariance, pose.axis_n,
+                                     pose.axis_covariance, pose.force_b, pose.force_covariance))
+        fit = fit_registration(kinematics, biased, _nominal())
+        assert fit.rejected == ()
+        terms.append(fit.tracker_tip_sigma_m)
+        zs.append(_corrections_error(truth, fit.registration)[:9] / fit.sigma[:9])  # placement and tip: the tips'
+    assert 40e-6 / np.sqrt(2) / 1.6 < np.median(terms) < 40e-6 / np.sqrt(2) * 1.6, terms
+    rms = float(np.sqrt(np.mean(np.asarray(zs) ** 2)))
+    assert rms < 1.3, rms
 
 
 def _rotation_vector(r: np.ndarray) -> np.ndarray:
