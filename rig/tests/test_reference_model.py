@@ -114,6 +114,23 @@ def _corrections_error(truth: Registration, estimate: Registration) -> np.ndarra
         estimate.tip_w - truth.tip_w, _rotation_vector(truth.r_w_b.T @ estimate.r_w_b)])
 
 
+def test_an_accelerometer_bias_is_told_apart_from_the_mount_rotation() -> None:
+    """The IMU's gravity carries a bias of 1 mg per axis left by the tool's calibration: the fit finds it within
+    3 sigma, and the mount's rotation within 3 sigma of the truth (a fit that took gravity as unbiased would turn
+    the mount by the bias' milliradian)."""
+    kinematics = StageKinematics()
+    rng = np.random.default_rng(55)
+    truth = _truth(rng)
+    bias = np.array([1.0, -1.0, 1.0]) * 9.80665e-3
+    poses = [StaticPose(p.positions, p.tip_n, p.tip_covariance, p.axis_n, p.axis_covariance, p.force_b + bias,
+                        p.force_covariance) for p in _poses(kinematics, truth, rng, force_sigma=0.5e-3)]
+    fit = fit_registration(kinematics, poses, _nominal())
+    assert np.all(np.abs(fit.accel_bias_b - bias) <= 3 * fit.accel_bias_sigma_b), (fit.accel_bias_b, bias)
+    mount = _corrections_error(truth, fit.registration)[9:12]
+    assert np.all(np.abs(mount) <= 3 * fit.sigma[9:12]), (mount, fit.sigma[9:12])
+    assert np.max(fit.sigma[9:12]) < 0.3e-3
+
+
 def test_a_pose_the_cameras_saw_badly_is_named_and_left_out() -> None:
     """One pose's tip 0.9 mm off (as the emulated cameras gave at one wrist angle: a marker seen badly): the robust
     fit names it and lands where the clean poses put it; the plain fit is pulled several times further."""

@@ -53,7 +53,6 @@ class EmulatedBench:
     operator = None  # no prompts: the fixture is motorized, there is no tool to move
     stage = None
     cameras = None
-    reference = None
 
     def __init__(self, seed: int, speed: float | None = None, step_ns: int = 250_000_000,
                  imu: ImuPhysicsConfig | None = None) -> None:

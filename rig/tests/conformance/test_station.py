@@ -4,11 +4,12 @@ Two kinds of implementation:
 
 * full stations, which implement the whole protocol: the station factory's (``open_station("emulated")``).
   Its members are each of their protocol (or None where the station has no such device), its geometry, prompt
-  timeout, stage placement and camera rig are there, the self-check passes, ``safe()`` reports every device and
+  timeout, stage placement, stage kinematics (with the certificate's terms), encoder steps and camera rig are
+  there, the self-check passes, ``safe()`` reports every device and
   leaves it safe (the truth), ``close()`` reports the teardown;
 * the test support's serial bench (``tiptrack_testing.emulated_bench.EmulatedBench``), a stand-in for the IMU
-  and thermal procedures only. It lacks ``geometry``, ``prompt_timeout_s``, ``stage_placement``, ``camera_rig``,
-  ``self_check`` and ``close``, its ``operator`` is None and its ``safe()`` returns None rather than a
+  and thermal procedures only. It lacks ``geometry``, ``prompt_timeout_s``, ``stage_placement``,
+  ``stage_kinematics``, ``stage_encoder_steps``, ``camera_rig``, ``self_check`` and ``close``, its ``operator`` is None and its ``safe()`` returns None rather than a
   SafeReport: so it is not a Station, and is checked for what those procedures use (``name``, ``clock``,
   ``imu``, ``table``, ``chamber``, ``fixture``), which the full stations are checked for too.
 """
@@ -21,7 +22,7 @@ from typing import Any
 
 import pytest
 
-from tiptrack.devices.interfaces import CameraSet, Chamber, Fixture, ImuSource, Operator, RateTable, Stage, TipReference
+from tiptrack.devices.interfaces import CameraSet, Chamber, Fixture, ImuSource, Operator, RateTable, Stage
 from tiptrack.frames import StagePlacement
 from tiptrack.station import open_station
 from tiptrack.station.config import GeometrySection
@@ -111,7 +112,6 @@ def test_a_full_station_is_a_station_whose_members_keep_their_protocols(
         assert device is None or isinstance(device, protocol), member
     assert isinstance(station.operator, Operator)
     assert isinstance(station.fixture, Fixture)
-    assert station.reference is None or isinstance(station.reference, TipReference)
 
 
 @pytest.mark.parametrize(("station_of", "fresh"), FULL_STATIONS)
@@ -123,6 +123,11 @@ def test_a_full_station_has_its_geometry_and_passes_its_self_check(
     assert isinstance(station.geometry, GeometrySection)
     assert isinstance(station.prompt_timeout_s, float) and station.prompt_timeout_s > 0
     assert isinstance(station.stage_placement(), StagePlacement)
+    kinematics = station.stage_kinematics()
+    assert len(kinematics.terms) > 0  # the certificate's error terms, each with its sigma
+    steps = station.stage_encoder_steps()
+    assert station.stage is None or set(steps) == set(station.stage.axes)
+    assert all(0.0 < step < 1e-3 for step in steps.values())  # one count: under a micrometre or a milliradian
     rig = station.camera_rig()
     assert rig is not None
     if station.cameras is not None:
@@ -174,9 +179,10 @@ def test_the_emulated_bench_lacks_only_what_the_imu_and_thermal_procedures_do_no
     """Stated here so that a change to either side shows: the bench is not a Station, and what it lacks is not
     among what those procedures use."""
     missing = {name for name in STATION_MEMBERS if not hasattr(serial_bench, name)}
-    assert missing == {"geometry", "prompt_timeout_s", "stage_placement", "camera_rig", "self_check", "close"}
+    assert missing == {"geometry", "prompt_timeout_s", "stage_placement", "stage_kinematics", "stage_encoder_steps",
+                       "camera_rig", "self_check", "close"}
     assert not missing & set(PROCEDURE_MEMBERS)
     assert not isinstance(serial_bench, Station)
     assert serial_bench.operator is None  # no prompts: its fixture is motorized
-    assert serial_bench.stage is None and serial_bench.cameras is None and serial_bench.reference is None
+    assert serial_bench.stage is None and serial_bench.cameras is None
     assert serial_bench.safe() is None  # tries every device; reports nothing

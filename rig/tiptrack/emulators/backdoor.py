@@ -152,8 +152,8 @@ class Backdoor:
             return out
 
     def tool_truth(self, t_s: np.ndarray) -> dict[str, Any]:
-        """The tool's exact pose at the times ``t_s`` (tool_motion.ToolMotion.truth), for tests and the
-        emulated station's stand-in accuracy reference."""
+        """The tool's exact pose at the times ``t_s`` (tool_motion.ToolMotion.truth), for tests and benchmarks
+        (how good the stage's encoders are as the reference: tiptrack_testing.reference_truth)."""
         self._check_truth()
         if self.tool is None:
             raise KeyError("no tool in this world")

@@ -1,26 +1,36 @@
-"""End-to-end accuracy trial: the tool on the reference stage, tracked by IMU + cameras through the ESKF, against
-the station's accuracy reference.
+"""End-to-end accuracy trial: the tool on the reference stage, tracked by IMU + cameras through the ESKF, scored
+against the stage's encoders (docs/accuracy-reference.md).
 
-Per run (path x camera rate): the stage parks at the path's start, the tool goes into the stage's holder
-(through the station's fixture: still for 2 s, for levelling and the initial fix, then the holder's hand-like
-wobble and tremor), and the stage follows the path by profile moves retargeted every ``waypoint_s`` through the
-CANopen drives. The IMU streams at 100 Hz through its driver; frame sets come from the station's cameras,
-detected as they arrive. Detection -> triangulation -> ``_core.eskf_run`` (tip fixes and shaft directions,
-lever arm = the tool's tip calibration, increments corrected with the tool's IMU calibration). Initial
-attitude: roll/pitch from the static accelerometer mean, yaw from the first shaft direction seen by the cameras;
-initial tip: the first fix. The fused tip and attitude are compared with the station's reference
-(``Station.reference``, a TipReference: on the emulated station, until the stage's encoders serve as one, the
-emulated tool's pose; the record says which) at the IMU epochs.
+Per run (path x camera rate): the stage parks at the path's start with the wrist at its base attitude; the tool
+is clamped in the wrist's holder (through the station's fixture, before the first run); the stage then makes
+the whole motion in cyclic synchronous position mode: the path of the carriage with a hand-like wobble and
+physiological tremor of the wrist (trial_motion.HandMotion: still for ``static_s``, for levelling and the initial
+fix, then faded in; faded out at the end), a set-point per axis per SYNC, the encoders' positions recorded at
+every SYNC (Stage.stream). The IMU streams at 100 Hz through its driver; frame sets come from the station's
+cameras, detected as they arrive. Detection -> triangulation -> ``_core.eskf_run`` (tip fixes and shaft
+directions, lever arm = the tool's tip calibration, increments corrected with the tool's IMU calibration).
+Initial attitude: roll/pitch from the static accelerometer mean, yaw from the first shaft direction seen by the
+cameras; initial tip: the first fix.
+
+The reference (trial_scoring.py): the tip and attitude from the encoders through the stage's kinematics, the
+registration and the tool's mount (the registration phase's result), on the tracker's clock by the time offset
+this run's gyros give; the fused tip and attitude against it at the IMU epochs; the run's tip RMS and attitude
+RMS each with the reference's expanded uncertainty, judged by ISO 14253-1 (PASS, FAIL or INCONCLUSIVE).
 
 Calibration consistency (so that a wrongly calibrated tool cannot pass silently): the static specific force
 must have the magnitude of local gravity (an accelerometer scale error of 1 % is 10 mg; the limit is 3 mg),
-and the angles the gyros say the tool axis turned by over 2 s must match the angles the cameras saw (slope
-through the origin per run, pooled over the runs by inverse variance; limit 0.5 %, widened to 3 sigma of the
-pooled estimate so that a short trial cannot fail a good tool).
+and the calibrated gyros must turn as the reference does (trial_scoring.gyro_scale_against_reference: per body
+axis the stage turns the tool about, the scale error per run, pooled over the runs by inverse variance; limit
+0.5 %, widened to 3 sigma of the pooled estimate so that a short trial cannot fail a good tool), and the lever
+arm the tip calibration gave must be the one the accelerometers feel (trial_scoring.lever_arm_against_reference;
+per body axis, pooled likewise; limit 0.5 mm, widened to 3 sigma). The cameras fix the tip itself, so a lever
+arm 1.5 mm off hardly moves the fused tip while they see it (its RMS changed by a micrometre on the emulated
+station): without this check such a tool would pass, and fail its user in the first camera outage.
 
 Coast test: for the last ``coast_s`` of each run the cameras are blocked (no frame sets reach the filter); the
-integrity alarm must fire before the true tip error first reaches 1 mm. Verdict per run: tip RMS <= 1 mm and
-attitude RMS <= 1 deg (outside the coast window and the first ``settle_s``), with marginal bands.
+integrity alarm must fire before the tip error against the reference first reaches 1 mm. Verdict per run: tip
+RMS <= 1 mm and attitude RMS <= 1 deg by the decision rule (outside the coast window and the first
+``settle_s``).
 """
 
 from __future__ import annotations
@@ -32,28 +42,26 @@ from typing import Any
 
 import numpy as np
 
-from tiptrack.devices.interfaces import TipReference
+from tiptrack.devices.interfaces import Stage
 from tiptrack.errors import TipTrackError
-from tiptrack.frames import attitude_error_deg, euler_zyx_matrix, matrix_to_quaternion
+from tiptrack.frames import euler_zyx_matrix, matrix_to_quaternion
 from tiptrack.imu_specs import DEFAULT_SPEC
 from tiptrack.procedures.raw_sink import sink_writer
-from tiptrack.procedures.tip_calibration import _calibrated, park_stage
+from tiptrack.procedures.tip_calibration import _calibrated
+from tiptrack.procedures.reference_budget import ReferenceBudget
+from tiptrack.procedures.reference_model import Registration
 from tiptrack.procedures.tip_estimation import level_attitude
+from tiptrack.procedures.trial_motion import HandMotion
+from tiptrack.procedures.trial_scoring import (
+    GyroScaleCheck,
+    LeverArmCheck,
+    gyro_scale_against_reference,
+    lever_arm_against_reference,
+    reference_track,
+    score,
+)
 from tiptrack.station.protocol import Station
 from tiptrack.tool_drawing import DRAWING
-
-
-def path_point(name: str, t_s: float, centre: np.ndarray) -> np.ndarray:
-    """Stage set-point (m, stage axes) of a path at time t: ``planar`` = the thesis' pre-designed planar path
-    (a figure of eight on a plane, 0.15 x 0.10 m, 20 s period: trajectory 'planar-path'), ``3d`` = a Lissajous
-    curve in x, y and z (0.12 x 0.10 x 0.08 m, periods 20/15/12 s)."""
-    w = 2.0 * math.pi
-    if name == "planar":
-        return centre + np.array([0.075 * math.sin(w * t_s / 20.0), 0.05 * math.sin(2 * w * t_s / 20.0), 0.0])
-    if name == "3d":
-        return centre + np.array([0.06 * math.sin(w * t_s / 20.0), 0.05 * math.sin(w * t_s / 15.0 + 0.5),
-                                  0.04 * math.sin(w * t_s / 12.0 + 1.0)])
-    raise ValueError(f"unknown path {name!r}; choose planar or 3d")
 
 
 @dataclass(frozen=True)
@@ -64,11 +72,13 @@ class AccuracyTrialConfig:
     coast_s: float = 3.0
     static_s: float = 2.0
     settle_s: float = 2.0
-    waypoint_s: float = 0.3  # each axis' set-point is renewed every waypoint_s (one axis per third of it)
+    ramp_s: float = 1.0  # the motion fades in after static_s and out after the run, over ramp_s
+    motion_seed: int = 1  # the hand-like wobble and tremor the stage is commanded to make (trial_motion.py)
     imu_rate_hz: float = 100.0
     stage_centre_m: tuple[float, float, float] = (0.15, 0.15, 0.15)
     imu_calibration: Any = None
     tip_offset_b: tuple[float, float, float] = DRAWING.tip_offset_b
+    registration: Registration | None = None  # the stage-to-world registration and the tool's mount
     spec: str = DEFAULT_SPEC
     # The triangulation covariance (from the detector's pixel covariance) is ~30 % optimistic on rendered frames:
     # the tip fixes' mean NIS is 3.9 for 3 dof with the true IMU model. Inflated by this factor the filter is
@@ -78,7 +88,8 @@ class AccuracyTrialConfig:
     attitude_limit_deg: float = 1.0
     gravity_m_s2: float = 9.80665  # local gravity at the station
     gravity_limit_mg: float = 3.0  # |mean static specific force| - g (a 1 % scale error is 10 mg)
-    gyro_scale_limit_pct: float = 0.5  # gyro-swept angles against the cameras' (a 1 % scale error is 1 %)
+    gyro_scale_limit_pct: float = 0.5  # the gyros' scale against the reference (a 1 % scale error is 1 %)
+    lever_arm_limit_m: float = 0.5e-3  # the tip calibration's lever arm against the accelerometers' (per axis)
 
     @staticmethod
     def from_calibration(calibration: dict[str, Any]) -> AccuracyTrialConfig:
@@ -87,8 +98,10 @@ class AccuracyTrialConfig:
 
         imu = calibration.get("imu")
         tip = calibration.get("tip") or {}
+        reference = calibration.get("reference")
         return AccuracyTrialConfig(imu_calibration=ImuCalibration.from_dict(imu) if imu else None,
-                                   tip_offset_b=tuple(tip.get("offset_b_m", DRAWING.tip_offset_b)))
+                                   tip_offset_b=tuple(tip.get("offset_b_m", DRAWING.tip_offset_b)),
+                                   registration=Registration.from_dict(reference) if reference else None)
 
 
 @dataclass
@@ -102,13 +115,28 @@ class TrialRun:
     unalarmed_over_limit: int  # epochs with true error > 1 mm and no alarm
     fixes: int
     mean_nis: float = float("nan")
-    setpoints_skipped: int = 0
     gravity_error_mg: float = float("nan")
-    gyro_scale_error_pct: float = float("nan")
-    gyro_scale_sigma_pct: float = float("nan")
+    gyro_scale: GyroScaleCheck | None = None  # the calibrated gyros against the reference, per body axis
+    lever_arm: LeverArmCheck | None = None  # the tip calibration's lever arm against the reference
     arrays: dict[str, np.ndarray] = field(default_factory=dict)
     frame_source: str = ""
     reference: str = ""
+    budget: ReferenceBudget | None = None  # the reference's uncertainty over the scored epochs
+    time_offset_s: float = float("nan")  # the stage's clock against the tracker's
+    time_offset_sigma_s: float = float("nan")
+    stage_syncs: int = 0
+    stage_missing: int = 0  # TPDOs that never came
+    stage_late: int = 0  # TPDOs after the next SYNC
+    setpoints_late: int = 0
+    t_start_s: float = float("nan")  # the run's start on the station clock (arrays["t_s"] are from it)
+
+    @property
+    def tip_uncertainty_m(self) -> float:
+        return self.budget.expanded_tip_m if self.budget is not None else float("nan")
+
+    @property
+    def attitude_uncertainty_deg(self) -> float:
+        return self.budget.expanded_attitude_deg if self.budget is not None else float("nan")
 
     def calibration_consistent(self, c: AccuracyTrialConfig) -> bool:
         """The tool's IMU calibration agrees with the run: gravity at rest and the angles the cameras saw."""
@@ -131,18 +159,31 @@ class AccuracyTrialResult:
         c = self.config
         out: list[dict[str, Any]] = []
         for r in self.runs:
+            # judged by ISO 14253-1 with the reference's expanded uncertainty (records/measurements.py)
             out.append(dict(name=f"trial.{r.label}.tip_rms", value=r.tip_rms_m * 1e3, unit="mm", low=None,
-                            high=c.tip_limit_m * 1e3, marginal=0.2 * c.tip_limit_m * 1e3))
+                            high=c.tip_limit_m * 1e3, marginal=None, uncertainty=r.tip_uncertainty_m * 1e3))
             out.append(dict(name=f"trial.{r.label}.attitude_rms", value=r.attitude_rms_deg, unit="deg", low=None,
-                            high=c.attitude_limit_deg, marginal=0.2 * c.attitude_limit_deg))
+                            high=c.attitude_limit_deg, marginal=None, uncertainty=r.attitude_uncertainty_deg))
             out.append(dict(name=f"trial.{r.label}.tip_max", value=r.tip_max_m * 1e3, unit="mm", low=None, high=None,
                             marginal=None))
             out.append(dict(name=f"trial.{r.label}.coast_alarm_before_1mm", value=bool(r.coast_ok), unit="",
                             low=None, high=None, marginal=None))
             out.append(dict(name=f"trial.{r.label}.unalarmed_epochs_over_1mm", value=r.unalarmed_over_limit, unit="",
                             low=None, high=None, marginal=None))  # record only: the limit is the coast test
-            out.append(dict(name=f"trial.{r.label}.stage_setpoints_skipped", value=r.setpoints_skipped, unit="",
+            out.append(dict(name=f"trial.{r.label}.stage.syncs", value=r.stage_syncs, unit="", low=None, high=None,
+                            marginal=None))
+            out.append(dict(name=f"trial.{r.label}.stage.missing_pdos", value=r.stage_missing, unit="", low=None,
+                            high=None, marginal=None))
+            out.append(dict(name=f"trial.{r.label}.stage.late_pdos", value=r.stage_late, unit="", low=None,
+                            high=None, marginal=None))
+            out.append(dict(name=f"trial.{r.label}.stage.late_setpoints", value=r.setpoints_late, unit="",
                             low=None, high=None, marginal=None))
+            out.append(dict(name=f"trial.{r.label}.time_offset", value=r.time_offset_s * 1e3, unit="ms", low=None,
+                            high=None, marginal=None))
+            out.append(dict(name=f"trial.{r.label}.time_offset_sigma", value=r.time_offset_sigma_s * 1e3, unit="ms",
+                            low=None, high=None, marginal=None))
+            if r.budget is not None:
+                out += r.budget.to_record(f"trial.{r.label}")
             out.append(dict(name=f"trial.{r.label}.tip_fix_mean_nis", value=r.mean_nis, unit="", low=None,
                             high=None, marginal=None))
             out.append(dict(name=f"trial.{r.label}.frame_sets_fixed", value=r.fixes, unit="", low=None,
@@ -153,16 +194,36 @@ class AccuracyTrialResult:
                             high=None, marginal=None))
             out.append(dict(name=f"trial.{r.label}.static_gravity_error", value=r.gravity_error_mg, unit="mg",
                             low=-c.gravity_limit_mg, high=c.gravity_limit_mg, marginal=0.3 * c.gravity_limit_mg))
-            out.append(dict(name=f"trial.{r.label}.gyro_scale_vs_vision", value=r.gyro_scale_error_pct, unit="%",
+            if r.gyro_scale is not None:
+                for i, axis in enumerate("xyz"):
+                    if r.gyro_scale.excited[i]:
+                        out.append(dict(name=f"trial.{r.label}.gyro_scale_{axis}_vs_reference",
+                                        value=float(r.gyro_scale.error_pct[i]), unit="%", low=None, high=None,
+                                        marginal=None, uncertainty=2.0 * float(r.gyro_scale.sigma_pct[i])))
+            if r.lever_arm is not None:
+                for i, axis in enumerate("xyz"):
+                    out.append(dict(name=f"trial.{r.label}.lever_arm_{axis}_vs_reference",
+                                    value=float(r.lever_arm.error_b[i]) * 1e3, unit="mm", low=None, high=None,
+                                    marginal=None, uncertainty=2e3 * float(r.lever_arm.sigma_b[i])))
+        for i, axis in enumerate("xyz"):
+            value, sigma = self.lever_arm_pooled()[i]
+            if not math.isfinite(value):
+                continue
+            bound = self.lever_arm_bound_m(i)
+            out.append(dict(name=f"trial.lever_arm_{axis}_vs_reference", value=value * 1e3, unit="mm",
+                            low=-bound * 1e3, high=bound * 1e3, marginal=0.3 * bound * 1e3))
+            out.append(dict(name=f"trial.lever_arm_{axis}_vs_reference_sigma", value=sigma * 1e3, unit="mm",
                             low=None, high=None, marginal=None))
-            out.append(dict(name=f"trial.{r.label}.gyro_scale_vs_vision_sigma", value=r.gyro_scale_sigma_pct,
-                            unit="%", low=None, high=None, marginal=None))
-        value, sigma = self.gyro_scale_pooled()
-        bound = self.gyro_scale_bound_pct()
-        out.append(dict(name="trial.gyro_scale_vs_vision", value=value, unit="%", low=-bound, high=bound,
-                        marginal=0.3 * bound))
-        out.append(dict(name="trial.gyro_scale_vs_vision_sigma", value=sigma, unit="%", low=None, high=None,
-                        marginal=None))
+        pooled = self.gyro_scale_pooled()
+        for i, axis in enumerate("xyz"):
+            value, sigma = pooled[i]
+            if not math.isfinite(value):
+                continue  # the stage does not turn the tool about this axis
+            bound = self.gyro_scale_bound_pct(i)
+            out.append(dict(name=f"trial.gyro_scale_{axis}_vs_reference", value=value, unit="%", low=-bound,
+                            high=bound, marginal=0.3 * bound))
+            out.append(dict(name=f"trial.gyro_scale_{axis}_vs_reference_sigma", value=sigma, unit="%", low=None,
+                            high=None, marginal=None))
         out.append(dict(name="trial.wall_time", value=self.wall_s, unit="s", low=None, high=None, marginal=None))
         return out
 
@@ -171,7 +232,9 @@ class AccuracyTrialResult:
         for r in self.runs:
             a = r.arrays
             out[f"trajectory/{r.label}"] = {"t_s": a["t_s"].tolist(), "tip_m": a["tip_n"].tolist(),
-                                            "truth_m": a["truth_n"].tolist()}
+                                            "reference_m": a["reference_n"].tolist()}
+            if r.budget is not None:
+                out[f"budget/{r.label}"] = r.budget.to_report()
             alarm = a["alarm"]
             edges = np.flatnonzero(np.diff(np.concatenate([[0], alarm.astype(int), [0]])))
             episodes = [[float(a["t_s"][s]), float(a["t_s"][min(e, len(alarm)) - 1])] for s, e in zip(edges[::2],
@@ -180,32 +243,64 @@ class AccuracyTrialResult:
                                        "attitude_error_deg": a["attitude_error_deg"].tolist(), "alarm": episodes}
         return out
 
-    def gyro_scale_pooled(self) -> tuple[float, float]:
-        """The gyro scale check over all runs: inverse-variance mean of the runs' estimates (%), and its sigma."""
-        est = np.array([r.gyro_scale_error_pct for r in self.runs])
-        sig = np.array([r.gyro_scale_sigma_pct for r in self.runs])
-        good = np.isfinite(est) & np.isfinite(sig) & (sig > 0)
-        if not good.any():
-            return float("nan"), float("nan")
-        w = 1.0 / sig[good] ** 2
-        return float(np.sum(w * est[good]) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))
+    def gyro_scale_pooled(self) -> list[tuple[float, float]]:
+        """The gyro scale check over all runs, per body axis: the inverse-variance mean of the runs' estimates (%)
+        and its sigma (NaN for an axis no run excited)."""
+        out = []
+        for i in range(3):
+            est = np.array([r.gyro_scale.error_pct[i] if r.gyro_scale is not None else np.nan for r in self.runs])
+            sig = np.array([r.gyro_scale.sigma_pct[i] if r.gyro_scale is not None else np.nan for r in self.runs])
+            good = np.isfinite(est) & np.isfinite(sig) & (sig > 0)
+            if not good.any():
+                out.append((float("nan"), float("nan")))
+                continue
+            w = 1.0 / sig[good] ** 2
+            out.append((float(np.sum(w * est[good]) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))))
+        return out
 
-    def gyro_scale_bound_pct(self) -> float:
-        """The gyro check's limit: the configured one, widened to 3 sigma of the pooled estimate (a short trial
-        cannot resolve 0.5 %: it must not fail a good tool)."""
-        _, sigma = self.gyro_scale_pooled()
+    def gyro_scale_bound_pct(self, axis: int) -> float:
+        """The gyro check's limit on one axis: the configured one, widened to 3 sigma of the pooled estimate (a
+        short trial that cannot resolve 0.5 % must not fail a good tool)."""
+        _, sigma = self.gyro_scale_pooled()[axis]
         return max(self.config.gyro_scale_limit_pct, 3.0 * sigma) if math.isfinite(sigma) else math.inf
+
+    def lever_arm_pooled(self) -> list[tuple[float, float]]:
+        """The lever-arm check over all runs, per body axis: inverse-variance mean (m) and its sigma."""
+        out = []
+        for i in range(3):
+            est = np.array([r.lever_arm.error_b[i] if r.lever_arm is not None else np.nan for r in self.runs])
+            sig = np.array([r.lever_arm.sigma_b[i] if r.lever_arm is not None else np.nan for r in self.runs])
+            good = np.isfinite(est) & np.isfinite(sig) & (sig > 0)
+            if not good.any():
+                out.append((float("nan"), float("nan")))
+                continue
+            w = 1.0 / sig[good] ** 2
+            out.append((float(np.sum(w * est[good]) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))))
+        return out
+
+    def lever_arm_bound_m(self, axis: int) -> float:
+        """The lever-arm check's limit on one axis: the configured one, widened to 3 sigma of the pooled estimate."""
+        _, sigma = self.lever_arm_pooled()[axis]
+        return max(self.config.lever_arm_limit_m, 3.0 * sigma) if math.isfinite(sigma) else math.inf
+
+    @property
+    def lever_arm_consistent(self) -> bool:
+        return all(not math.isfinite(value) or abs(value) <= self.lever_arm_bound_m(i)
+                   for i, (value, _) in enumerate(self.lever_arm_pooled()))
 
     @property
     def gyro_consistent(self) -> bool:
-        value, _ = self.gyro_scale_pooled()
-        return not math.isfinite(value) or abs(value) <= self.gyro_scale_bound_pct()
+        return all(not math.isfinite(value) or abs(value) <= self.gyro_scale_bound_pct(i)
+                   for i, (value, _) in enumerate(self.gyro_scale_pooled()))
 
     @property
     def passed(self) -> bool:
+        """Conformance proven: every run's tip and attitude RMS below its limit by more than the reference's U,
+        the coast alarm in time, the calibration consistent."""
         c = self.config
-        return self.gyro_consistent and all(
-            r.tip_rms_m <= c.tip_limit_m and r.attitude_rms_deg <= c.attitude_limit_deg and r.coast_ok
+        return self.gyro_consistent and self.lever_arm_consistent and all(
+            r.tip_rms_m + r.tip_uncertainty_m <= c.tip_limit_m
+            and r.attitude_rms_deg + r.attitude_uncertainty_deg <= c.attitude_limit_deg and r.coast_ok
             and r.calibration_consistent(c) for r in self.runs)
 
 
@@ -216,78 +311,6 @@ def static_gravity_error_mg(dvel: np.ndarray, dt: float, static: int, gravity_m_
     return float((np.linalg.norm(f) - gravity_m_s2) / 9.80665e-3)
 
 
-MIN_INDEPENDENT_LAGS = 10  # gyro_scale_against_vision: fewer and the run cannot assess the gyro scale
-
-
-def gyro_scale_against_vision(dtheta: np.ndarray, imu_t_ns: np.ndarray, fix_t_ns: np.ndarray, shaft_u: np.ndarray,
-                              ok: np.ndarray, lag_s: float = 1.0, min_angle_deg: float = 3.0,
-                              shaft_covariance: np.ndarray | None = None) -> tuple[float, float]:
-    """Relative gyro scale error (%) and its sigma: for frame pairs lag_s apart, the angle the tool axis turned
-    as the cameras saw it against the angle the integrated gyros turn it by. The nav attitude cancels: the axis
-    a_b = -z turns from C(t) a_b to C(t') a_b, an angle equal to that between a_b and R a_b, R = C(t)^T C(t') =
-    the product of the increments' rotations. Least-squares slope through the origin, pairs with >= min_angle.
-    The noise of the measured directions lengthens the measured angles: E[theta_m^2] = theta^2 + tr P_a + tr P_b
-    (P: the directions' covariances, rank 2), which is taken off when ``shaft_covariance`` is given; without it
-    the slope reads ~0.3-0.5 % low on the rendered 320x240 frames.)"""
-    from tiptrack.procedures.tip_estimation import _rotation
-
-    steps = _rotation(dtheta)
-    axis = np.array([0.0, 0.0, -1.0])
-    # body direction of the axis at every IMU epoch relative to the first epoch's body frame: C0^T C_k a_b
-    directions = np.empty((steps.shape[0] + 1, 3))
-    c = np.eye(3)
-    directions[0] = axis
-    for k in range(steps.shape[0]):
-        c = c @ steps[k]
-        directions[k + 1] = c @ axis
-    epochs = np.concatenate([[imu_t_ns[0] - (imu_t_ns[1] - imu_t_ns[0])], imu_t_ns]).astype(float)
-    # gyro direction at the frame instants (linear between epochs, renormalised)
-    gyro_u = np.stack([np.interp(fix_t_ns.astype(float), epochs, directions[:, i]) for i in range(3)], axis=1)
-    gyro_u /= np.linalg.norm(gyro_u, axis=1, keepdims=True)
-    period = np.median(np.diff(fix_t_ns)) * 1e-9
-    step = max(1, int(round(lag_s / period)))
-    a, b = np.arange(0, fix_t_ns.shape[0] - step), np.arange(step, fix_t_ns.shape[0])
-    use = ok[a] & ok[b]
-    a, b = a[use], b[use]
-    vision = np.arccos(np.clip(np.einsum("ni,ni->n", shaft_u[a], shaft_u[b]), -1.0, 1.0))
-    if shaft_covariance is not None:
-        noise = np.einsum("nii->n", shaft_covariance[a]) + np.einsum("nii->n", shaft_covariance[b])
-        vision = np.sqrt(np.maximum(vision**2 - noise, 0.0))
-    gyro = np.arccos(np.clip(np.einsum("ni,ni->n", gyro_u[a], gyro_u[b]), -1.0, 1.0))
-    keep = vision > np.radians(min_angle_deg)
-    if keep.sum() < 10:
-        return float("nan"), float("nan")
-    # overlapping pairs share their noise: the run must span enough independent lags for the block scatter
-    # below to mean anything (an 8 s run has four; its sigma came out at 0.04 % beside an error of 2.5 %)
-    independent = (fix_t_ns[b[keep]].max() - fix_t_ns[a[keep]].min()) * 1e-9 / lag_s
-    if independent < MIN_INDEPENDENT_LAGS:
-        return float("nan"), float("nan")
-    v, g = vision[keep], gyro[keep]
-    slope = float(g @ v / (v @ v))
-    # sigma from independent blocks of time (overlapping pairs share their noise): the scatter of the slopes of
-    # ~8 consecutive blocks, over the square root of their number
-    blocks = np.array_split(np.arange(v.size), min(8, max(2, v.size // 20)))
-    slopes = np.array([g[b] @ v[b] / (v[b] @ v[b]) for b in blocks if b.size >= 5])
-    sigma = float(np.std(slopes, ddof=1) / math.sqrt(slopes.size)) if slopes.size >= 2 else float("inf")
-    return 100.0 * (slope - 1.0), 100.0 * sigma
-
-
-def _move(stage: Any, axis: str, target_m: float, velocity_m_s: float = 0.1) -> bool:
-    """A profile move with one retry after a protocol error or a timeout (a stale SDO answer, or a starved
-    host). Returns False when the retry failed too: the path's next set-point follows 0.5 s later and the truth
-    is what the stage did, so the caller skips it, and aborts after three failures in a row."""
-    from tiptrack.devices.errors import DeviceProtocolError, DeviceTimeout
-
-    for attempt in range(2):
-        try:
-            stage.move_to(axis, target_m, velocity_m_s)
-            return True
-        except (DeviceProtocolError, DeviceTimeout):
-            if attempt == 1:
-                return False
-    return False
-
-
 def _initial_attitude(dv: np.ndarray, dt: float, static: int, shaft_u: np.ndarray) -> np.ndarray:
     c = level_attitude(dv[:static].mean(axis=0) / dt)
     predicted = c @ np.array([0.0, 0.0, -1.0])
@@ -295,85 +318,84 @@ def _initial_attitude(dv: np.ndarray, dt: float, static: int, shaft_u: np.ndarra
     return euler_zyx_matrix(np.array([[0.0, 0.0, yaw]]))[0] @ c
 
 
-def _run_one(station: Station, reference: TipReference, config: AccuracyTrialConfig, path: str, fps: float,
-             progress: Any, write: Any) -> TrialRun:
+def park(stage: Stage, targets: dict[str, float], timeout_s: float = 30.0) -> None:
+    """Every axis named (and present) enabled and moved to its target by a profile move; wait until all are."""
+    axes = [a for a in targets if a in stage.axes]
+    for axis in axes:
+        stage.enable(axis)
+        stage.move_to(axis, targets[axis])
+    for axis in axes:
+        stage.wait_reached(axis, timeout_s)
+
+
+def _run_one(station: Station, config: AccuracyTrialConfig, path: str, fps: float, progress: Any, write: Any,
+             first: bool) -> TrialRun:
     from tiptrack import _core
     from tiptrack.imu_specs import load_spec
+    from tiptrack.procedures.tip_estimation import bandwidth_filter, gyro_bandwidth_filter, sensor_delays_s
     from tiptrack.procedures.vision_fixes import MarkerTracker, frame_set_time_ns
 
     assert station.imu is not None and station.stage is not None and station.cameras is not None
-    imu, stage, cameras = station.imu, station.stage, station.cameras
+    assert config.registration is not None
+    imu, stage, cameras, clock = station.imu, station.stage, station.cameras, station.clock
     label = f"{path}@{fps:g}fps"
-    centre = np.asarray(config.stage_centre_m)
-    park_stage(stage, tuple(path_point(path, 0.0, centre)))
-    # the tool into the stage's holder: still for static_s from the answer on, then the holder's wrist moves it;
-    # the samples up to the answer are dropped, so the record starts with the static part
-    station.fixture.move_tool("stage")
-    t_start = station.clock.now_s()
-    imu.start_stream(config.imu_rate_hz)
+    total_s = config.static_s + config.duration_s
+    motion = HandMotion(path, config.stage_centre_m, seed=config.motion_seed, static_s=config.static_s,
+                        ramp_s=config.ramp_s, stop_s=total_s)
+    axes = tuple(a for a in motion.axes if a in stage.axes)
+    park(stage, motion.start())
+    if first:
+        station.fixture.move_tool("stage")  # the tool clamped in the wrist's holder; it stays for every run
     rig = station.camera_rig()
     tracker = MarkerTracker(rig, frame_rate_hz=fps)
     last_set_ns = -1
     frame_period_ns = int(round(1e9 / fps))
-    cameras.start(fps=fps)
-    first_ns = int(round((t_start + 1.0 / config.imu_rate_hz) * 1e9))
-    total_s = config.static_s + config.duration_s
-    per_chunk = max(1, int(round(config.waypoint_s / 3 * config.imu_rate_hz)))
-    chunks = int(round(total_s * config.imu_rate_hz / per_chunk))
+    per_chunk = max(1, int(round(0.1 * config.imu_rate_hz)))
     parts = []
-    # The reference is taken chunk by chunk, while the stage's record of its motion still holds it: the tool's
-    # pose at every IMU epoch
-    reference_tip: list[np.ndarray] = []
-    reference_c: list[np.ndarray] = []
-    reference_t: list[np.ndarray] = []
-    previous_end = None
-    skipped = failures_in_a_row = 0
+    imu.start_stream(config.imu_rate_hz)
+    cameras.start(fps=fps)
+    streams_from = [math.nan]
+
+    def setpoints(cycle: int, t_s: float) -> dict[str, float]:
+        if not math.isfinite(streams_from[0]):
+            streams_from[0] = t_s  # the motion's time 0: the first set-point's SYNC
+        values = motion.setpoints(t_s - streams_from[0])
+        return {a: float(values[a][0]) for a in axes}
+
     try:
-        k = 0
-        while k < chunks:
-            batch = imu.read(per_chunk)
-            keep = batch.t_ns > first_ns
-            if not keep.any():
-                continue
-            if not keep.all():
-                batch = type(batch)(t_ns=batch.t_ns[keep], dtheta=batch.dtheta[keep], dvel=batch.dvel[keep])
-            parts.append(batch)
-            write(f"trial/{label}/imu", t_ns=batch.t_ns, dtheta=batch.dtheta, dvel=batch.dvel)
-            epochs = batch.t_ns * 1e-9
-            if previous_end is None:
-                epochs = np.concatenate([[epochs[0] - 1.0 / config.imu_rate_hz], epochs])
-                previous_end = epochs[0]
-            tip_n, c_nb = reference.tip_pose(epochs)
-            reference_t.append(epochs)
-            reference_tip.append(tip_n)
-            reference_c.append(c_nb)
-            while last_set_ns < int(batch.t_ns[-1]) - frame_period_ns:  # frame sets up to the chunk, as they come
-                frame_set = cameras.read_frame_set()
-                last_set_ns = frame_set_time_ns(frame_set)
-                if last_set_ns >= int(round(t_start * 1e9)):
-                    tracker.add(last_set_ns, np.asarray(frame_set.images))
-            previous_end = epochs[-1]
-            t_path = batch.t_ns[-1] * 1e-9 - t_start - config.static_s
-            if t_path > -config.waypoint_s:
-                # one axis per chunk, in turn: the IMU is read again before its line's hold lapses (a host that
-                # stops reading for 0.25 s of wall time lets the emulated UART overrun, as a real one would)
-                axis = ("x", "y", "z")[k % 3]
-                target = path_point(path, max(t_path, 0.0) + config.waypoint_s, centre)
-                sent = _move(stage, axis, float(target["xyz".index(axis)]))
-                skipped += 0 if sent else 1
-                failures_in_a_row = 0 if sent else failures_in_a_row + 1
-                if failures_in_a_row >= 3:
-                    raise TipTrackError(f"{label}: the stage refused three set-points in a row")
-            progress((k + 1) / chunks, f"{label}: {(k + 1) * per_chunk / config.imu_rate_hz:.0f} s")
-            k += 1
+        with stage.stream(axes, setpoints) as stream:
+            t_start = clock.now_s()
+            first_ns = int(round((t_start + 1.0 / config.imu_rate_hz) * 1e9))
+            read_s = 0.0
+            while read_s < total_s:
+                batch = imu.read(per_chunk)
+                keep = batch.t_ns > first_ns
+                if not keep.any():
+                    continue
+                if not keep.all():
+                    batch = type(batch)(t_ns=batch.t_ns[keep], dtheta=batch.dtheta[keep], dvel=batch.dvel[keep])
+                parts.append(batch)
+                write(f"trial/{label}/imu", t_ns=batch.t_ns, dtheta=batch.dtheta, dvel=batch.dvel)
+                while last_set_ns < int(batch.t_ns[-1]) - frame_period_ns:  # frame sets up to the chunk, as they come
+                    frame_set = cameras.read_frame_set()
+                    last_set_ns = frame_set_time_ns(frame_set)
+                    if last_set_ns >= int(round(t_start * 1e9)):
+                        tracker.add(last_set_ns, np.asarray(frame_set.images))
+                read_s = (batch.t_ns[-1] - first_ns) * 1e-9
+                progress(min(1.0, read_s / total_s), f"{label}: {read_s:.0f} s")
+            clock.sleep(config.ramp_s + 0.1)  # the motion dies out and the stage comes to rest
+            record = stream.stop()
     finally:
         imu.stop_stream()
         cameras.stop()
+    write(f"trial/{label}/stage", sync_t_ns=record.sync_t_ns,
+          **{f"position_{a}": record.positions[a] for a in record.axes},
+          **{f"setpoint_{a}": record.setpoints[a] for a in record.axes})
     t_ns = np.concatenate([b.t_ns for b in parts])
     dt = 1.0 / config.imu_rate_hz
     dth, dv = _calibrated(config.imu_calibration, np.concatenate([b.dtheta for b in parts]),
                           np.concatenate([b.dvel for b in parts]), dt)
-    t_end = t_ns[-1] * 1e-9
+    t_end = t_start + total_s
     block_s = t_end - config.coast_s
     fixes = tracker.fixes()
     fixes = fixes.select(fixes.t_ns <= int(round(block_s * 1e9)))  # the coast: the cameras are blocked from block_s on
@@ -381,11 +403,9 @@ def _run_one(station: Station, reference: TipReference, config: AccuracyTrialCon
     ok = fixes.tip_ok
     u, cov_u, u_ok = fixes.shaft_directions()
     static = int((t_start + config.static_s - t_ns[0] * 1e-9 + dt) / dt) - 20
-    first = int(np.flatnonzero(u_ok)[0])
-    c0 = _initial_attitude(dv, dt, max(static, 50), u[first])
+    first_fix = int(np.flatnonzero(u_ok)[0])
+    c0 = _initial_attitude(dv, dt, max(static, 50), u[first_fix])
     gravity_mg = static_gravity_error_mg(dv, dt, max(static, 50), config.gravity_m_s2)
-    gyro_scale, gyro_sigma = gyro_scale_against_vision(dth, t_ns, fixes.t_ns, u, u_ok, lag_s=2.0,
-                                                       shaft_covariance=config.fix_covariance_scale * cov_u)
     spec = load_spec(config.spec)
     model = _core.ImuErrorModel(spec, _core.ImuParameters.ideal(), _core.ErrorSwitches(), 0)
     options = _core.EskfOptions.from_imu_model(model)
@@ -402,29 +422,41 @@ def _run_one(station: Station, reference: TipReference, config: AccuracyTrialCon
                             shaft_t_ns=fixes.t_ns[u_ok], shaft_direction=u[u_ok], shaft_covariance=shaft_cov,
                             tip_limit_m=config.tip_limit_m, attitude_limit_rad=math.radians(config.attitude_limit_deg))
     t_s = np.asarray(result["t_ns"]) * 1e-9
-    truth = {"t_s": np.concatenate(reference_t), "tip_n": np.concatenate(reference_tip),
-             "c_nb": np.concatenate(reference_c)}
-    if truth["t_s"].shape != t_s.shape or np.max(np.abs(truth["t_s"] - t_s)) > 1e-6:
-        raise TipTrackError("the reference's epochs do not match the filter's epochs")
-    tip_err = np.linalg.norm(np.asarray(result["tip_position"]) - truth["tip_n"], axis=1)
-    att_err = attitude_error_deg(np.asarray(result["q"]), truth["c_nb"])
-    alarm = np.asarray(result["alarm"], dtype=bool)
+    kinematics = station.stage_kinematics()
+    gyro_delay = sensor_delays_s(config.spec, config.imu_rate_hz)[0]
+    track = reference_track(kinematics, record, config.registration, t_s, t_ns * 1e-9, dth, dt, gyro_delay,
+                            gyro_bandwidth_filter(config.spec, config.imu_rate_hz))
+    moving = (t_ns * 1e-9 >= t_start + config.static_s + config.ramp_s) & (t_ns * 1e-9 <= t_end)
+    gyro_scale = gyro_scale_against_reference(track, dth, dt, moving)
+    lever_arm = lever_arm_against_reference(track, t_ns * 1e-9, dv, dt, np.asarray(config.tip_offset_b, dtype=float),
+                                            config.gravity_m_s2, moving,
+                                            bandwidth_filter(config.spec, config.imu_rate_hz, "accel"))
     scored = (t_s >= t_start + config.static_s + config.settle_s) & (t_s < block_s)
+    errors = score(kinematics, track, config.registration, np.asarray(result["tip_position"]),
+                   np.asarray(result["q"]), scored, station.stage_encoder_steps())
+    tip_err, att_err = errors.tip_error_m, errors.attitude_error_deg
+    alarm = np.asarray(result["alarm"], dtype=bool)
     coast = t_s >= block_s
     over = coast & (tip_err >= 1e-3)
     alarm_c = coast & alarm
     alarm_s = float(t_s[np.flatnonzero(alarm_c)[0]] - block_s) if alarm_c.any() else None
     over_s = float(t_s[np.flatnonzero(over)[0]] - block_s) if over.any() else None
-    arrays = {"t_s": t_s - t_start, "tip_n": np.asarray(result["tip_position"]), "truth_n": truth["tip_n"],
-              "tip_error_m": tip_err, "attitude_error_deg": att_err, "alarm": alarm}
-    write(f"trial/{label}/fused", t_ns=np.asarray(result["t_ns"]), tip_n=arrays["tip_n"], truth_n=truth["tip_n"],
+    arrays = {"t_s": t_s - t_start, "tip_n": np.asarray(result["tip_position"]), "reference_n": track.tip_n,
+              "reference_c_nb": track.c_nb, "tip_error_m": tip_err, "attitude_error_deg": att_err, "alarm": alarm,
+              "scored": scored}
+    write(f"trial/{label}/fused", t_ns=np.asarray(result["t_ns"]), tip_n=arrays["tip_n"], reference_n=track.tip_n,
           tip_error_m=tip_err, attitude_error_deg=att_err, alarm=alarm.astype(np.int8))
-    return TrialRun(label, float(np.sqrt(np.mean(tip_err[scored] ** 2))), float(np.sqrt(np.mean(att_err[scored] ** 2))),
-                    float(np.max(tip_err[scored])), alarm_s, over_s,
-                    int(np.sum((tip_err > config.tip_limit_m) & ~alarm & (t_s >= t_start + config.static_s +
-                                                                          config.settle_s))),
-                    int(ok.sum()), float(np.nanmean(np.asarray(result["tip_nis"]))), skipped, gravity_mg, gyro_scale,
-                    gyro_sigma, arrays, "station cameras", reference.source)
+    tip_rms, att_rms = errors.rms(scored)
+    unalarmed = int(np.sum((tip_err > config.tip_limit_m) & ~alarm & (t_s >= t_start + config.static_s +
+                                                                        config.settle_s)))
+    return TrialRun(label, tip_rms, att_rms, float(np.max(tip_err[scored])), alarm_s, over_s, unalarmed,
+                    fixes=int(ok.sum()), mean_nis=float(np.nanmean(np.asarray(result["tip_nis"]))),
+                    gravity_error_mg=gravity_mg, gyro_scale=gyro_scale, lever_arm=lever_arm,
+                    arrays=arrays, frame_source="station cameras", reference="the stage's encoders",
+                    budget=errors.budget, time_offset_s=track.offset.offset_s,
+                    time_offset_sigma_s=track.offset.sigma_s, stage_syncs=len(record),
+                    stage_missing=sum(record.missing.values()), stage_late=sum(record.late.values()),
+                    setpoints_late=record.setpoints_late, t_start_s=t_start)
 
 
 def run_accuracy_trial(station: Station, config: AccuracyTrialConfig, progress: Any,
@@ -434,16 +466,17 @@ def run_accuracy_trial(station: Station, config: AccuracyTrialConfig, progress: 
                                              ("cameras", station.cameras)) if device is None]
         raise TipTrackError(f"the accuracy trial needs the station's IMU, stage and cameras; {station.name!r} has "
                             f"no {' and no '.join(missing)}")
-    if station.reference is None:
-        raise TipTrackError(f"station {station.name!r} has no accuracy reference to score the trial against")
+    if config.registration is None:
+        raise TipTrackError("the accuracy trial is scored against the stage's encoders through the stage-to-world "
+                            "registration: run the registration phase first (it comes before the trial in the "
+                            "production sequence), or give a calibration file that holds its reference section")
     wall0 = time.monotonic()
     write = sink_writer(raw_sink)
-    reference = station.reference
     runs = []
     labels = [(p, f) for p in config.paths for f in config.camera_rates_fps]
     for i, (path, fps) in enumerate(labels):
         def sub(fraction: float, message: str, i: int = i) -> None:
             progress((i + fraction) / len(labels), message)
 
-        runs.append(_run_one(station, reference, config, path, fps, sub, write))
+        runs.append(_run_one(station, config, path, fps, sub, write, first=i == 0))
     return AccuracyTrialResult(runs, config, time.monotonic() - wall0)

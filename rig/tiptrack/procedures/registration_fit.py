@@ -9,10 +9,14 @@ At each static pose k the station measures, with their covariances:
 
 and the stage's encoders give the axis positions ``q_k``. The model (reference_model.py):
 
-    p_k = o + R (W0_k + R_SW,k t_W)                  u_k = R R_SW,k R_Wb a_b        f_k = -(R R_SW,k R_Wb)^T g_n
+    p_k = o + R (W0_k + R_SW,k t_W)           u_k = R R_SW,k R_Wb a_b        f_k = -(R R_SW,k R_Wb)^T g_n + b_a
 
-with ``a_b`` the tool axis in body axes and ``g_n = (0, 0, g)`` (NED). The twelve corrections (PARAMETERS) are
-found by Gauss-Newton on the whitened residuals (each pose's 3-D tip residual by its covariance, the axis and
+with ``a_b`` the tool axis in body axes, ``g_n = (0, 0, g)`` (NED) and ``b_a`` the accelerometers' bias left
+after the tool's calibration: a nuisance parameter, but not a small one. A milli-g of bias tilts the gravity the
+IMU sees by a milliradian, which a fit without it would put into the mount's rotation (0.06 deg, several times
+that rotation's sigma); over wrist angles tens of degrees apart the bias and the rotation separate, as in a
+multi-position accelerometer calibration. The twelve corrections (PARAMETERS) and the bias are found by
+Gauss-Newton on the whitened residuals (each pose's 3-D tip residual by its covariance, the axis and
 gravity residuals in the two directions normal to the measured vector, where a direction carries information).
 The covariance of the corrections is (J^T J)^-1 of the whitened Jacobian, multiplied by the reduced chi-square
 when that exceeds 1 (the fit's own scatter, where the stated covariances are optimistic).
@@ -38,7 +42,7 @@ the axis itself, which gravity at tilted wrist angles fixes.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -71,6 +75,8 @@ class RegistrationFit:
     iterations: int
     dof: int
     rejected: tuple[int, ...] = ()  # poses left out as outliers (indices into the poses given)
+    accel_bias_b: np.ndarray = field(default_factory=lambda: np.zeros(3))  # the nuisance bias (m/s^2)
+    accel_bias_sigma_b: np.ndarray = field(default_factory=lambda: np.zeros(3))
     tracker_tip_sigma_m: float = 0.0  # the tracker term s (per axis) the fit found
     tracker_axis_sigma_rad: float = 0.0
 
@@ -153,27 +159,34 @@ def _weights(poses: Sequence[StaticPose], term: TrackerTerm | None) -> _Weights:
 
 
 def _residuals(kinematics: StageKinematics, poses: Sequence[StaticPose], registration: Registration,
-               gravity_n: np.ndarray, weights: _Weights) -> np.ndarray:
+               bias_b: np.ndarray, gravity_n: np.ndarray, weights: _Weights) -> np.ndarray:
     positions = {axis: np.array([p.positions.get(axis, 0.0) for p in poses]) for axis in
                  {a for p in poses for a in p.positions}}
     model = reference_pose(kinematics, positions, registration)
     out = [w @ np.concatenate([poses[k].tip_n - model.tip_n[k] for k in cluster])
            for cluster, w in zip(weights.clusters, weights.tip)]
     out += [w @ (basis @ (poses[k].axis_n - model.c_nb[k] @ SHAFT_AXIS_B)) for k, basis, w in weights.axis]
-    out += [w @ (basis @ (poses[k].force_b + model.c_nb[k].T @ gravity_n)) for k, basis, w in weights.force]
+    out += [w @ (basis @ (poses[k].force_b + model.c_nb[k].T @ gravity_n - bias_b)) for k, basis, w in weights.force]
     return np.concatenate(out)
 
 
+N_STATE = len(PARAMETERS) + 3  # the twelve corrections and the accelerometers' bias
+
+
 def _jacobian(kinematics: StageKinematics, poses: Sequence[StaticPose], registration: Registration,
-              gravity_n: np.ndarray, size: int, weights: _Weights, step: float = 1e-7) -> np.ndarray:
-    """d whitened residual / d correction, by central differences (the corrections are radians and metres, all
-    small: one step fits both)."""
-    jac = np.empty((size, len(PARAMETERS)))
-    for i in range(len(PARAMETERS)):
-        delta = np.zeros(len(PARAMETERS))
+              bias_b: np.ndarray, gravity_n: np.ndarray, size: int, weights: _Weights, step: float = 1e-7
+              ) -> np.ndarray:
+    """d whitened residual / d state (the twelve corrections, then the bias), by central differences (the
+    corrections are radians and metres, all small: one step fits them; the bias is linear)."""
+    jac = np.empty((size, N_STATE))
+    for i in range(N_STATE):
+        delta = np.zeros(N_STATE)
         delta[i] = step
-        jac[:, i] = (_residuals(kinematics, poses, registration.perturbed(delta), gravity_n, weights)
-                     - _residuals(kinematics, poses, registration.perturbed(-delta), gravity_n, weights)) / (2 * step)
+        plus = _residuals(kinematics, poses, registration.perturbed(delta[:12]), bias_b + delta[12:], gravity_n,
+                          weights)
+        minus = _residuals(kinematics, poses, registration.perturbed(-delta[:12]), bias_b - delta[12:], gravity_n,
+                           weights)
+        jac[:, i] = (plus - minus) / (2 * step)
     return jac
 
 
@@ -198,7 +211,7 @@ def fit_registration(kinematics: StageKinematics, poses: Sequence[StaticPose], n
     if len(poses) < 4:
         raise ValueError(f"the registration needs at least 4 static poses, got {len(poses)}")
     gravity_n = np.array([0.0, 0.0, gravity_m_s2])
-    fit = _gauss_newton(kinematics, poses, nominal, gravity_n, iterations, tolerance)
+    fit = _gauss_newton(kinematics, poses, nominal, np.zeros(3), gravity_n, iterations, tolerance)
     if not robust:
         return fit
     keep = np.ones(len(poses), dtype=bool)
@@ -228,7 +241,8 @@ def fit_registration(kinematics: StageKinematics, poses: Sequence[StaticPose], n
             new_keep[np.argsort(statistic)[:6]] = True
         inliers = [p for p, k in zip(poses, new_keep) if k]
         term = TrackerTerm(tip_var, axis_var, carriage_clusters(inliers))
-        refit = _gauss_newton(kinematics, inliers, fit.registration, gravity_n, iterations, tolerance, term)
+        refit = _gauss_newton(kinematics, inliers, fit.registration, fit.accel_bias_b, gravity_n, iterations,
+                              tolerance, term)
         fit = _complete(kinematics, poses, refit, gravity_n, new_keep, tip_var, axis_var)
         if round_ > 0 and np.array_equal(new_keep, keep):
             break
@@ -245,49 +259,60 @@ def _complete(kinematics: StageKinematics, poses: Sequence[StaticPose], inlier_f
     model = reference_pose(kinematics, positions, registration)
     tip_residuals = np.array([p.tip_n for p in poses]) - model.tip_n
     axis_res = _axis_angles(model.c_nb, poses)
-    return RegistrationFit(registration, tip_residuals, axis_res[np.isfinite(axis_res)],
-                           _gravity_angles(model.c_nb, poses, gravity_n), inlier_fit.reduced_chi2,
-                           inlier_fit.iterations, inlier_fit.dof, tuple(int(i) for i in np.flatnonzero(~keep)),
-                           float(np.sqrt(tip_var)), float(np.sqrt(axis_var)))
+    return replace(inlier_fit, tip_residuals_m=tip_residuals, axis_residuals_rad=axis_res[np.isfinite(axis_res)],
+                   gravity_residuals_rad=_gravity_angles(model.c_nb, poses, gravity_n, inlier_fit.accel_bias_b),
+                   rejected=tuple(int(i) for i in np.flatnonzero(~keep)), tracker_tip_sigma_m=float(np.sqrt(tip_var)),
+                   tracker_axis_sigma_rad=float(np.sqrt(axis_var)))
 
 
-def _gravity_angles(model_c_nb: np.ndarray, poses: Sequence[StaticPose], gravity_n: np.ndarray) -> np.ndarray:
+def _gravity_angles(model_c_nb: np.ndarray, poses: Sequence[StaticPose], gravity_n: np.ndarray,
+                    bias_b: np.ndarray) -> np.ndarray:
     out = []
     for k, pose in enumerate(poses):
         if pose.force_b is not None:
-            predicted = -model_c_nb[k].T @ gravity_n
+            predicted = -model_c_nb[k].T @ gravity_n + bias_b
             cosine = pose.force_b @ predicted / (np.linalg.norm(pose.force_b) * np.linalg.norm(predicted))
             out.append(float(np.arccos(np.clip(cosine, -1.0, 1.0))))
     return np.array(out)
 
 
 def _gauss_newton(kinematics: StageKinematics, poses: Sequence[StaticPose], start: Registration,
-                  gravity_n: np.ndarray, iterations: int, tolerance: float, term: TrackerTerm | None = None
-                  ) -> RegistrationFit:
-    """Gauss-Newton from ``start``, with a central-difference Jacobian in the twelve corrections; the covariance
-    (J^T J)^-1, scaled by the reduced chi-square where that exceeds 1."""
-    current = start
+                  start_bias_b: np.ndarray, gravity_n: np.ndarray, iterations: int, tolerance: float,
+                  term: TrackerTerm | None = None) -> RegistrationFit:
+    """Gauss-Newton from ``start`` (and the bias from ``start_bias_b``), with a central-difference Jacobian; the
+    covariance (J^T J)^-1, scaled by the reduced chi-square where that exceeds 1; the registration's is its
+    twelve corrections' block (the bias marginalized)."""
+    current, bias = start, np.asarray(start_bias_b, dtype=float).copy()
     steps = 0
     weights = _weights(poses, term)
+    with_force = bool(weights.force)
     for steps in range(1, iterations + 1):
-        r0 = _residuals(kinematics, poses, current, gravity_n, weights)
-        jac = _jacobian(kinematics, poses, current, gravity_n, r0.size, weights)
+        r0 = _residuals(kinematics, poses, current, bias, gravity_n, weights)
+        jac = _jacobian(kinematics, poses, current, bias, gravity_n, r0.size, weights)
+        if not with_force:
+            jac[:, 12:] = 0.0
         # the whitened residual r(x + dx) ~ r + J dx is least when J dx = -r
         delta, *_ = np.linalg.lstsq(jac, -r0, rcond=None)
-        current = current.perturbed(delta)
+        current = current.perturbed(delta[:12])
+        bias = bias + delta[12:]
         if np.max(np.abs(delta)) < tolerance:
             break
-    r = _residuals(kinematics, poses, current, gravity_n, weights)
-    jac = _jacobian(kinematics, poses, current, gravity_n, r.size, weights)
-    dof = max(1, r.size - len(PARAMETERS))
+    r = _residuals(kinematics, poses, current, bias, gravity_n, weights)
+    jac = _jacobian(kinematics, poses, current, bias, gravity_n, r.size, weights)
+    unknowns = N_STATE if with_force else len(PARAMETERS)
+    if not with_force:
+        jac = jac[:, :12]
+    dof = max(1, r.size - unknowns)
     chi2 = float(r @ r) / dof
-    jtj_inv = np.linalg.pinv(jac.T @ jac)
-    covariance = jtj_inv * max(1.0, chi2)
-    registration = Registration(current.origin_n, current.r_nav_stage, current.tip_w, current.r_w_b, covariance)
+    covariance = np.linalg.pinv(jac.T @ jac) * max(1.0, chi2)
+    registration = Registration(current.origin_n, current.r_nav_stage, current.tip_w, current.r_w_b,
+                                covariance[:12, :12])
+    bias_sigma = np.sqrt(np.diag(covariance)[12:]) if with_force else np.zeros(3)
     positions = {axis: np.array([p.positions.get(axis, 0.0) for p in poses]) for axis in
                  {a for p in poses for a in p.positions}}
     model = reference_pose(kinematics, positions, registration)
     tip_residuals = np.array([p.tip_n for p in poses]) - model.tip_n
     axis_res = _axis_angles(model.c_nb, poses)
     return RegistrationFit(registration, tip_residuals, axis_res[np.isfinite(axis_res)],
-                           _gravity_angles(model.c_nb, poses, gravity_n), chi2, steps, dof)
+                           _gravity_angles(model.c_nb, poses, gravity_n, bias), chi2, steps, dof,
+                           accel_bias_b=bias, accel_bias_sigma_b=bias_sigma)

@@ -42,6 +42,8 @@ divot, nav), rho the tip -> shaft-marker distance; the tip marker's mean positio
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import math
 from dataclasses import dataclass
 
@@ -161,6 +163,40 @@ def sensor_delays_s(spec_name: str = "3dm-gx1", rate_hz: float | None = None, pr
         phase = np.angle(np.sum(y * np.exp(-1j * w * t[keep])) / np.sum(x * np.exp(-1j * w * t[keep])))
         delays.append(-phase / w)
     return float(delays[0]), float(delays[1])
+
+
+def bandwidth_filter(spec_name: str = "3dm-gx1", rate_hz: float | None = None, sensor: str = "gyro"
+                     ) -> Callable[[np.ndarray], np.ndarray]:
+    """A triad's bandwidth filter as the IMU's data sheet (its spec) gives it (``sensor``: 'gyro' or 'accel'): a
+    function taking increments (n, 3), one per sample from rest, to what the filter makes of them. Its delay
+    depends on frequency (a few milliseconds more at the tremor's 10-17 Hz than near DC, for the 3DM-GX1's
+    30 Hz gyros), which a single delay cannot stand for when the stage's clock is aligned to the gyros by
+    their tremor."""
+    from tiptrack import _core
+    from tiptrack.imu_specs import load_spec
+
+    if sensor not in ("gyro", "accel"):
+        raise ValueError(f"sensor is 'gyro' or 'accel', not {sensor!r}")
+    spec = load_spec(spec_name)
+    rate = float(rate_hz or spec.sample_rate_hz)
+    off = dict(white_noise=False, bias_drift=False, deterministic=False, thermal=False, quantization=False,
+               saturation=False, bandwidth=True)
+
+    def apply(increments: np.ndarray) -> np.ndarray:
+        x = np.ascontiguousarray(increments, dtype=float)
+        zero = np.zeros_like(x)
+        model = _core.ImuErrorModel(spec, _core.ImuParameters.ideal(), _core.ErrorSwitches(**off), 0)
+        gyro, accel = (x, zero) if sensor == "gyro" else (zero, x)
+        out = model.measure(gyro, accel, np.full(x.shape[0], 1.0 / rate), np.full(x.shape[0], 25.0))
+        return np.asarray(out["dtheta" if sensor == "gyro" else "dvel"])
+
+    return apply
+
+
+def gyro_bandwidth_filter(spec_name: str = "3dm-gx1", rate_hz: float | None = None
+                          ) -> Callable[[np.ndarray], np.ndarray]:
+    """The gyros' bandwidth filter (bandwidth_filter)."""
+    return bandwidth_filter(spec_name, rate_hz, "gyro")
 
 
 def _advance(signal: np.ndarray, dt_s: float, delay_s: float) -> np.ndarray:

@@ -1,7 +1,7 @@
 """The phases of ``tiptrack run``, in order. The production sequence (``default=True``): the self-check, the IMU
 noise at rest (Allan deviation), the IMU calibration on the rate table, the thermal soak and ramp, the tip
-calibration and the accuracy trial. The run's own short table and chamber checks are selectable with
-``--phases``.
+calibration, the registration of the stage (the accuracy reference) and the accuracy trial against it. The run's
+own short table and chamber checks and the static accuracy test are selectable with ``--phases``.
 
 A procedure module is imported only when its phase runs (``load``, or inside the adapter of
 :mod:`tiptrack.run.adapters`), so a missing or broken procedure makes that phase ERROR with the reason instead
@@ -59,6 +59,16 @@ def default_registry() -> list[Phase]:
               load=_entry(f"{p}.tip_calibration", "run_tip_calibration"),
               make_config=_from_calibration(f"{p}.tip_calibration", "TipCalibrationConfig"), stop_on_fail=True,
               needs=("stage", "imu")),
-        Phase("accuracy_trial", "end-to-end accuracy trial", load=_entry(f"{p}.accuracy_trial", "run_accuracy_trial"),
-              make_config=_from_calibration(f"{p}.accuracy_trial", "AccuracyTrialConfig"), needs=("stage", "imu")),
+        Phase("registration", "stage-to-world registration and the tool's mount (the reference)",
+              load=_entry(f"{p}.registration", "run_registration"),
+              make_config=_from_calibration(f"{p}.registration", "RegistrationConfig"), stop_on_fail=True,
+              needs=("stage", "imu", "cameras")),
+        Phase("accuracy_trial", "end-to-end accuracy trial against the stage's encoders",
+              load=_entry(f"{p}.accuracy_trial", "run_accuracy_trial"),
+              make_config=_from_calibration(f"{p}.accuracy_trial", "AccuracyTrialConfig"),
+              needs=("stage", "imu", "cameras")),
+        Phase("static_accuracy", "static accuracy over a grid of points and orientations (ASTM F2554 style)",
+              load=_entry(f"{p}.static_accuracy", "run_static_accuracy"),
+              make_config=_from_calibration(f"{p}.static_accuracy", "StaticAccuracyConfig"), default=False,
+              needs=("stage", "imu", "cameras")),
     ]

@@ -40,7 +40,7 @@ from tiptrack.emulators.turntable_physics import TableAxisSpec
 from tiptrack.emulators.world import World
 from tiptrack.errors import InputError, TipTrackError
 from tiptrack.frames import StagePlacement
-from tiptrack.stage_kinematics import certificate_terms
+from tiptrack.stage_kinematics import StageKinematics, certificate_terms
 from tiptrack.operators import EmulatedOperator, OperatorChoice, OperatorFixture, TerminalOperator, parse_operator
 from tiptrack.operators.emulated import PersonAtEmulatedStation
 from tiptrack.operators.recording import PromptLog, RecordingOperator
@@ -101,6 +101,37 @@ def stage_placement(config: StationConfig) -> StagePlacement:
     section = config.geometry.stage_placement
     return StagePlacement(origin_n=tuple(section.origin_m),
                           r_nav_stage=tuple(tuple(float(v) for v in row) for row in section.rotation))
+
+
+def drawn_stage_placement(config: StationConfig, seed: int) -> StagePlacement:
+    """The emulated stage's true placement: the station file's nominal one moved by an error drawn (with the world's
+    ``seed``) within the file's standard uncertainties, per axis of the origin and of the rotation, as a real
+    stage sits where its survey says only within the survey's uncertainty. The procedures see the nominal one
+    (``Station.stage_placement``); the registration finds the rest."""
+    section = config.geometry.stage_placement
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x5BA7]))
+    origin = np.asarray(section.origin_m, dtype=float) + rng.normal(0.0, section.sigma_m, 3)
+    angle = rng.normal(0.0, np.radians(section.sigma_deg), 3)  # a small rotation about the stage's axes
+    theta = float(np.linalg.norm(angle))
+    k = np.array([[0.0, -angle[2], angle[1]], [angle[2], 0.0, -angle[0]], [-angle[1], angle[0], 0.0]])
+    turn = np.eye(3) + (np.sin(theta) / theta * k + (1 - np.cos(theta)) / theta**2 * k @ k if theta > 0 else 0.0)
+    rotation = np.asarray(section.rotation, dtype=float) @ turn
+    return StagePlacement(origin_n=tuple(float(v) for v in origin),
+                          r_nav_stage=tuple(tuple(float(v) for v in row) for row in rotation))
+
+
+def stage_kinematics(config: StationConfig) -> StageKinematics:
+    """The stage's kinematics from the station file: its linear axes' travel, the wrist's centre and the
+    certificate's terms (sigma and nominal, SI)."""
+    section = config.stage
+    if section is None:
+        return StageKinematics()
+    sigma = section.certificate.sigma_si()
+    terms = certificate_terms(sigma)
+    nominal = {t.name: section.certificate.nominal_si(t.name) for t in terms}
+    travel = {name: (float(a.min_m), float(a.max_m)) for name, a in section.axes.items() if a.kind == "linear"}
+    return StageKinematics(travel=travel, wrist_offset_m=tuple(section.wrist.centre_offset_m),
+                           terms=certificate_terms(sigma, nominal))
 
 
 def _stage_emulator(section: CanopenStageSection, seed: int) -> StageEmulatorConfig:
@@ -171,7 +202,7 @@ def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = No
         geometry = rig_preset(config.geometry.rig)
     return EmulatedStationSpec(bench=bench, stage=stage, cameras=serve_cameras, geometry=geometry,
                                camera_interface=config.emulator.camera_interface, tool_serial=tool_serial,
-                               placement=stage_placement(config),
+                               placement=drawn_stage_placement(config, seed),
                                divot_offset_stage_m=tuple(config.geometry.divot.offset_stage_m))
 
 
@@ -242,23 +273,9 @@ def _open_cameras(config: StationConfig, endpoint: dict[str, Any] | None, clock:
 
 
 # -------------------------------------------------------------------------------------------- the station
-class EmulatorTruthReference:
-    """The accuracy reference of the emulated station until the stage's encoders serve as one: the emulated
-    tool's exact pose (its truth, through the backdoor). A hardware station has none of it."""
-
-    source = "the emulated tool's pose (the emulator's truth: a stand-in for the stage's encoders)"
-
-    def __init__(self, emulator: EmulatedStation) -> None:
-        self._backdoor = emulator.backdoor
-
-    def tip_pose(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        truth = self._backdoor.tool_truth(np.asarray(t_s, dtype=float))
-        return np.asarray(truth["tip_n"]), np.asarray(truth["c_nb"])
-
-
 class Station:
-    """An open station (tiptrack.station.protocol.Station): its clock, devices, operator, fixture, geometry and
-    accuracy reference. Use ``open_station``; close with ``close()`` or a ``with`` block. ``emulator``,
+    """An open station (tiptrack.station.protocol.Station): its clock, devices, operator, fixture and geometry.
+    Use ``open_station``; close with ``close()`` or a ``with`` block. ``emulator``,
     ``truth()``, ``inject()`` and ``clear()`` are the emulated world's backdoor, for tests: procedures see the
     protocol only."""
 
@@ -273,7 +290,6 @@ class Station:
         self.cameras: CameraSet | None = None
         self.operator: Operator = TerminalOperator(clock)
         self.fixture: Fixture = OperatorFixture(self.operator)
-        self.reference: EmulatorTruthReference | None = None
         self.check_report: SelfCheckReport | None = None
         self.safe_report: SafeReport | None = None
         self._opened: list[str] = []  # device names in the order they were set up
@@ -307,6 +323,19 @@ class Station:
 
     def stage_placement(self) -> StagePlacement:
         return stage_placement(self.config)
+
+    def stage_kinematics(self) -> StageKinematics:
+        """The reference stage's kinematics as its station file and certificate give them (nominal values and
+        their sigmas); the nominal chain for a station without a stage section."""
+        return stage_kinematics(self.config)
+
+    def stage_encoder_steps(self) -> dict[str, float]:
+        """Each stage axis' encoder step (SI: m or rad)."""
+        section = self.config.stage
+        if section is None:
+            return {}
+        return {name: (1.0 / a.counts_per_m if a.kind == "linear" else 2.0 * math.pi / a.counts_per_rev)
+                for name, a in section.axes.items()}
 
     def endpoints(self) -> dict[str, Any]:
         """Where each device is served (emulated) or connected (hardware)."""
@@ -588,7 +617,6 @@ def open_station(config: StationConfig | str | Path = "emulated", *, seed: int =
             station._host = threading.current_thread()  # noqa: SLF001 - the factory's own step
             emulator.clock.gate(station._host)  # noqa: SLF001
             emulator.start()
-            station.reference = EmulatorTruthReference(emulator)
         elif isinstance(clock, RemoteClock):
             clock.gate()  # the remote world waits for this thread likewise
         station.operator = make_operator(operator, config, clock, emulator)

@@ -1,5 +1,6 @@
 """The station as procedures and the runner see it: its clock, its devices by protocol, its operator and
-fixture, its geometry and its accuracy reference. Nothing here says whether the devices are on a bench or on
+fixture, and its geometry (the accuracy reference is the stage's encoders through the registration: the
+procedures build it, procedures/reference_model.py). Nothing here says whether the devices are on a bench or on
 the emulated world: only the station factory (factory.py) knows, and it builds the same drivers for both
 (docs/architecture.md).
 """
@@ -18,17 +19,16 @@ from tiptrack.devices.interfaces import (
     Operator,
     RateTable,
     Stage,
-    TipReference,
 )
 from tiptrack.frames import StagePlacement
+from tiptrack.stage_kinematics import StageKinematics
 from tiptrack.station.config import GeometrySection, StationConfig
 from tiptrack.station.report import SafeReport, SelfCheckReport
 
 
 @runtime_checkable
 class Station(Protocol):
-    """A station's devices are None where it has none (a station without a stage). ``reference`` is the
-    accuracy trial's reference (None: the station has none)."""
+    """A station's devices are None where it has none (a station without a stage)."""
 
     @property
     def name(self) -> str: ...
@@ -41,7 +41,6 @@ class Station(Protocol):
     cameras: CameraSet | None
     operator: Operator
     fixture: Fixture
-    reference: TipReference | None
 
     @property
     def geometry(self) -> GeometrySection: ...
@@ -53,6 +52,12 @@ class Station(Protocol):
     def stage_placement(self) -> StagePlacement:
         """The stage in the navigation frame, as the station file gives it (nominal, with
         ``geometry.stage_placement``'s uncertainty)."""
+
+    def stage_kinematics(self) -> StageKinematics:
+        """The reference stage's kinematics (its travel, the wrist's centre, its certificate's error terms)."""
+
+    def stage_encoder_steps(self) -> dict[str, float]:
+        """Each stage axis' encoder step (SI)."""
 
     def camera_rig(self) -> Any:
         """The camera rig (a ``_core.CameraRig``), from the station file's preset or calibration file."""
