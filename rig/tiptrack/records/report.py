@@ -2,8 +2,10 @@
 matplotlib PNGs embedded as base64) that an auditor can open anywhere.
 
 Contents: the verdict, the phases (including those that never ran), every measurement with limits and
-outcome, and the plots: Allan deviation, bias and scale factor against temperature (soak and ramp), calibration
-residuals, trajectory against truth, error against time with alarm episodes, and the error histogram. The plot
+outcome (with the expanded uncertainty a measurement was judged with), and the plots: Allan deviation, bias and
+scale factor against temperature (soak and ramp), calibration residuals, the registration's residuals per pose,
+per trial run the trajectory against the reference (the stage's encoders), the error against time with alarm
+episodes and the reference's uncertainty budget, the error histogram, and the static accuracy per pose. The plot
 data comes from the phases' ``to_report()`` (see docs/production-run.md); a plot whose data is absent says so.
 """
 
@@ -120,9 +122,9 @@ def _plot_residuals(data: dict[str, Any]) -> Callable[[Any], None]:
 def _plot_trajectory(data: dict[str, Any], label: str) -> Callable[[Any], None]:
     def draw(figure: Any) -> None:
         tip = _array(data.get("tip_m")).reshape(-1, 3) * 1e3
-        truth = _array(data.get("truth_m")).reshape(-1, 3) * 1e3
+        truth = _array(data.get("reference_m")).reshape(-1, 3) * 1e3
         ax = figure.add_subplot(1, 2, 1)
-        ax.plot(truth[:, 0], truth[:, 1], "k-", lw=1, label="truth")
+        ax.plot(truth[:, 0], truth[:, 1], "k-", lw=1, label="reference (stage encoders)")
         ax.plot(tip[:, 0], tip[:, 1], "-", lw=0.8, color="#0969da", label="fused tip")
         ax.set_xlabel("x [mm]")
         ax.set_ylabel("y [mm]")
@@ -132,14 +134,14 @@ def _plot_trajectory(data: dict[str, Any], label: str) -> Callable[[Any], None]:
         ax = figure.add_subplot(1, 2, 2)
         t = _array(data.get("t_s"))
         if t.size == truth.shape[0]:
-            ax.plot(t, truth[:, 2], "k-", lw=1, label="truth z")
+            ax.plot(t, truth[:, 2], "k-", lw=1, label="reference z")
         if t.size == tip.shape[0]:
             ax.plot(t, tip[:, 2], "-", lw=0.8, color="#0969da", label="fused z")
         ax.set_xlabel("t [s]")
         ax.set_ylabel("z [mm]")
         ax.legend(fontsize=7)
         ax.grid(True, alpha=0.3)
-        figure.suptitle(f"trajectory against truth: {label}", fontsize=10)
+        figure.suptitle(f"trajectory against the reference: {label}", fontsize=10)
     return draw
 
 
@@ -168,6 +170,61 @@ def _plot_error(data: dict[str, Any], label: str) -> Callable[[Any], None]:
         ax.legend(fontsize=7)
         ax.grid(True, alpha=0.3)
         ax.set_title(f"error against time: {label}", fontsize=10)
+    return draw
+
+
+def _plot_budget(data: dict[str, Any], label: str, rms_mm: float | None, limit_mm: float | None
+                 ) -> Callable[[Any], None]:
+    """The reference's budget of one run: each component's standard uncertainty of the tip (bars), the combined
+    and expanded ones; beside it the run's tip RMS with its interval +- U against the limit (ISO 14253-1)."""
+    def draw(figure: Any) -> None:
+        names = [str(n) for n in data.get("components", [])]
+        tip = _array(data.get("tip_mm")) * 1e3  # um
+        ax = figure.add_subplot(1, 2, 1)
+        rows = names + ["combined (k = 1)", f"expanded U (k = {data.get('k', 2):g})"]
+        values = np.concatenate([tip, [float(data.get("combined_tip_mm", np.nan)) * 1e3,
+                                       float(data.get("expanded_tip_mm", np.nan)) * 1e3]])
+        colours = ["#0969da"] * len(names) + ["#6e7781", "#1f2328"]
+        ax.barh(range(len(rows)), values, color=colours)
+        ax.set_yticks(range(len(rows)), rows, fontsize=7)
+        ax.invert_yaxis()
+        ax.set_xlabel("tip uncertainty [um]")
+        ax.grid(True, axis="x", alpha=0.3)
+        ax = figure.add_subplot(1, 2, 2)
+        expanded = float(data.get("expanded_tip_mm", np.nan))
+        if rms_mm is not None and np.isfinite(rms_mm):
+            ax.errorbar([0], [rms_mm], yerr=[[expanded], [expanded]], fmt="o", color="#0969da", capsize=6,
+                        label="tip RMS +- U")
+        if limit_mm is not None:
+            ax.axhline(limit_mm, color="#cf222e", ls="--", lw=0.8, label=f"limit {limit_mm:g} mm")
+        ax.set_xticks([])
+        ax.set_ylim(bottom=0.0)
+        ax.set_ylabel("tip RMS [mm]")
+        ax.legend(fontsize=7)
+        ax.grid(True, axis="y", alpha=0.3)
+        figure.suptitle(f"the reference's uncertainty: {label}", fontsize=10)
+    return draw
+
+
+def _plot_pose_errors(errors_mm: Any, rejected: Any, title: str, ylabel: str) -> Callable[[Any], None]:
+    """Per pose the x, y, z of an error vector and its length (the registration's residuals, the static
+    accuracy's errors); rejected poses marked."""
+    def draw(figure: Any) -> None:
+        e = _array(errors_mm).reshape(-1, 3)
+        k = np.arange(1, e.shape[0] + 1)
+        ax = figure.add_subplot(1, 1, 1)
+        for i, (axis, colour) in enumerate(zip(AXES, ("#cf222e", "#1a7f37", "#0969da"))):
+            ax.plot(k, e[:, i] * 1e3, ".", color=colour, label=axis)
+        ax.plot(k, np.linalg.norm(e, axis=1) * 1e3, "k_", ms=10, label="length")
+        for r in np.asarray(rejected if rejected is not None else [], dtype=int):
+            ax.axvspan(r + 0.5, r + 1.5, color="#9a6700", alpha=0.2)
+        if rejected:
+            ax.plot([], [], color="#9a6700", alpha=0.3, lw=6, label="rejected pose")
+        ax.set_xlabel("pose")
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=7, ncol=5)
+        ax.grid(True, alpha=0.3)
+        ax.set_title(title, fontsize=10)
     return draw
 
 
@@ -241,14 +298,15 @@ def render_report(record: dict[str, Any], phase_data: dict[str, dict[str, Any]])
                      f"<td>{_fmt(p.get('reason'))}</td></tr>")
     parts.append("</table>")
 
-    parts.append("<h2>Measurements</h2><table><tr><th>phase</th><th>measurement</th><th>value</th><th>unit</th>"
-                 "<th>low</th><th>high</th><th>marginal</th><th>outcome</th></tr>")
+    parts.append("<h2>Measurements</h2><table><tr><th>phase</th><th>measurement</th><th>value</th><th>U (k = 2)</th>"
+                 "<th>unit</th><th>low</th><th>high</th><th>marginal</th><th>outcome</th></tr>")
     for m in record["measurements"]:
         parts.append(f"<tr><td>{_fmt(m.get('phase'))}</td><td>{_fmt(m['name'])}</td><td>{_fmt(m.get('value'))}</td>"
-                     f"<td>{_fmt(m.get('unit'))}</td><td>{_fmt(m.get('low'))}</td><td>{_fmt(m.get('high'))}</td>"
-                     f"<td>{_fmt(m.get('marginal'))}</td><td>{_badge(m['outcome'])}</td></tr>")
+                     f"<td>{_fmt(m.get('uncertainty'))}</td><td>{_fmt(m.get('unit'))}</td><td>{_fmt(m.get('low'))}</td>"
+                     f"<td>{_fmt(m.get('high'))}</td><td>{_fmt(m.get('marginal'))}</td><td>{_badge(m['outcome'])}</td>"
+                     "</tr>")
     if not record["measurements"]:
-        parts.append("<tr><td colspan='8'>no measurements</td></tr>")
+        parts.append("<tr><td colspan='9'>no measurements</td></tr>")
     parts.append("</table>")
 
     parts.append("<h2>IMU calibration</h2>")
@@ -266,19 +324,42 @@ def render_report(record: dict[str, Any], phase_data: dict[str, dict[str, Any]])
                                _plot_residuals(residuals) if isinstance(residuals, dict) and any(_try_array(v).size for v in residuals.values())
                                else None, "no calibration residuals in this run"))
 
+    parts.append("<h2>The accuracy reference</h2>")
+    registration = plots.get("registration")
+    parts.append(_section_plot("Registration: tip residual per pose",
+                               _plot_pose_errors(registration.get("tip_residual_mm"), registration.get("rejected"),
+                                                 "registration: measured - model tip per pose", "residual [um]")
+                               if isinstance(registration, dict) and _try_array(registration.get("tip_residual_mm")).size
+                               else None, "the registration did not run"))
+    static = plots.get("static_accuracy")
+    parts.append(_section_plot("Static accuracy: error per pose",
+                               _plot_pose_errors(static.get("errors_mm"), None,
+                                                 "static accuracy: tracker - reference tip per visit", "error [um]")
+                               if isinstance(static, dict) and _try_array(static.get("errors_mm")).size else None,
+                               "the static accuracy phase did not run (select it with --phases)"))
+
     parts.append("<h2>Accuracy trial</h2>")
     trajectories = {k.split("/", 1)[1] if "/" in k else "trial": v for k, v in plots.items()
                     if k == "trajectory" or k.startswith("trajectory/")}
     errors = {k.split("/", 1)[1] if "/" in k else "trial": v for k, v in plots.items()
               if k == "error" or k.startswith("error/")}
     if not trajectories:
-        parts.append(_section_plot("Trajectory against truth", None, "the accuracy trial did not run"))
+        parts.append(_section_plot("Trajectory against the reference", None, "the accuracy trial did not run"))
     for label, data in trajectories.items():
-        parts.append(_section_plot(f"Trajectory against truth: {label}", _plot_trajectory(data, label), ""))
+        parts.append(_section_plot(f"Trajectory against the reference: {label}", _plot_trajectory(data, label), ""))
     if not errors:
         parts.append(_section_plot("Error against time, with alarm episodes", None, "the accuracy trial did not run"))
     for label, data in errors.items():
         parts.append(_section_plot(f"Error against time: {label}", _plot_error(data, label), ""))
+    measured = {m["name"]: m for m in record["measurements"]}
+    for key, data in plots.items():
+        if not key.startswith("budget/") or not isinstance(data, dict):
+            continue
+        label = key.split("/", 1)[1]
+        tip = measured.get(f"trial.{label}.tip_rms", {})
+        rms = tip.get("value") if isinstance(tip.get("value"), (int, float)) else None
+        parts.append(_section_plot(f"Uncertainty budget of the reference: {label}",
+                                   _plot_budget(data, label, rms, tip.get("high")), "", size=(8.0, 3.6)))
     histogram = {label: _try_array(d.get("tip_error_m")) for label, d in errors.items()
                  if isinstance(d, dict) and _try_array(d.get("tip_error_m")).size}
     parts.append(_section_plot("Tip error histogram", _plot_histogram(histogram) if histogram else None,
