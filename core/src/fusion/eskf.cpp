@@ -6,6 +6,8 @@
 #include "tiptrack/fusion/chi_square.hpp"
 #include "tiptrack/fusion/eskf_covariance.hpp"
 
+#include <Eigen/Eigenvalues>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -56,6 +58,16 @@ void validate(const EskfOptions& o) {
                                 " (got " + std::to_string(o.snapshot_stride) + ")");
   }
   if (!(o.shaft_axis_b.norm() > 0.0)) throw std::invalid_argument("EskfOptions: shaft_axis_b must not be zero");
+  require_non_negative(o.reinitialization.max_fix_span_s, "reinitialization.max_fix_span_s");
+  require_non_negative(o.reinitialization.acceleration_allowance_m_s2, "reinitialization.acceleration_allowance_m_s2");
+  require_non_negative(o.reinitialization.velocity_sigma_m_s, "reinitialization.velocity_sigma_m_s");
+  require_non_negative(o.reinitialization.about_shaft_sigma_rad, "reinitialization.about_shaft_sigma_rad");
+  require_non_negative(o.reinitialization.gravity_window_s, "reinitialization.gravity_window_s");
+  require_non_negative(o.reinitialization.max_shaft_age_s, "reinitialization.max_shaft_age_s");
+  require_non_negative(o.reinitialization.gyro_bias_sigma, "reinitialization.gyro_bias_sigma");
+  require_non_negative(o.reinitialization.accel_bias_sigma, "reinitialization.accel_bias_sigma");
+  require_non_negative(o.reinitialization.gyro_bias_drift, "reinitialization.gyro_bias_drift");
+  require_non_negative(o.reinitialization.accel_bias_drift, "reinitialization.accel_bias_drift");
   if (!(o.gate_probability > 0.0)) {
     throw std::invalid_argument("EskfOptions: gate_probability must be > 0 (got " + std::to_string(o.gate_probability) +
                                 ")");
@@ -67,11 +79,15 @@ void validate(const EskfOptions& o) {
 Eskf::Eskf(const EskfOptions& options)
     : options_((validate(options), options)),
       layout_(EskfLayout::from(options.blocks)),
+      noise_(options.noise),
       navigator_(nav::NavState{}, options.lever_arm_b, Vec3::Zero(), options.strapdown),
       covariance_(EskfMatrix::Zero()),
       last_nis_(std::numeric_limits<double>::quiet_NaN()),
       increments_(kIncrementRing),
       epoch_t_ns_(kIncrementRing, 0),
+      consistency_(options.consistency, options.gate_probability < 1.0
+                                            ? chi_square_quantile(options.gate_probability, 3)
+                                            : std::numeric_limits<double>::infinity()),
       snapshots_(static_cast<std::size_t>(kEskfHistoryEpochs / options.snapshot_stride)),
       log_(kEskfMeasurementLog) {
   for (int dof = 1; dof <= 3; ++dof) {
@@ -88,37 +104,19 @@ void Eskf::reset(const TipInitialState& initial) {
   nominal_.gyro_bias = options_.gyro_bias;
   nominal_.accel_bias = options_.accel_bias;
   const Quat q = initial.q_nb.normalized();
-  const Mat3 c = q.toRotationMatrix();
   nominal_.imu.t_ns = initial.t_ns;
   nominal_.imu.q_nb = q;
   nominal_.imu.position = nav::imu_position_from_tip(initial.tip_position_n, q, nominal_.lever_arm_b);
   nominal_.imu.velocity = nav::imu_velocity_from_tip(initial.tip_velocity_n, q, initial.omega_b, nominal_.lever_arm_b);
   nominal_.omega_b = initial.omega_b;
 
-  // P in tip coordinates (δp_P, δv_P, φ, biases, …, δr independent), then to the IMU point:
-  // δp_A = δp_P + [(Ĉr)×] φ − Ĉ δr,  δv_A = δv_P + [(Ĉ(ω×r))×] φ − Ĉ [ω×] δr.
-  const int n = layout_.dimension;
-  EskfVector sigma = EskfVector::Zero();
-  sigma.segment<3>(kPosition).setConstant(initial.position_sigma_m);
-  sigma.segment<3>(kVelocity).setConstant(initial.velocity_sigma_m_s);
-  sigma.segment<3>(kAttitude).setConstant(initial.attitude_sigma_rad);
-  sigma.segment<3>(kGyroBias).setConstant(options_.initial.gyro_bias_sigma);
-  sigma.segment<3>(kAccelBias).setConstant(options_.initial.accel_bias_sigma);
-  if (layout_.gyro_scale >= 0) sigma.segment<3>(layout_.gyro_scale).setConstant(options_.initial.gyro_scale_sigma);
-  if (layout_.accel_scale >= 0) sigma.segment<3>(layout_.accel_scale).setConstant(options_.initial.accel_scale_sigma);
-  if (layout_.time_offset >= 0) sigma[layout_.time_offset] = options_.initial.time_offset_sigma_s;
-  if (layout_.lever_arm >= 0) sigma.segment<3>(layout_.lever_arm).setConstant(options_.initial.lever_arm_sigma_m);
-  EskfMatrix to_imu = EskfMatrix::Identity();
-  to_imu.block<3, 3>(kPosition, kAttitude) = skew(c * nominal_.lever_arm_b);
-  to_imu.block<3, 3>(kVelocity, kAttitude) = skew(c * initial.omega_b.cross(nominal_.lever_arm_b));
-  if (layout_.lever_arm >= 0) {
-    to_imu.block<3, 3>(kPosition, layout_.lever_arm) = -c;
-    to_imu.block<3, 3>(kVelocity, layout_.lever_arm) = -c * skew(initial.omega_b);
-  }
-  const EskfMatrix tip_covariance = sigma.array().square().matrix().asDiagonal();
-  covariance_.setZero();
-  covariance_.topLeftCorner(n, n) =
-      (to_imu * tip_covariance * to_imu.transpose()).topLeftCorner(n, n);
+  initial_ = initial;
+  noise_ = options_.noise;
+  layout_ = EskfLayout::from(options_.blocks);
+  set_initial_covariance(initial.position_sigma_m, initial.velocity_sigma_m_s,
+                         initial.attitude_sigma_rad * initial.attitude_sigma_rad * Mat3::Identity(),
+                         options_.initial.gyro_bias_sigma, options_.initial.accel_bias_sigma,
+                         options_.initial.gyro_scale_sigma, options_.initial.accel_scale_sigma);
 
   t0_ns_ = initial.t_ns;
   newest_epoch_ = 0;
@@ -132,9 +130,45 @@ void Eskf::reset(const TipInitialState& initial) {
   have_previous_temperature_ = false;
   last_transition_ = EskfTransition{};
   for (Snapshot& snapshot : snapshots_) snapshot.epoch = -1;
+  consistency_.reset();
+  consistency_alarm_ = false;
+  recent_fix_count_ = 0;
+  have_shaft_ = false;
   rebuild_navigator();
   store_snapshot();
   initialized_ = true;
+}
+
+void Eskf::set_initial_covariance(double position_sigma, double velocity_sigma, const Mat3& attitude_covariance,
+                                  double gyro_bias_sigma, double accel_bias_sigma, double gyro_scale_sigma,
+                                  double accel_scale_sigma) {
+  // P in tip coordinates (δp_P, δv_P, φ, biases, …, δr independent), then to the IMU point:
+  // δp_A = δp_P + [(Ĉr)×] φ − Ĉ δr,  δv_A = δv_P + [(Ĉ(ω×r))×] φ − Ĉ [ω×] δr.
+  using namespace eskf_index;
+  const int n = layout_.dimension;
+  const Mat3 c = nominal_.imu.q_nb.toRotationMatrix();
+  const Vec3& omega_b = nominal_.omega_b;
+  EskfVector sigma = EskfVector::Zero();
+  sigma.segment<3>(kPosition).setConstant(position_sigma);
+  sigma.segment<3>(kVelocity).setConstant(velocity_sigma);
+  sigma.segment<3>(kGyroBias).setConstant(gyro_bias_sigma);
+  sigma.segment<3>(kAccelBias).setConstant(accel_bias_sigma);
+  if (layout_.gyro_scale >= 0) sigma.segment<3>(layout_.gyro_scale).setConstant(gyro_scale_sigma);
+  if (layout_.accel_scale >= 0) sigma.segment<3>(layout_.accel_scale).setConstant(accel_scale_sigma);
+  if (layout_.time_offset >= 0) sigma[layout_.time_offset] = options_.initial.time_offset_sigma_s;
+  if (layout_.lever_arm >= 0) sigma.segment<3>(layout_.lever_arm).setConstant(options_.initial.lever_arm_sigma_m);
+  EskfMatrix to_imu = EskfMatrix::Identity();
+  to_imu.block<3, 3>(kPosition, kAttitude) = skew(c * nominal_.lever_arm_b);
+  to_imu.block<3, 3>(kVelocity, kAttitude) = skew(c * omega_b.cross(nominal_.lever_arm_b));
+  if (layout_.lever_arm >= 0) {
+    to_imu.block<3, 3>(kPosition, layout_.lever_arm) = -c;
+    to_imu.block<3, 3>(kVelocity, layout_.lever_arm) = -c * skew(omega_b);
+  }
+  EskfMatrix tip_covariance = EskfMatrix::Zero();
+  tip_covariance.diagonal() = sigma.array().square().matrix();
+  tip_covariance.block<3, 3>(kAttitude, kAttitude) = attitude_covariance;
+  covariance_.setZero();
+  covariance_.topLeftCorner(n, n) = (to_imu * tip_covariance * to_imu.transpose()).topLeftCorner(n, n);
 }
 
 ImuIncrement Eskf::corrected(const ImuIncrement& increment) const {
@@ -198,8 +232,8 @@ void Eskf::advance(const ImuIncrement& increment, bool count) {
   nominal_.imu = navigator_.imu_state();
   nominal_.omega_b = navigator_.tip().omega_b;
   nominal_.tip_acceleration_n = (nominal_.tip_velocity() - previous_tip_velocity) / step.dt;
-  last_transition_ = eskf_transition(step, nominal_, options_.noise);
-  EskfProcessNoise q = eskf_process_noise(step.dt, options_.noise);
+  last_transition_ = eskf_transition(step, nominal_, noise_);
+  EskfProcessNoise q = eskf_process_noise(step.dt, noise_);
   if (gyro_clipped) q.attitude += std::pow(options_.saturated_rate_sigma_rad_s * step.dt, 2);
   if (accel_clipped) q.velocity += std::pow(options_.saturated_force_sigma_m_s2 * step.dt, 2);
   if (count && (gyro_clipped || accel_clipped)) ++diagnostics_.saturated_epochs;
@@ -320,12 +354,160 @@ UpdateOutcome Eskf::handle(const LoggedMeasurement& incoming) {
       ++diagnostics_.replayed_epochs;
     }
   }
-  const LoggedMeasurement& result = log_[static_cast<std::size_t>(index % kEskfMeasurementLog)];
+  const LoggedMeasurement result = log_[static_cast<std::size_t>(index % kEskfMeasurementLog)];
   last_nis_ = result.nis;
   last_nis_dof_ = result.kind == MeasurementKind::kTipPosition ? 3 : 2;
   if (result.outcome == UpdateOutcome::kAccepted) ++diagnostics_.accepted;
   if (result.outcome == UpdateOutcome::kRejectedByGate) ++diagnostics_.rejected_by_gate;
+  remember(result);
+  if (result.kind == MeasurementKind::kTipPosition) {
+    if (consistency_.add_tip_fix(result.nis, result.outcome == UpdateOutcome::kRejectedByGate)) {
+      reinitialize(result);
+    } else if (consistency_alarm_ && consistency_.consistent_since_reset()) {
+      consistency_alarm_ = false;
+    }
+  }
   return result.outcome;
+}
+
+void Eskf::remember(const LoggedMeasurement& m) {
+  if (m.kind == MeasurementKind::kShaftDirection) {
+    if (!have_shaft_ || m.t_ns >= latest_shaft_.t_ns) latest_shaft_ = m;
+    have_shaft_ = true;
+    return;
+  }
+  RecentFix fix;
+  fix.t_ns = m.t_ns;
+  fix.position = m.value;
+  Eigen::SelfAdjointEigenSolver<Mat3> solver;
+  solver.computeDirect(0.5 * (m.covariance + m.covariance.transpose()), Eigen::EigenvaluesOnly);
+  fix.variance = std::max(0.0, solver.eigenvalues().maxCoeff());
+  // Keep the two latest in time ([1] newest); fixes may arrive out of order.
+  if (recent_fix_count_ == 0) {
+    recent_fixes_[1] = fix;
+    recent_fix_count_ = 1;
+  } else if (fix.t_ns >= recent_fixes_[1].t_ns) {
+    recent_fixes_[0] = recent_fixes_[1];
+    recent_fixes_[1] = fix;
+    recent_fix_count_ = 2;
+  } else if (recent_fix_count_ == 1 || fix.t_ns > recent_fixes_[0].t_ns) {
+    recent_fixes_[0] = fix;
+    recent_fix_count_ = 2;
+  }
+}
+
+Quat Eskf::reinitialized_attitude(const LoggedMeasurement& fix, Mat3* attitude_covariance) {
+  const EskfReinitialization& r = options_.reinitialization;
+  const double sigma0 = initial_.attitude_sigma_rad;
+  const Quat own = nominal_.imu.q_nb;
+  *attitude_covariance = sigma0 * sigma0 * Mat3::Identity();
+  if (!have_shaft_ || std::abs(ns_to_seconds(fix.t_ns - latest_shaft_.t_ns)) > r.max_shaft_age_s) return own;
+  const Vec3 d = latest_shaft_.value.normalized();
+  const Vec3 predicted = (own * options_.shaft_axis_b).normalized();
+  const Vec3 axis = predicted.cross(d);
+  const double angle = std::atan2(axis.norm(), predicted.dot(d));
+  const double shaft_variance = 0.5 * latest_shaft_.covariance.trace();
+  const double sigma_perpendicular2 = std::max(sigma0 * sigma0, shaft_variance);
+  if (angle * angle <= gate_threshold_[2] * (shaft_variance + sigma0 * sigma0)) return own;
+
+  // Rebuild: the tool axis onto d, then the rotation about d from gravity.
+  Quat q = own;
+  if (axis.norm() > 0.0) q = quat_from_rotvec(axis.normalized() * angle) * own;
+  const double window = std::max(r.gravity_window_s, 0.0);
+  Vec3 sum_b = Vec3::Zero();
+  Mat3 to_epoch = Mat3::Identity();  // body axes of epoch e → body axes of the newest epoch
+  double span = 0.0;
+  for (std::int64_t e = newest_epoch_; e >= 1 && e > newest_epoch_ - (kIncrementRing - 2) && span < window; --e) {
+    const ImuIncrement inc = corrected(increment_at(e));
+    sum_b += to_epoch * inc.delta_velocity;
+    to_epoch = to_epoch * quat_from_rotvec(-inc.delta_theta).toRotationMatrix();
+    span += inc.dt;
+  }
+  const Mat3 across = Mat3::Identity() - d * d.transpose();
+  const Vec3 up_n = -options_.strapdown.gravity_n;  // the specific force at rest
+  const Vec3 measured = across * (q * sum_b);
+  const Vec3 expected = across * (up_n * span);
+  const double sin_limit = std::sin(17.0 * M_PI / 180.0);
+  double sigma_about2 = r.about_shaft_sigma_rad * r.about_shaft_sigma_rad;
+  if (span > 0.0 && measured.norm() > sin_limit * sum_b.norm() && expected.norm() > sin_limit * up_n.norm() * span) {
+    const double turn = std::atan2(d.dot(measured.cross(expected)), measured.dot(expected));
+    q = quat_from_rotvec(d * turn) * q;
+  } else {
+    sigma_about2 = std::max(sigma_about2, sigma0 * sigma0);  // the own rotation about d is kept
+  }
+  *attitude_covariance = sigma_perpendicular2 * across + sigma_about2 * d * d.transpose();
+  ++diagnostics_.rebuilt_attitudes;
+  return q.normalized();
+}
+
+void Eskf::reinitialize(const LoggedMeasurement& fix) {
+  const EskfReinitialization& r = options_.reinitialization;
+  const std::int64_t final_epoch = newest_epoch_;
+  // The own state at the fix's epoch E (the snapshot there is before E's updates; handle() made sure it exists).
+  if (fix.epoch < newest_epoch_) {
+    const std::int64_t start = (fix.epoch / options_.snapshot_stride) * options_.snapshot_stride;
+    const Snapshot& snapshot =
+        snapshots_[static_cast<std::size_t>((start / options_.snapshot_stride) % snapshots_.size())];
+    if (snapshot.epoch == start) {
+      restore_snapshot(snapshot);
+      while (newest_epoch_ < fix.epoch) {
+        advance(increment_at(newest_epoch_ + 1), false);
+        ++newest_epoch_;
+      }
+    }
+  }
+  // Velocity from the two latest fixes.
+  Vec3 tip_velocity = nominal_.tip_velocity();
+  double velocity_sigma = std::max(initial_.velocity_sigma_m_s, r.velocity_sigma_m_s);
+  if (recent_fix_count_ == 2) {
+    const RecentFix& a = recent_fixes_[0];
+    const RecentFix& b = recent_fixes_[1];
+    const double span = ns_to_seconds(b.t_ns - a.t_ns);
+    if (span > 0.0 && span <= r.max_fix_span_s) {
+      tip_velocity = (b.position - a.position) / span;
+      velocity_sigma = std::max(initial_.velocity_sigma_m_s,
+                                std::sqrt(a.variance + b.variance) / span + 0.5 * r.acceleration_allowance_m_s2 * span);
+    }
+  }
+  Mat3 attitude_covariance;
+  const Quat q = reinitialized_attitude(fix, &attitude_covariance);
+  const double delta = ns_to_seconds(fix.t_ns - t0_ns_) + nominal_.time_offset_s - epoch_time_s(newest_epoch_);
+  const Vec3 tip_position = fix.value - tip_velocity * delta;
+  nominal_.imu.q_nb = q;
+  nominal_.imu.position = nav::imu_position_from_tip(tip_position, q, nominal_.lever_arm_b);
+  nominal_.imu.velocity = nav::imu_velocity_from_tip(tip_velocity, q, nominal_.omega_b, nominal_.lever_arm_b);
+  Eigen::SelfAdjointEigenSolver<Mat3> solver;
+  solver.computeDirect(0.5 * (fix.covariance + fix.covariance.transpose()), Eigen::EigenvaluesOnly);
+  const double position_sigma =
+      std::max(initial_.position_sigma_m, std::sqrt(std::max(0.0, solver.eigenvalues().maxCoeff())));
+  const double gyro_bias_sigma = std::max(options_.initial.gyro_bias_sigma, r.gyro_bias_sigma);
+  const double accel_bias_sigma = std::max(options_.initial.accel_bias_sigma, r.accel_bias_sigma);
+  double gyro_scale_sigma = options_.initial.gyro_scale_sigma, accel_scale_sigma = options_.initial.accel_scale_sigma;
+  if (r.estimate_scale_factors) {
+    EskfBlocks blocks = options_.blocks;
+    blocks.gyro_scale = blocks.accel_scale = true;
+    layout_ = EskfLayout::from(blocks);  // the history is discarded below, so no snapshot has the old layout
+    if (r.gyro_scale_sigma > 0.0) gyro_scale_sigma = r.gyro_scale_sigma;
+    if (r.accel_scale_sigma > 0.0) accel_scale_sigma = r.accel_scale_sigma;
+  }
+  set_initial_covariance(position_sigma, velocity_sigma, attitude_covariance, gyro_bias_sigma, accel_bias_sigma,
+                         gyro_scale_sigma, accel_scale_sigma);
+  noise_.gyro_bias_drift = std::max(noise_.gyro_bias_drift, r.gyro_bias_drift);
+  noise_.accel_bias_drift = std::max(noise_.accel_bias_drift, r.accel_bias_drift);
+  // The history belongs to the rejected solution: nothing before E is replayed into the new one.
+  for (Snapshot& snapshot : snapshots_) snapshot.epoch = -1;
+  log_count_ = 0;
+  evicted_epoch_ = newest_epoch_ - 1;
+  rebuild_navigator();
+  store_snapshot();
+  while (newest_epoch_ < final_epoch) {
+    advance(increment_at(newest_epoch_ + 1), false);
+    ++newest_epoch_;
+    store_snapshot();
+  }
+  consistency_.reset();
+  consistency_alarm_ = true;
+  ++diagnostics_.reinitializations;
 }
 
 UpdateOutcome Eskf::update_tip_position(const TipPositionMeasurement& measurement) {
@@ -380,6 +562,7 @@ TipEstimate Eskf::estimate() const {
   e.tip_position_covariance = tip_position_covariance();
   e.attitude_covariance = attitude_covariance();
   e.valid = true;
+  e.consistency_alarm = consistency_alarm_;
   return e;
 }
 

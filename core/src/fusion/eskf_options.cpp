@@ -63,6 +63,18 @@ EskfOptions EskfOptions::from_imu(const imu::ImuNoiseDensities& densities, const
   options.noise.accel_bias_drift = bank_drift_density(densities.accel, spec.accel);
   options.gyro_range_rad_s = spec.gyro.range;
   options.accel_range_m_s2 = spec.accel.range;
+  // An uncalibrated unit's spread, for re-initializations (EskfReinitialization).
+  constexpr double kTypicalHandRate = 1.0;  // rad/s
+  options.reinitialization.gyro_bias_sigma =
+      std::hypot(spec.gyro.turn_on_bias_sigma, spec.gyro.scale_factor_sigma * kTypicalHandRate);
+  options.reinitialization.accel_bias_sigma =
+      std::hypot(spec.accel.turn_on_bias_sigma, spec.accel.scale_factor_sigma * kStandardGravity);
+  options.reinitialization.estimate_scale_factors = true;
+  options.reinitialization.gyro_scale_sigma = spec.gyro.scale_factor_sigma;
+  options.reinitialization.accel_scale_sigma = spec.accel.scale_factor_sigma;
+  constexpr double kTypicalHandAngularAcceleration = 5.0;  // rad/s²
+  options.reinitialization.gyro_bias_drift = spec.gyro.scale_factor_sigma * kTypicalHandAngularAcceleration;
+  options.reinitialization.accel_bias_drift = spec.accel.scale_factor_sigma * kStandardGravity * kTypicalHandRate;
   return options;
 }
 

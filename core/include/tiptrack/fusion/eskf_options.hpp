@@ -20,6 +20,7 @@
 //   densities, spec) therefore takes the drift density √(Σ 2σ_i²/T_i + K²) from the spec's bank
 //   (bank_drift_density); from_imu(densities) alone, without the bank, keeps the one-process summary, and
 //   bias_drift_inflation multiplies either when wanted (1 = as computed).
+#include "tiptrack/fusion/consistency_monitor.hpp"
 #include "tiptrack/fusion/eskf_state.hpp"
 #include "tiptrack/imu/imu_error_model.hpp"
 #include "tiptrack/nav/strapdown.hpp"
@@ -63,6 +64,50 @@ struct EskfInitialUncertainty {
   double lever_arm_sigma_m = 1e-3;
 };
 
+/// How the ESKF re-initializes from vision when it finds itself inconsistent with its fixes (consistency
+/// monitor: consistency_monitor.hpp; the procedure and its derivation: eskf.hpp, "Re-initialization").
+struct EskfReinitialization {
+  /// Fixes used for the velocity must lie within this span (s); otherwise the filter keeps its own velocity
+  /// with velocity_sigma_m_s.
+  double max_fix_span_s = 0.5;
+  /// The motion's acceleration that a velocity from two fixes leaves out (m/s²): the chord is the velocity at
+  /// the middle of its interval, a·Δt/2 off at its end. 5 m/s² covers hand-3d (peaks of 3–4 m/s² at the tip).
+  double acceleration_allowance_m_s2 = 5.0;
+  /// σ of the velocity when no pair of fixes is recent enough (m/s).
+  double velocity_sigma_m_s = 0.2;
+  /// σ of the rotation about the tool axis when the attitude is rebuilt from the shaft direction and gravity
+  /// (rad): gravity's direction is taken from the mean specific force of the last gravity_window_s, which
+  /// the hand's mean acceleration over that window tilts by ≈ |ā|/g (0.3 m/s² → 0.03 rad).
+  double about_shaft_sigma_rad = 0.05;
+  double gravity_window_s = 0.5;
+  /// A shaft direction older than this (s) before the fix is not used; the own attitude is then kept.
+  double max_shaft_age_s = 0.5;
+  /// σ of the biases after a re-initialization (0: the initial σ). An inconsistency that the fixes keep
+  /// showing is most often the calibration itself (a scale factor 1 % off turns gravity into a 10 mg
+  /// accelerometer bias, 33σ of a calibrated 3DM-GX1's 0.3 mg), which a filter re-started with the calibrated
+  /// σ can never learn: it re-initializes again and again. So the re-initialized filter is told what an
+  /// uncalibrated unit may carry; EskfOptions::from_imu(densities, spec) takes it from the spec,
+  /// √(turn-on² + (scale factor · g)²) for the accelerometer and √(turn-on² + (scale factor · 1 rad/s)²) for
+  /// the gyro (1 rad/s: a hand's typical rate). The estimates then converge from the next fixes (the bound,
+  /// and with it the alarm, stays up until they have).
+  double gyro_bias_sigma = 0.0;
+  double accel_bias_sigma = 0.0;
+  /// Bias drift densities from the first re-initialization until the next reset() (0: unchanged). A scale
+  /// error s is a bias s·f that moves as the specific force turns in the body axes: at the hand's rate ω it
+  /// changes by ≈ s·g·ω per second (accelerometer) and s·α per second for the gyro at an angular acceleration
+  /// α; from_imu(densities, spec) takes s = the spec's scale-factor σ, ω = 1 rad/s, α = 5 rad/s² (a hand).
+  double gyro_bias_drift = 0.0;   ///< (rad/s)/√s
+  double accel_bias_drift = 0.0;  ///< (m/s²)/√s
+  /// From the first re-initialization on, also estimate the scale factors of both triads (the error states
+  /// of EskfBlocks::gyro_scale / accel_scale switched on, if they were not), with these σ (0: the initial σ
+  /// of EskfInitialUncertainty). The calibration's own error states are the model of a wrong calibration;
+  /// from_imu(densities, spec) switches this on with the spec's scale-factor σ (0.5 % for the 3DM-GX1). The
+  /// larger kernel costs throughput only after a re-initialization (eskf_covariance.hpp: 15 → 25 states).
+  bool estimate_scale_factors = false;
+  double gyro_scale_sigma = 0.0;
+  double accel_scale_sigma = 0.0;
+};
+
 struct EskfOptions {
   EskfNoise noise;
   EskfInitialUncertainty initial;
@@ -93,6 +138,9 @@ struct EskfOptions {
   double accel_range_m_s2 = 0.0;
   double saturated_rate_sigma_rad_s = 0.5;
   double saturated_force_sigma_m_s2 = 5.0;
+  /// Consistency with the tip fixes (NIS window, gated run) and what happens when it fails.
+  ConsistencyOptions consistency;
+  EskfReinitialization reinitialization;
 
   /// Noise and bias sigmas from an IMU model (noise_densities()), a calibrated unit.
   static EskfOptions from_imu(const imu::ImuNoiseDensities& densities);

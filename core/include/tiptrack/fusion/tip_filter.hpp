@@ -50,6 +50,10 @@ struct TipEstimate {
   Mat3 tip_position_covariance = Mat3::Constant(std::numeric_limits<double>::quiet_NaN());
   Mat3 attitude_covariance = Mat3::Constant(std::numeric_limits<double>::quiet_NaN());
   bool valid = false;  ///< false until the estimator has an estimate (vision-only before its first fix)
+  /// The estimator's own test found it inconsistent with its measurements (the ESKF: consistency_monitor.hpp)
+  /// and it has not yet shown a full window of consistent fixes since it re-initialized. The integrity monitor
+  /// raises its alarm on it whatever the covariance says. Estimators without such a test leave it false.
+  bool consistency_alarm = false;
 };
 
 enum class UpdateOutcome {
