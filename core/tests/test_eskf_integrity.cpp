@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <random>
+
 namespace tiptrack::fusion {
 namespace {
 
@@ -39,7 +41,7 @@ OutageRun run_with_outage(std::uint64_t seed, double start_s, double end_s) {
     const IntegrityStatus status = monitor.update(f.estimate(), anchored);
     const double error = (f.estimate().tip_position_n - s.tip_truth(static_cast<std::size_t>(epoch))).norm();
     out.max_error_m = std::max(out.max_error_m, error);
-    if (t < start_s && status.alarm && t > 1.0) ++out.alarm_epochs_before_outage;
+    if (t < start_s && status.alarm && t > 1.0 + IntegrityOptions{}.clear_dwell_s) ++out.alarm_epochs_before_outage;
     if (t >= start_s && status.raised && out.first_alarm_s < 0.0) out.first_alarm_s = t;
     if (error > 1e-3 && out.first_true_exceedance_s < 0.0) out.first_true_exceedance_s = t;
     if (error > 1e-3 && !status.alarm) ++out.missed_epochs;
@@ -50,8 +52,10 @@ OutageRun run_with_outage(std::uint64_t seed, double start_s, double end_s) {
 
 // All cameras out for 2 s (3–5 s) on hand-3d with the calibrated 3DM-GX1: the alarm is raised before the
 // true tip error first exceeds 1 mm, no epoch has the true error above 1 mm without an alarm, and the alarm
-// clears within 0.5 s after the fixes return. Before the outage, no alarm (after a 1 s start-up).
-// Measured: alarm at 3.08–3.09 s, true error first > 1 mm at 3.19–3.48 s, cleared at 5.00 s (seeds 1–3).
+// clears within 0.5 s plus the clearing dwell after the fixes return. Before the outage, no alarm (after the
+// start-up: the initial bound, then the dwell).
+// Measured without the dwell: alarm at 3.08–3.09 s, true error first > 1 mm at 3.19–3.48 s, cleared at 5.00 s
+// (seeds 1–3); with the default 1 s dwell the clear moves to 6.0 s.
 TEST(EskfIntegrity, AlarmPrecedesTheTrueErrorAndClearsAfterReanchoring) {
   for (std::uint64_t seed : {1u, 2u, 3u}) {
     const OutageRun r = run_with_outage(seed, 3.0, 5.0);
@@ -61,7 +65,7 @@ TEST(EskfIntegrity, AlarmPrecedesTheTrueErrorAndClearsAfterReanchoring) {
     EXPECT_LT(r.first_alarm_s, r.first_true_exceedance_s) << "seed " << seed;
     EXPECT_EQ(r.missed_epochs, 0) << "seed " << seed;
     ASSERT_GT(r.cleared_s, 0.0) << "seed " << seed;
-    EXPECT_LT(r.cleared_s, 5.5) << "seed " << seed;
+    EXPECT_LT(r.cleared_s, 5.5 + IntegrityOptions{}.clear_dwell_s) << "seed " << seed;
     std::printf("seed %llu: alarm %.2f s, true error > 1 mm at %.2f s, cleared %.2f s, max error %.2f mm\n",
                 static_cast<unsigned long long>(seed), r.first_alarm_s, r.first_true_exceedance_s, r.cleared_s,
                 r.max_error_m * 1e3);
@@ -74,8 +78,10 @@ TEST(EskfIntegrity, BoundsHysteresisAndReset) {
   EXPECT_NEAR(IntegrityOptions{}.sigma_multiplier, std::sqrt(chi_square_quantile(0.9973002, 3)), 1e-4);
   IntegrityOptions options;
   options.sigma_multiplier = 3.0;
+  options.norm_quantile_bound = false;  // the norm quantile: NormQuantileBoundHoldsItsProbability
   options.anchor_fixes = 1;
   options.clear_fraction = 0.8;
+  options.clear_dwell_s = 0.0;  // the dwell: test_integrity_hysteresis.cpp
   IntegrityMonitor monitor(options);
   TipEstimate e;
   e.valid = true;
@@ -107,10 +113,36 @@ TEST(EskfIntegrity, BoundsHysteresisAndReset) {
   EXPECT_THROW(IntegrityMonitor{no_anchor}, std::invalid_argument);
 }
 
+// The default bound is the radius holding 99.73 % of N(0, P): exact for an isotropic P (3.7625σ) and for one
+// dominant eigenvalue (3σ), and within the Monte Carlo error for the shapes between (10⁶ draws: the tail
+// fraction's σ is √(0.0027/10⁶) = 5.2e-5; tolerance 4σ plus 5 % of 0.0027 for Pearson's approximation).
+TEST(EskfIntegrity, NormQuantileBoundHoldsItsProbability) {
+  const IntegrityMonitor monitor;
+  EXPECT_NEAR(monitor.bound_of(Mat3::Identity() * 1e-8), kThreeSigmaNorm * 1e-4, 1e-8);
+  EXPECT_NEAR(monitor.bound_of(Vec3(1e-8, 0.0, 0.0).asDiagonal()), 3.0 * 1e-4, 1e-8);
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (const Vec3& lambda : {Vec3(1.0, 0.25, 0.05), Vec3(1.0, 1.0, 0.1), Vec3(1.0, 0.5, 0.5), Vec3(1.0, 0.04, 0.01)}) {
+    const Mat3 covariance = (lambda * 1e-8).asDiagonal();
+    const double rho = monitor.bound_of(covariance);
+    EXPECT_LT(rho, kThreeSigmaNorm * 1e-4 + 1e-12);  // never above the worst-case bound
+    const int draws = 1000000;
+    int outside = 0;
+    for (int i = 0; i < draws; ++i) {
+      const Vec3 e(std::sqrt(lambda[0]) * normal(rng), std::sqrt(lambda[1]) * normal(rng),
+                   std::sqrt(lambda[2]) * normal(rng));
+      outside += e.norm() * 1e-4 > rho ? 1 : 0;
+    }
+    EXPECT_NEAR(static_cast<double>(outside) / draws, 1.0 - 0.9973, 4.0 * 5.2e-5 + 0.05 * 0.0027)
+        << "eigenvalues " << lambda.transpose();
+  }
+}
+
 // Re-anchoring after an outage takes anchor_fixes accepted vision measurements, however small the bound.
 TEST(EskfIntegrity, ClearingWaitsForTheAnchorFixes) {
   IntegrityOptions options;
   options.anchor_fixes = 3;
+  options.clear_dwell_s = 0.0;
   IntegrityMonitor monitor(options);
   TipEstimate e;
   e.valid = true;
@@ -153,6 +185,10 @@ TEST(EskfIntegrity, RezeroInTheHolderResetsTheFilter) {
 // turns the attitude unnoticed, the next fixes are gated out and the filter is lost (tip error > 10 mm). With
 // it (EskfOptions::from_imu(…, spec)) the covariance covers the clipped epochs: the fixes are accepted, no
 // epoch has the true error above 1 mm without an alarm, and the error is back below 1 mm in the last second.
+// Without the check but with the consistency test (the default), the gated fixes re-initialize the filter from
+// vision: the error stays under 10 mm (measured 6.4 mm, against 266 mm without either), but the three gated
+// fixes the test waits for (0.15 s at 20 fps) leave epochs over 1 mm unalarmed (measured 6; at most the 15
+// epochs of those 0.15 s): the range check, not the re-initialization, is what covers clipping.
 TEST(EskfIntegrity, SaturatedGyroIsCoveredByTheCovariance) {
   ScenarioConfig config;
   config.duration_s = 7.0;
@@ -162,9 +198,10 @@ TEST(EskfIntegrity, SaturatedGyroIsCoveredByTheCovariance) {
   Scenario s = make_scenario(config);
   const imu::ImuSpec spec = s.model->spec();
   double final_error_checked = 0.0;
-  auto run = [&](bool check, double* max_error_after, int* missed, std::int64_t* saturated) {
+  auto run = [&](bool check, double* max_error_after, int* missed, std::int64_t* saturated, bool consistency = false) {
     EskfOptions options = check ? EskfOptions::from_imu(s.model->noise_densities(), spec) : s.options;
     options.lever_arm_b = s.options.lever_arm_b;
+    options.consistency.enabled = consistency;
     Eskf filter(options);
     IntegrityMonitor monitor;
     std::int64_t accepted = 0;
@@ -192,6 +229,14 @@ TEST(EskfIntegrity, SaturatedGyroIsCoveredByTheCovariance) {
   EXPECT_LT(error_checked, 10e-3);
   EXPECT_LT(final_error_checked, 1e-3);
   EXPECT_EQ(missed_checked, 0);
+  double error_reinitialized = 0.0;
+  int missed_reinitialized = 0;
+  std::int64_t saturated_reinitialized = 0;
+  run(false, &error_reinitialized, &missed_reinitialized, &saturated_reinitialized, true);
+  EXPECT_LT(error_reinitialized, 10e-3);
+  EXPECT_LE(missed_reinitialized, 15);
+  std::printf("saturation, unchecked with re-initialization: max tip error after 4.5 s %.2f mm, %d missed\n",
+              error_reinitialized * 1e3, missed_reinitialized);
   std::printf("saturation: %lld clipped epochs; max tip error after 4.5 s %.3f mm with the check, %.1f mm without\n",
               static_cast<long long>(saturated_checked), error_checked * 1e3, error_unchecked * 1e3);
 }
