@@ -1,6 +1,7 @@
 #include "tiptrack/fusion/sim_trial.hpp"
 
 #include "tiptrack/common/rotation.hpp"
+#include "tiptrack/fusion/eskf.hpp"
 #include "tiptrack/fusion/pcrb.hpp"
 
 #include <algorithm>
@@ -182,6 +183,12 @@ TrialRun run_trial_filter(const TrialInputs& inputs, const std::string& filter_n
   if (run_options.pcrb && m.samples > 0) {
     const double bound = std::isfinite(run_options.mean_tip_pcrb_m2) ? run_options.mean_tip_pcrb_m2 : mean_tip_pcrb(inputs);
     if (bound > 0.0) m.pcrb_efficiency = (m.tip_rms_mm * 1e-3) / std::sqrt(bound);
+  }
+  ContinuityOptions continuity = run_options.continuity;
+  continuity.limit_m = run_options.integrity.tip_limit_m;
+  m.continuity = trial_continuity(series.t_s, series.tip_error_m, series.alarm, inputs.options.occlusions, continuity);
+  if (const auto* eskf = dynamic_cast<const fusion::Eskf*>(filter.get())) {
+    m.reinitializations = eskf->diagnostics().reinitializations;
   }
   if (!run_options.keep_series) run.series = TrialSeries{};
   return run;

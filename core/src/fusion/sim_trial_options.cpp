@@ -1,5 +1,6 @@
 #include "tiptrack/fusion/sim_trial_options.hpp"
 
+#include <cmath>
 #include <sstream>
 #include <stdexcept>
 
@@ -27,6 +28,12 @@ void SimTrialOptions::validate(std::size_t camera_count) const {
   if (!(initial_position_sigma_m > 0.0)) fail("initial_position_sigma_m", initial_position_sigma_m, "must be positive");
   if (!(initial_velocity_sigma_m_s > 0.0)) fail("initial_velocity_sigma_m_s", initial_velocity_sigma_m_s, "must be positive");
   if (!(initial_attitude_sigma_rad > 0.0)) fail("initial_attitude_sigma_rad", initial_attitude_sigma_rad, "must be positive");
+  if (!(std::abs(gyro_calibration_scale_error) < 0.5)) {
+    fail("gyro_calibration_scale_error", gyro_calibration_scale_error, "must be in (-0.5, 0.5)");
+  }
+  if (!(std::abs(accel_calibration_scale_error) < 0.5)) {
+    fail("accel_calibration_scale_error", accel_calibration_scale_error, "must be in (-0.5, 0.5)");
+  }
   for (const CameraOcclusion& o : occlusions) {
     if (o.camera < 0 || o.camera >= static_cast<int>(camera_count)) {
       fail("occlusions.camera", o.camera, "must name a camera of the rig (0-based)");

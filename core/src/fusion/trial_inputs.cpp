@@ -137,7 +137,10 @@ TrialInputs make_trial_inputs(const SimTrialOptions& options, const TrialProgres
     const ImuIncrement exact = synthesizer.increment(k);
     const ImuIncrement measured = in.model->measure(exact, in.spec.reference_temperature_c);
     const ImuIncrement compensated = compensator.compensate(measured);
-    in.increments.push_back(in.model->correct(compensated, in.model->sensor_temperature_rate()));
+    ImuIncrement calibrated = in.model->correct(compensated, in.model->sensor_temperature_rate());
+    calibrated.delta_theta *= 1.0 + options.gyro_calibration_scale_error;
+    calibrated.delta_velocity *= 1.0 + options.accel_calibration_scale_error;
+    in.increments.push_back(calibrated);
     in.exact.push_back(exact);
     const double t = synthesizer.sample_time(k);
     in.imu_truth.push_back(synthesizer.imu_truth(t));

@@ -40,6 +40,8 @@ struct TrialRunOptions {
   double mean_tip_pcrb_m2 = std::numeric_limits<double>::quiet_NaN();
   bool keep_series = true;
   fusion::IntegrityOptions integrity;
+  /// Settle and recovery allowances of the continuity figures (the limit is integrity.tip_limit_m).
+  ContinuityOptions continuity;
 };
 
 /// Filter settings for the inputs: noise densities and spec of the IMU model, the true lever arm.

@@ -1,5 +1,5 @@
 #pragma once
-// Settings of the simulated trial (issue 4, "The simulated trial"; `tiptrack sim-trial`): which rig, motion,
+// Settings of the simulated trial (`tiptrack sim-trial`): which rig, motion,
 // camera rate, detector and filter, how long, which seed, and which cameras are occluded when.
 // SI units; camera indices 0-based here (the CLI spells camera 1 as "cam1").
 #include "tiptrack/common/types.hpp"
@@ -56,6 +56,11 @@ struct SimTrialOptions {
   double initial_velocity_sigma_m_s = 1e-3;
   double initial_attitude_sigma_rad = 2e-3;
   bool compensate_bandwidth = true;      ///< invert the IMU's known low-pass (fusion/imu_bandwidth_compensator.hpp)
+  /// A corrupted calibration: the scale error that the station's IMU calibration leaves in each triad, as a
+  /// fraction (0.01: every calibrated gyro (accelerometer) gain 1 % high). The filters then get the calibrated
+  /// increments × (1 + error); the default 0 is a correct calibration. In (−0.5, 0.5).
+  double gyro_calibration_scale_error = 0.0;
+  double accel_calibration_scale_error = 0.0;
 
   /// Throws std::invalid_argument naming the field and the value.
   void validate(std::size_t camera_count = 4) const;

@@ -7,7 +7,8 @@
 //     (imu::ImuErrorModel, every error term on, a unit drawn from the spec), then what the station does with
 //     a calibrated unit: the known output low-pass inverted (fusion/imu_bandwidth_compensator.hpp) and the
 //     deterministic and thermal model inverted (ImuErrorModel::correct). What remains: white noise, bias
-//     instability (GM bank), rate random walk, quantization, jitter, and what the compensation leaves.
+//     instability (GM bank), rate random walk, quantization, jitter, and what the compensation leaves; and,
+//     when asked (SimTrialOptions::*_calibration_scale_error), the scale error of a corrupted calibration.
 //  3. Rendering of every camera of the rig at the camera rate (vision::FrameRenderer: motion blur, defocus,
 //     shot and read noise) of the default pen (tip and shaft spheres); an occluded camera's frame is rendered
 //     with an occluder over the whole image.

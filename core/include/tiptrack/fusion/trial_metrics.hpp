@@ -1,5 +1,5 @@
 #pragma once
-// Figures of one filter run against the truth (the JSON of `tiptrack sim-trial`; keys as the issue names them):
+// Figures of one filter run against the truth (the JSON of `tiptrack sim-trial`):
 //  - tip error e_k = |p̂_tip,k − p_tip(t_k)| at every IMU epoch k = 1..N (the output, whatever its age):
 //    RMS, 95th percentile (nearest rank) and maximum, mm;
 //  - attitude error |rotvec(q_true ⊗ q̂⁻¹)|, RMS in degrees (NaN for vision-only, which has no attitude);
@@ -10,7 +10,11 @@
 //    along the truth, with the fixes vision delivered), NaN if not computed;
 //  - alarm episodes of the integrity monitor (fusion/integrity_monitor.hpp, default limits 1 mm / 1°):
 //    [start, end) in s with the largest true tip error inside; alarm_missed_samples: epochs with e_k > 1 mm
-//    and no alarm.
+//    and no alarm;
+//  - continuity of the alarm (trial_continuity.hpp): false-alarm episodes in normal running, their durations,
+//    the alarm's share of normal running, its state changes.
+#include "tiptrack/fusion/trial_continuity.hpp"
+
 #include <cstdint>
 #include <limits>
 #include <vector>
@@ -34,12 +38,14 @@ struct TrialMetrics {
   double pcrb_efficiency = std::numeric_limits<double>::quiet_NaN();
   std::vector<AlarmEpisode> alarm_episodes;
   std::int64_t alarm_missed_samples = 0;
+  TrialContinuity continuity;
   // Counts behind the figures.
   std::int64_t samples = 0;            ///< epochs with a valid estimate
   std::int64_t alarm_samples = 0;
   std::int64_t fixes_accepted = 0;
   std::int64_t fixes_rejected = 0;     ///< by the filter's gate
   std::int64_t shafts_accepted = 0;
+  std::int64_t reinitializations = 0;  ///< the ESKF's re-initializations from vision (0 for the other filters)
 };
 
 }  // namespace tiptrack::trial
