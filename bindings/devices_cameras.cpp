@@ -199,6 +199,23 @@ struct GigeServer {
   }
 };
 
+CameraPacing pacing_named(const std::string& name) {
+  if (name == "world") return CameraPacing::kWorld;
+  if (name == "wall") return CameraPacing::kWall;
+  throw py::value_error("pacing must be 'world' or 'wall' (got '" + name + "')");
+}
+
+const char* pacing_name(CameraPacing pacing) { return pacing == CameraPacing::kWorld ? "world" : "wall"; }
+
+const char* trigger_name(CameraTrigger trigger) {
+  switch (trigger) {
+    case CameraTrigger::kFreeRun: return "free_run";
+    case CameraTrigger::kSoftware: return "software";
+    case CameraTrigger::kOther: break;
+  }
+  return "other";
+}
+
 py::dict feed_counters_dict(const FeedCounters& c) {
   py::dict d;
   d["published"] = c.published;
@@ -274,14 +291,18 @@ void bind_devices_cameras(py::module_& m) {
   py::class_<GigeServer>(m, "EmulatedGigeCamera",
                          "Aravis' GigE Vision fake camera serving a feed on one address (devices/emulated_gige_camera.hpp).")
       .def(py::init([](const std::string& address, const std::string& serial, std::shared_ptr<EmulatedCameraFeed> feed,
-                       const std::string& netns, double stall_wait_s) {
+                       const std::string& netns, double stall_wait_s, const std::string& pacing) {
              const auto wait = seconds_to_ns(stall_wait_s, "stall_wait_s");
+             const CameraPacing paced = pacing_named(pacing);
              return tiptrack::bindings::as_value_error([&] {
                py::gil_scoped_release release;
-               return GigeServer{std::make_unique<EmulatedGigeCamera>(address, serial, std::move(feed), netns, wait)};
+               return GigeServer{std::make_unique<EmulatedGigeCamera>(address, serial, std::move(feed), netns, wait, paced)};
              });
            }),
-           py::arg("address"), py::arg("serial_number"), py::arg("feed"), py::arg("netns") = "", py::arg("stall_wait_s") = 0.15)
+           py::arg("address"), py::arg("serial_number"), py::arg("feed"), py::arg("netns") = "", py::arg("stall_wait_s") = 0.15,
+           py::arg("pacing") = "world",
+           "pacing: 'world' (the stream loop comes round every 1 ms, the feed paces the frames) or 'wall' (at the "
+           "host's rate in wall time).")
       .def_property_readonly("address", [](GigeServer& s) { return s.get().address(); })
       .def_property_readonly("serial_number", [](GigeServer& s) { return s.get().serial_number(); })
       .def_property_readonly("running", [](const GigeServer& s) { return static_cast<bool>(s.camera); })
@@ -289,6 +310,26 @@ void bind_devices_cameras(py::module_& m) {
                              "The frame rate the host configured (AcquisitionFrameRate), Hz; 0 if unset.")
       .def_property_readonly("acquiring", [](GigeServer& s) { return s.get().acquiring(); },
                              "Whether the host has started the acquisition.")
+      .def_property_readonly("trigger", [](GigeServer& s) { return trigger_name(s.get().trigger()); },
+                             "The host's trigger: 'free_run', 'software' or 'other' (a hardware line).")
+      .def_property(
+          "pacing", [](GigeServer& s) { return pacing_name(s.get().pacing()); },
+          [](GigeServer& s, const std::string& pacing) { s.get().set_pacing(pacing_named(pacing)); },
+          "'world' or 'wall' (devices/emulated_gige_camera.hpp, Pacing); a change applies on the stream loop's next round.")
+      .def_property_readonly("stream_period_us", [](GigeServer& s) { return s.get().stream_period_us(); },
+                             "The fake camera's own frame-period register (µs), which paces its stream loop in wall time.")
+      .def(
+          "sync",
+          [](GigeServer& s) {
+            const HostCameraSetting setting = s.get().sync();
+            return py::make_tuple(setting.frame_rate_hz, setting.acquiring, trigger_name(setting.trigger));
+          },
+          "The world's read each step: (frame_rate_hz, acquiring, trigger); notices a new acquisition and keeps the "
+          "stream loop's period in step with the pacing.")
+      .def("take_software_trigger", [](GigeServer& s) { return s.get().take_software_trigger(); },
+           "True once for each host TriggerSoftware: the world exposes the camera's frame now.")
+      .def("send_triggered_frame", [](GigeServer& s) { s.get().send_triggered_frame(); },
+           "Has the fake camera send the frame just published for a software trigger.")
       .def("stop", &GigeServer::stop, "Stops serving (joins the fake camera's thread); idempotent.");
 
   m.def("register_in_process_feed", &register_in_process_feed, py::arg("serial_number"), py::arg("feed"),
@@ -298,4 +339,8 @@ void bind_devices_cameras(py::module_& m) {
         "The frame rate a host configured on the in-process fake camera of this feed; 0 before a host attaches.");
   m.def("in_process_acquiring", &in_process_acquiring, py::arg("serial_number"),
         "Whether a host acquires from the in-process fake camera of this feed.");
+  m.def("in_process_trigger", [](const std::string& serial) { return trigger_name(in_process_trigger(serial)); },
+        py::arg("serial_number"), "The trigger a host configured on the in-process fake camera of this feed.");
+  m.def("in_process_take_software_trigger", &in_process_take_software_trigger, py::arg("serial_number"),
+        "True once for each TriggerSoftware a host wrote to the in-process fake camera of this feed.");
 }

@@ -4,10 +4,24 @@ At every camera frame instant t_k = k / fps of the simulated clock (once the clo
 component renders each camera's image of the tool's markers with the C++ renderer (tiptrack._core
 FrameRenderer, the rig's camera models and poses) for the tool pose at t_k, and publishes it to that camera's
 feed (C++ EmulatedCameraFeed). ``fps`` is each camera's rate until a host configures one: then the camera's
-frame instants follow the AcquisitionFrameRate the host set (read back from the fake camera's frame-period
-register every step), on that rate's own grid k / rate, as a real free-running camera's would. The fake
-camera's fill-pattern callback (C++, on Aravis' fake-camera thread) sends the oldest published frame, stamped t_k in ns, through GVSP: a host acquiring through Aravis gets images
-timestamped in simulated time. See core/include/tiptrack/devices/emulated_gige_camera.hpp and docs/cameras.md.
+frame instants follow the AcquisitionFrameRate the host set (read back from the camera every step), on that
+rate's own grid k / rate, as a real free-running camera's would. The fake camera's fill-pattern callback (C++, on
+Aravis' fake-camera thread) sends the oldest published frame, stamped t_k in ns, through GVSP: a host acquiring
+through Aravis gets images timestamped in simulated time. See core/include/tiptrack/devices/emulated_gige_camera.hpp
+and docs/cameras.md.
+
+Pacing (``pacing``, docs/cameras.md "Pacing"): ``"world"`` (the default) has each fake camera's stream loop come
+round every millisecond, so that a frame goes out as soon as the world has published it: as fast as the world
+renders when it runs unpaced (speed None), at the speed factor when it is paced. ``"wall"`` sends at the host's
+frame rate in wall time, whatever the world's speed (the fake camera's own pacing; the world then waits for it,
+``backlogged``). Either way the host reads back the AcquisitionFrameRate it set, and the world renders on that
+rate's grid. The in-process fallback is always paced in wall time.
+
+Software trigger: a camera the host has set to TriggerSource Software publishes nothing on the free-run grid;
+the world takes the host's TriggerSoftware (which lands in a register of the camera's own that only the world
+consumes) at its first step after it, renders and publishes that camera's frame exposed at that world time, and
+has the fake camera send it: a triggered set is exposed at the trigger. A hardware trigger line is configured
+but never fires (Aravis' fake camera has no lines).
 
 Transport (``start()`` returns the endpoints):
 
@@ -49,10 +63,12 @@ PoseSource = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 _HISTORY = 64  # rendered frames kept for truth look-ups (per camera set)
 _VELOCITY_STEP_S = 1e-3
-# The world waits while an acquiring camera has this many frames published and not yet sent: the fake camera
-# sends in wall time at the host's rate, so an unpaced world must not run ahead of it (a 5 fps acquisition,
-# whose host waits up to 200 ms for a set, let the IMU line's hold lapse and the world overran the feeds by 1.6 s)
+# The world waits while an acquiring camera has this many frames published and not yet sent: under wall pacing
+# the fake camera sends in wall time at the host's rate, so an unpaced world must not run ahead of it (a 5 fps
+# acquisition, whose host waits up to 200 ms for a set, let the IMU line's hold lapse and the world overran the
+# feeds by 1.6 s); under world pacing it bounds the world while a fake camera's thread waits for the CPU
 BACKLOG_FRAMES = 2
+PACINGS = ("world", "wall")  # the cameras' pacing (module docstring)
 
 
 @dataclass(frozen=True)
@@ -74,6 +90,11 @@ class ClearCameraFaults:
 
 
 CameraFault = DropFrames | LosePackets | ClearCameraFaults
+
+
+def _check_pacing(pacing: str) -> None:
+    if pacing not in PACINGS:
+        raise ValueError(f"pacing must be one of {PACINGS}, got {pacing!r}")
 
 
 def constant_pose_source(R_nav_body: np.ndarray, p_nav_body: np.ndarray) -> PoseSource:
@@ -177,11 +198,13 @@ class EmulatedCameraSet:
         markers: list[dict[str, Any]] | None = None,
         serial_prefix: str = "TIPTRACK",
         stall_wait_s: float = 0.15,
+        pacing: str = "world",
     ) -> None:
         if not fps > 0:
             raise ValueError(f"fps must be positive, got {fps!r}")
         if interface not in ("auto", "gige", "fake"):
             raise ValueError(f"interface must be 'auto', 'gige' or 'fake', got {interface!r}")
+        _check_pacing(pacing)
         if len(rig) < 1:
             raise ValueError("the rig has no cameras")
         self.world = world
@@ -193,6 +216,7 @@ class EmulatedCameraSet:
         self.use_netns = netns
         self.serials = [f"{serial_prefix}{i}" for i in range(len(rig))]
         self.stall_wait_s = stall_wait_s
+        self._pacing = pacing
         self._options = render_options or _core.RenderOptions(noise_outside_rois=False, subframes=4, exposure_s=0.004)
         self._renderer = _core.FrameRenderer(self._options)
         self._scene = _core.RenderScene(markers=markers) if markers is not None else _core.RenderScene()
@@ -205,6 +229,7 @@ class EmulatedCameraSet:
         self._period_of: list[int] = []  # per camera: the frame period its grid is on
         self._was_acquiring: list[bool] = []
         self._history: OrderedDict[int, tuple[list[np.ndarray], np.ndarray]] = OrderedDict()
+        self._burst: tuple[int, set[int]] | None = None  # the last step's triggers: instant, cameras still to come
         self._running = False
 
     # --- life cycle ---
@@ -228,7 +253,8 @@ class EmulatedCameraSet:
                 addresses = [f"127.0.0.{i + 1}" for i in range(count)]
                 for i, (address, feed) in enumerate(zip(addresses, self._feeds)):
                     self._servers.append(
-                        _core.EmulatedGigeCamera(address, self.serials[i], feed, self._netns_path or "", self.stall_wait_s)
+                        _core.EmulatedGigeCamera(address, self.serials[i], feed, self._netns_path or "",
+                                                 self.stall_wait_s, self._pacing)
                     )
                 interface = "gige"
             except (OSError, _core.CameraError):
@@ -248,6 +274,7 @@ class EmulatedCameraSet:
             self._running = True
         self.world.add(self)
         self.world.add_hold(self.backlogged)
+        self.world.add_hold(self.sending)
         self._endpoints = {
             "addresses": addresses,
             "netns": self._netns_path,
@@ -261,6 +288,24 @@ class EmulatedCameraSet:
     def endpoints(self) -> dict[str, Any] | None:
         return self._endpoints
 
+    @property
+    def pacing(self) -> str:
+        """``"world"`` or ``"wall"`` (the module docstring); settable at any time, it applies to the GigE cameras'
+        next round."""
+        return self._pacing
+
+    @pacing.setter
+    def pacing(self, pacing: str) -> None:
+        _check_pacing(pacing)
+        self._pacing = pacing
+        for server in self._servers:
+            server.pacing = pacing
+
+    def stream_period_us(self, index: int) -> int | None:
+        """The wall period (µs) camera ``index``'s fake camera sends at (its own frame-period register: 1000 under
+        world pacing, the host's period under wall pacing); None on the in-process fallback."""
+        return int(self._servers[index].stream_period_us) if self._servers else None
+
     def _stop_servers(self) -> None:
         for feed in self._feeds:
             feed.close()
@@ -273,6 +318,7 @@ class EmulatedCameraSet:
 
     def stop(self) -> None:
         self.world.remove_hold(self.backlogged)
+        self.world.remove_hold(self.sending)
         with self.world.lock:
             self._running = False
         if self._endpoints is not None and self._endpoints["interface"] == "fake":
@@ -320,28 +366,43 @@ class EmulatedCameraSet:
         """The fine step while acquiring with a tool to render (frame sets as the frames fall due)."""
         return 0 if self._running and self.pose_source is not None else None
 
-    def _host_setting(self, index: int) -> tuple[int, bool]:
+    def _host_setting(self, index: int) -> tuple[int, bool, str]:
         """Camera ``index`` as the host has set it: its frame period (the host's AcquisitionFrameRate once it has
-        set one, else ``fps``) and whether it acquires (AcquisitionStart)."""
+        set one, else ``fps``), whether it acquires (AcquisitionStart) and its trigger ("free_run", "software" or
+        "other"). For a GigE camera this is the world's read of the step (EmulatedGigeCamera.sync: a new
+        acquisition discards what the feed still holds of the one before)."""
         if self._servers:
-            server = self._servers[index]
-            rate, acquiring = float(server.frame_rate_hz), bool(server.acquiring)
+            rate, acquiring, trigger = self._servers[index].sync()
         elif self._endpoints is not None and self._endpoints["interface"] == "fake":
             serial = self.serials[index]
             rate, acquiring = float(_core.in_process_frame_rate_hz(serial)), bool(_core.in_process_acquiring(serial))
+            trigger = str(_core.in_process_trigger(serial))
         else:
-            rate, acquiring = 0.0, False
-        return (int(round(1e9 / rate)) if rate > 0 else self.period_ns), acquiring
+            rate, acquiring, trigger = 0.0, False, "free_run"
+        return (int(round(1e9 / rate)) if rate > 0 else self.period_ns), bool(acquiring), str(trigger)
 
     def camera_period_ns(self, index: int) -> int:
         """Camera ``index``'s frame period: the host's AcquisitionFrameRate once it has set one, else ``fps``."""
         return self._host_setting(index)[0]
 
+    def _take_software_trigger(self, index: int) -> bool:
+        if self._servers:
+            return bool(self._servers[index].take_software_trigger())
+        return bool(_core.in_process_take_software_trigger(self.serials[index]))
+
     def backlogged(self) -> bool:
         """World hold: an acquiring camera has BACKLOG_FRAMES frames waiting to be sent (its emitter, paced in
-        wall time at the host's rate, is behind the world)."""
+        wall time at the host's rate, or waiting for a CPU, is behind the world)."""
         return any(acquiring and feed.queued >= BACKLOG_FRAMES
                    for acquiring, feed in zip(self._was_acquiring, self._feeds))
+
+    def sending(self) -> bool:
+        """World hold under world pacing: an acquiring GigE camera has a frame published and not yet taken by its
+        fake camera (on the wire right after). So the frames a step published reach the host before the world
+        steps on, as a serial line's output does (World, "settle"), instead of the world rendering the next ones
+        while the fake cameras' threads wait for a CPU, and handing the host sets it has not waited for yet."""
+        return self._pacing == "world" and bool(self._servers) and any(
+            acquiring and feed.queued > 0 for acquiring, feed in zip(self._was_acquiring, self._feeds))
 
     def _regrid(self, t_ns: int, periods: list[int]) -> None:
         """A camera whose configured period changed continues on its new grid from the next instant after t_ns
@@ -353,41 +414,79 @@ class EmulatedCameraSet:
                 self._period_of[i] = period
 
     def step(self, t_ns: int, dt_ns: int) -> None:
-        """Renders and publishes every camera's frame instants up to the current time t_ns."""
+        """Renders and publishes every free-running camera's frame instants up to the current time t_ns, and the
+        frame of every software-triggered camera whose trigger has come, at t_ns."""
         if not self._running:
             return
         settings = [self._host_setting(i) for i in range(len(self._next_ns))]
-        self._regrid(t_ns, [period for period, _ in settings])
+        self._regrid(t_ns, [period for period, _, _ in settings])
         if self.pose_source is None:
             # nothing to render: each next frame is the first instant still to come, so that a tool appearing
             # after hours of soak is rendered from then on, not from the hours of frame instants before it
             self._next_ns = [max(n, (t_ns // p + 1) * p) for n, p in zip(self._next_ns, self._period_of)]
             return
-        acquiring = [on for _, on in settings]
+        acquiring = [on for _, on, _ in settings]
         for i, now in enumerate(acquiring):
             if self._was_acquiring[i] and not now:
                 # a stopped camera sends nothing it exposed before: its unsent frames go, so that a restart
                 # begins with new frames on every camera alike (the host stops them one after another)
                 self._feeds[i].discard_queued()
             self._was_acquiring[i] = now
+        free_running = [on and trigger == "free_run" for on, (_, _, trigger) in zip(acquiring, settings)]
         while min(self._next_ns) <= t_ns:
             instant_ns = min(self._next_ns)
             due = [i for i, n in enumerate(self._next_ns) if n == instant_ns]
             for i in due:
                 self._next_ns[i] += self._period_of[i]
-            publish = [i for i in due if acquiring[i]]
-            if not publish:  # a camera that is not acquiring exposes nothing it would later send
-                continue
+            # a camera that is not acquiring exposes nothing it would later send; a triggered one only at its
+            # triggers (below)
+            publish = [i for i in due if free_running[i]]
+            if publish:
+                self._publish(instant_ns, publish)
+        self._expose_software_triggers(t_ns, [i for i, (_, on, trigger) in enumerate(settings)
+                                              if on and trigger == "software"])
+
+    def _expose_software_triggers(self, t_ns: int, software: list[int]) -> None:
+        """Renders and publishes the frames of the software-triggered cameras (``software``, acquiring) whose
+        trigger has come, and has their cameras send them.
+
+        The instant the world takes a trigger at is the trigger's: the host triggers while it runs, when the world
+        stands still, and the world steps again only once it waits. But a host that resumes while the world is
+        still in a step (it has just had the set it waited for) may trigger some cameras before this step looks
+        and the others after: those come at the next step. They belong to the same burst, so they are exposed at
+        its instant (a set's frames are exposed together, within the world's step); a trigger one step later still
+        is a new burst."""
+        triggered = [i for i in software if self._take_software_trigger(i)]
+        burst, self._burst = self._burst, None
+        late = [i for i in triggered if burst is not None and i in burst[1]]
+        if late and burst is not None:
+            self._publish(burst[0], late)
+        fresh = [i for i in triggered if i not in late]
+        if fresh:
+            self._publish(t_ns, fresh)
+            missing = set(software) - set(fresh)
+            if missing:
+                self._burst = (t_ns, missing)
+        for i in triggered:
+            if self._servers:
+                self._servers[i].send_triggered_frame()
+
+    def _publish(self, instant_ns: int, cameras: list[int]) -> None:
+        """Renders the rig's frames exposed at ``instant_ns`` (once per instant) and publishes those of
+        ``cameras``."""
+        entry = self._history.get(instant_ns)
+        if entry is None:
             t_s = instant_ns * 1e-9
             T_world_tool, velocity, omega = self.tool_pose_world(t_s)
             self._scene.set_tool_pose(T_world_tool, velocity=velocity, angular_velocity=omega, t0=t_s)
             # the noise stream of a frame is keyed by its instant (in ms), whatever grid it is on
             images, _ = self._renderer.render_rig(self.rig, self._scene, t_s, instant_ns // 1_000_000)
-            for i in publish:
-                self._feeds[i].publish(instant_ns, images[i])
-            self._history[instant_ns] = (images, T_world_tool)
+            entry = (images, T_world_tool)
+            self._history[instant_ns] = entry
             while len(self._history) > _HISTORY:
                 self._history.popitem(last=False)
+        for i in cameras:
+            self._feeds[i].publish(instant_ns, entry[0][i])
 
     # --- backdoor ---
     def inject(self, fault: CameraFault) -> None:
