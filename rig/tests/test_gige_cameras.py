@@ -389,13 +389,16 @@ def test_the_cameras_render_at_the_frame_rate_the_host_sets(interface: str) -> N
         cameras.stop()
 
 
-def test_an_unpaced_world_waits_for_the_cameras_instead_of_overrunning_them() -> None:
-    """At speed None the world runs as fast as it can, but the fake cameras send in wall time at the host's
-    rate: the world is held while a camera has frames waiting, so every set arrives, none is overrun."""
+@pytest.mark.parametrize("pacing", ["wall", "world"])
+def test_an_unpaced_world_waits_for_the_cameras_instead_of_overrunning_them(pacing: str) -> None:
+    """At speed None the world runs as fast as it can, but the fake cameras send when their threads come round (in
+    wall time at the host's rate under wall pacing; every millisecond, for what the world has published, under
+    world pacing): the world is held while a camera has frames waiting, so every set arrives, none is overrun."""
     if not CAN_NETNS:
         pytest.skip("needs root and iproute2 for the cameras' network namespace")
     world = World(SimulatedClock(speed=None), step_ns=25_000_000)
-    cameras = EmulatedCameraSet(world, _core.thesis_rig(), fps=FPS, pose_source=slow_tool, interface="gige")
+    cameras = EmulatedCameraSet(world, _core.thesis_rig(), fps=FPS, pose_source=slow_tool, interface="gige",
+                                pacing=pacing)
     endpoints = cameras.start()
     world.start()
     try:

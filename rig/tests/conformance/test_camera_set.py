@@ -56,15 +56,6 @@ IMPLEMENTATIONS = [pytest.param(_aravis, id="AravisCameraSet")]
 
 # What each implementation is known not to meet, by test: the parameter is marked xfail (strict) in that test only.
 DEVIATIONS: dict[str, dict[str, str]] = {
-    "test_a_software_trigger_gives_a_frame_set_exposed_at_the_trigger": {
-        "AravisCameraSet": "on the emulated GigE cameras a software trigger hands out a frame queued since "
-                           "acquisition started, not one exposed at the trigger: triggered 0.1 s of run time after "
-                           "start(trigger='software'), each camera sends one frame stamped before the trigger (at "
-                           "or before the start), and after earlier free runs the four frames differ in time, so "
-                           "the set is refused for skew and none comes (DeviceTimeout); the emulated feeds publish "
-                           "on the free-run grid while the cameras wait for a trigger, and the queued frames hold "
-                           "the world (0.1 s of run time took 2 s of wall time)",
-    },
 }
 
 
