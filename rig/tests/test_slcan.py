@@ -116,6 +116,42 @@ def test_listen_only_refuses_to_send() -> None:
     assert far_end.frames == []
 
 
+class LineCatcher:
+    """Stands in for the adapter's pty endpoint: what the adapter hands to the host."""
+
+    def __init__(self) -> None:
+        self.lines: list[bytes] = []
+
+    def send(self, data: bytes) -> None:
+        self.lines.append(data)
+
+
+def test_a_sync_and_the_frames_after_it_reach_the_host_once_the_clock_reads_the_sync() -> None:
+    """While SYNCs pass, a frame goes to the host once its end on the bus is within a SYNC period of the clock,
+    and not before the clock reads the latest SYNC before that end. The first step after SYNC production starts
+    can be shorter than a period (3.750 s to a SYNC at 3.752 s): the drive sends that SYNC and its TPDO during
+    the step, while the clock still reads 3.750 s, and their ends are within 4 ms of it."""
+    bus, clock = VirtualCanBus(1_000_000), SimulatedClock(speed=None)
+    adapter, host = SlcanAdapter(bus, clock), LineCatcher()
+    adapter.state.is_open = True
+    drive = Recorder()
+    bus.attach(drive)
+    bus.announce_sync(drive, 4_000_000)
+    clock.advance(3_750_000_000)
+    for instant_ns in (3_752_000_000, 3_756_000_000):
+        bus.transmit(CanFrame(0x080), drive, at_ns=instant_ns)  # the SYNC, then the drive's TPDO behind it
+        bus.transmit(CanFrame(0x181, bytes(6)), drive, at_ns=instant_ns)
+    adapter.on_tick(host)  # type: ignore[arg-type]
+    assert host.lines == []  # at 3.750 s: neither SYNC has come yet
+    clock.advance(2_000_000)
+    adapter.on_tick(host)  # type: ignore[arg-type]
+    assert host.lines == [b"t0800\r", b"t1816000000000000\r"]  # at 3.752 s: the first SYNC and its TPDO only
+    clock.advance(4_000_000)
+    adapter.on_tick(host)  # type: ignore[arg-type]
+    assert host.lines[2:] == [b"t0800\r", b"t1816000000000000\r"]
+    adapter.stop()
+
+
 # ---------------------------------------------------------------------------------------- over the pty
 class Wire:
     """Raw access to the adapter's pseudo-terminal, as a terminal program would have."""

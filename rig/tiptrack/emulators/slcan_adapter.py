@@ -45,9 +45,10 @@ drive's TPDO in answer to a SYNC follows the SYNC everywhere). The receiving dri
 producer's instant; a synchronous RPDO counts for a SYNC only if its ``t_ns`` is not after it). Towards the host
 the adapter keeps the order and, while SYNCs pass (a producer has announced its period, or the last two SYNCs
 were less than two of their intervals ago), hands a frame over once the clock has come within one SYNC period
-of its ``t_ns``: the world steps on the SYNCs, so the host sees the SYNC of instant T and the frames that follow
-it on the bus within the period at T, never before the clock reads T, and a frame the bus could not carry by
-T + period (an overloaded bit rate) only with the next SYNC or after it. At 1 Mbit/s a SYNC takes 56 us, a
+of its ``t_ns`` and has reached the instant of the latest SYNC sent at or before that ``t_ns`` (the first step
+after SYNC production starts can be shorter than a period): the host sees the SYNC of instant T and the frames
+that follow it on the bus within the period at T, never before the clock reads T, and a frame the bus could not
+carry by T + period (an overloaded bit rate) only with the next SYNC or after it. At 1 Mbit/s a SYNC takes 56 us, a
 TPDO of 6 bytes 114 us and an RPDO of 4 bytes 93 us: five axes' cycle is 1.09 ms of a 4 ms period. Outside
 streaming every frame is handed over at once, as without the timing.
 """
@@ -124,7 +125,7 @@ class VirtualCanBus:
         self.busy_until_ns = 0  # the end of the last timed frame
         self._deliveries: collections.deque[tuple[CanFrame, list[Receiver]]] = collections.deque()
         self._delivering = False
-        self._syncs: collections.deque[int] = collections.deque(maxlen=2)  # the last SYNCs' instants
+        self._syncs: collections.deque[int] = collections.deque(maxlen=16)  # the last SYNCs' instants
         self._producers: dict[object, int] = {}  # who announced a SYNC period (ns)
 
     def attach(self, receiver: Receiver) -> None:
@@ -155,10 +156,19 @@ class VirtualCanBus:
                 return min(self._producers.values())
             if len(self._syncs) < 2:
                 return None
-            interval = self._syncs[1] - self._syncs[0]
-            if interval <= 0 or now_ns - self._syncs[1] > 2 * interval:
+            interval = self._syncs[-1] - self._syncs[-2]
+            if interval <= 0 or now_ns - self._syncs[-1] > 2 * interval:
                 return None
             return interval
+
+    def latest_sync_ns(self, at_or_before_ns: int) -> int | None:
+        """The instant of the latest SYNC sent at or before ``at_or_before_ns`` (of the last few the bus keeps;
+        None if none of them)."""
+        with self._lock:
+            for instant in reversed(self._syncs):
+                if instant <= at_or_before_ns:
+                    return instant
+            return None
 
     def transmit(self, frame: CanFrame, sender: Receiver | None, bitrate: int | None = None,
                  at_ns: int | None = None) -> bool:
@@ -422,12 +432,21 @@ class SlcanAdapter:
             endpoint.send(self._outbox.popleft()[1])
 
     def _due(self, end_ns: int | None) -> bool:
-        """A frame that ends on the bus at ``end_ns`` may go to the host now (the module text)."""
+        """A frame that ends on the bus at ``end_ns`` may go to the host now (the module text): its end within
+        one SYNC period of the clock, and the clock at or past the latest SYNC's instant before that end. The
+        second matters when a step is shorter than a SYNC period (the first one after SYNC production starts,
+        3.750 s to a SYNC at 3.752 s): the drive sends that SYNC and its TPDOs during the step, while the clock
+        still reads the step's start, and their ends already lie within one period of it."""
         if end_ns is None:
             return True
         now = self.clock.now_ns()
         horizon = self.bus.release_horizon_ns(now)
-        return horizon is None or end_ns <= now + horizon
+        if horizon is None:
+            return True
+        if end_ns > now + horizon:
+            return False
+        sync_ns = self.bus.latest_sync_ns(end_ns)
+        return sync_ns is None or sync_ns <= now
 
     @property
     def holding(self) -> bool:
