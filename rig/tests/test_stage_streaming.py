@@ -8,6 +8,7 @@ busy). The streaming sessions are short (0.5 to 2 s of SYNCs at 250 Hz) to keep 
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import subprocess
@@ -16,12 +17,13 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
+import can
 import numpy as np
 import pytest
 
 from tiptrack.devices.errors import DeviceLimitError, DeviceRejected
 from tiptrack.devices.interfaces import Stage, StageRecord, StageStream
-from tiptrack.devices.stage_canopen import CanopenStage, CanopenStageSettings, StageAxisSettings
+from tiptrack.devices.stage_canopen import CanopenStage, CanopenStageSettings, StageAxisSettings, _ClockedBus
 from tiptrack.emulators.emulated_stage import EmulatedStage, StageEmulatorConfig
 from tiptrack.emulators.sim_clock import SimulatedClock
 from tiptrack.emulators.stage_physics import StageSpec, wrist_axes
@@ -282,15 +284,43 @@ def _loaded_session(load: bool) -> StageRecord:
             hog.wait()
 
 
+def _assert_same_record(quiet: StageRecord, other: StageRecord) -> None:
+    assert len(quiet) == len(other)
+    assert quiet.sync_t_ns[0] == other.sync_t_ns[0]  # the session started at the same run time
+    assert np.array_equal(quiet.sync_t_ns - quiet.sync_t_ns[0], other.sync_t_ns - other.sync_t_ns[0])
+    for axis in AXES:
+        assert np.array_equal(quiet.positions[axis], other.positions[axis]), axis
+        assert np.array_equal(quiet.statusword[axis], other.statusword[axis]), axis
+        assert np.array_equal(quiet.setpoints[axis], other.setpoints[axis]), axis
+
+
 def test_the_same_session_gives_the_same_record_under_load() -> None:
     """The session's receiving thread is gated on the world's clock: the set-points for SYNC k+1 are on the line
     before the world steps to it, however busy the machine, so the record is the same bit for bit."""
     quiet = _loaded_session(load=False)
     loaded = _loaded_session(load=True)
     _check_session(loaded, 0.6)
-    assert len(quiet) == len(loaded)
-    assert np.array_equal(quiet.sync_t_ns - quiet.sync_t_ns[0], loaded.sync_t_ns - loaded.sync_t_ns[0])
-    for axis in AXES:
-        assert np.array_equal(quiet.positions[axis], loaded.positions[axis]), axis
-        assert np.array_equal(quiet.statusword[axis], loaded.statusword[axis]), axis
-        assert np.array_equal(quiet.setpoints[axis], loaded.setpoints[axis]), axis
+    _assert_same_record(quiet, loaded)
+
+
+def test_the_same_session_gives_the_same_record_with_a_slow_receiving_thread(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Outside a session the driver's receiving thread is not gated: an SDO answer, a heartbeat or a TPDO it has
+    taken off the line is on its way to the caller's thread while the world could step. The caller's waits count
+    it (the SDO wait is about to end while the receiving thread holds a frame, a poll's sleep ends once the frame
+    is through the listeners), so a receiving thread that takes 3 ms over every third frame (a loaded machine,
+    made reproducible) changes no exchange's run time: the session starts at the same SYNC, with the same record."""
+    quiet = _loaded_session(load=False)
+    read = _ClockedBus._read_slcan
+    frames = itertools.count()
+
+    def slow_read(bus: _ClockedBus) -> can.Message | None:
+        message = read(bus)
+        if message is not None and next(frames) % 3 == 0:
+            time.sleep(0.003)
+        return message
+
+    monkeypatch.setattr(_ClockedBus, "_read_slcan", slow_read)
+    slow = _loaded_session(load=False)
+    _check_session(slow, 0.6)
+    _assert_same_record(quiet, slow)

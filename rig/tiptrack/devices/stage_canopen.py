@@ -143,6 +143,7 @@ CW_FAULT_RESET = 0x80
 MODE_PROFILE_POSITION = 1
 MODE_CYCLIC_SYNC_POSITION = 8
 _PARK_S = 60.0  # run time a retired gated thread sleeps at a time (see _ClockedBus)
+_HANDOVER_S = 0.5  # wall time a poll waits at most, after its sleep, for the receiving thread's frames in hand
 SYNC_COB_ID = 0x80  # 0x1005's COB-ID of SYNC
 SYNC_GENERATE = 1 << 30  # 0x1005 bit 30: the node produces SYNC every 0x1006 us
 AXIS_KINDS = ("linear", "rotary")
@@ -348,6 +349,7 @@ class _ClockedBus:
         self._port = bus.serialPortOrig if isinstance(bus, slcanBus) and self._fd is not None else None
         self._partial = bytearray(getattr(bus, "_buffer", b"")) if self._port is not None else bytearray()
         self._frames: collections.deque[can.Message] = collections.deque()  # parsed, not yet received
+        self._in_hand = False  # a receiving thread has taken frames off the line and not yet come back for more
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._bus, name)
@@ -367,6 +369,20 @@ class _ClockedBus:
             self.gated_thread = None
         return parked
 
+    @property
+    def in_hand(self) -> bool:
+        """A receiving thread holds frames it has taken off the line (parsed, or handed to the listeners, which
+        it has not come back from): an answer to a request may be on its way to the waiting thread."""
+        return self._in_hand or bool(self._frames)
+
+    def wait_handed_over(self, timeout_s: float) -> None:
+        """Wait (wall time, at most ``timeout_s``) until no frame is in a receiving thread's hands (``in_hand``):
+        what it took off the line has been through the listeners. The caller does not wait on the clock
+        meanwhile, so on the emulated station no time passes."""
+        end = time.monotonic() + timeout_s
+        while self.in_hand and time.monotonic() < end:
+            time.sleep(0.0002)
+
     def pending(self) -> bool:
         """A frame, or a part of one, is there to be read: the receiving thread's wait is about to end."""
         if self._frames or (self._queue is not None and self._queue.qsize()):
@@ -380,6 +396,7 @@ class _ClockedBus:
         return bool(readable)
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
+        self._in_hand = False  # the last frame returned has been through the listeners (the notifier is back)
         me = threading.get_ident()
         if self._gate_next:
             self._gate_next = False
@@ -412,17 +429,23 @@ class _ClockedBus:
                         return None
                     raise
                 continue  # the retired check before reading
+            self._in_hand = True  # from the read until this thread's next recv (its listeners in between)
             try:
                 message = self._bus.recv(0) if self._port is None else self._read_slcan()
             except (ValueError, IndexError) as error:
                 if me not in self._gated or self._on_garbled is None:
+                    self._in_hand = False
                     raise  # the notifier stops; the driver restarts it (CanopenStage._check_transport)
                 # a gated thread never ends on a garbled line (a gated thread that ended would hold a remote
                 # world's gate for good): the undecodable line is counted and dropped
                 self._on_garbled(error)
                 message = None
+            except BaseException:
+                self._in_hand = False
+                raise
             if message is not None:
                 return message
+            self._in_hand = False
             if end is not None and time.monotonic() >= end:
                 return None
 
@@ -595,8 +618,13 @@ class CanopenStage:
         there and nowhere else in an exchange."""
         read_response = sdo.read_response
 
+        def answered() -> bool:
+            # the answer queued, or still in the receiving thread's hands (taken off the line, not yet through
+            # the listeners): the world must not step while the answer crosses from that thread to this one
+            return not sdo.responses.empty() or self._bus.in_hand
+
         def waiting_read_response() -> bytes:
-            with self.clock.waiting(lambda: not sdo.responses.empty()):
+            with self.clock.waiting(answered):
                 return read_response()
 
         sdo.read_response = waiting_read_response
@@ -1227,6 +1255,10 @@ class CanopenStage:
             self.clock.sleep(min(self.settings.poll_s, remaining))
         else:  # run time is up but not yet its wall floor: wait that out in wall time
             budget.wait()
+        # On the emulated station the sleep ends once the step's frames are off the line, perhaps still on their
+        # way through the receiving thread's listeners (a heartbeat, a TPDO): what the caller polls next must
+        # count them, or it sleeps one more period on some runs and not on others.
+        self._bus.wait_handed_over(_HANDOVER_S)
         return not budget.expired
 
     def _poll(self, axis: str, budget: Deadline, done: Callable[[int], object]) -> tuple[int, bool]:
