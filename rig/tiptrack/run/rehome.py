@@ -1,7 +1,8 @@
 """``tiptrack rehome``: bring a station latched broken back to a known state, then remove the latch.
 
-Every table axis is homed (and its motor switched off), every stage axis is fault-reset, enabled, moved to its
-lower travel limit and disabled, the chamber is set to ambient, the station self-checks, and the teardown runs;
+Every table axis is homed (and its motor switched off), every stage axis (linear or rotary) is fault-reset,
+enabled, moved to the low end of its travel (``Stage.travel``: the station file's, narrowed by the drive's limits)
+and disabled, the chamber is set to ambient, the station self-checks, and the teardown runs;
 the latch is removed only if every step succeeded.
 """
 
@@ -56,11 +57,12 @@ def rehome_station(station: str, out: Path | None, state_dir: Path | None, open_
                 try:
                     st.stage.fault_reset(axis)
                     st.stage.enable(axis)
-                    park = st.stage.settings.axes[axis].min_m if hasattr(st.stage, "settings") else 0.0
+                    park = st.stage.travel(axis)[0]
+                    unit = "rad" if st.stage.axis_kind(axis) == "rotary" else "m"
                     st.stage.move_to(axis, park)
                     st.stage.wait_reached(axis, timeout_s)
                     st.stage.disable(axis)
-                    report.step(f"stage axis {axis} reset and parked at {park:g} m")
+                    report.step(f"stage axis {axis} reset and parked at {park:g} {unit}")
                 except (DeviceError, AttributeError, KeyError) as error:
                     report.step(f"stage axis {axis}: {error}", False)
         if st.chamber is not None:
