@@ -78,7 +78,12 @@ def test_endpoint_object_has_every_key(emulate: dict) -> None:
     assert {"imu", "imu_gx1", "turntable", "chamber", "stage", "cameras", "backdoor"} <= set(emulate)
     for name in ("imu", "imu_gx1", "turntable", "chamber"):
         assert Path(emulate[name]).exists()
-    assert emulate["stage"]["interface"] == "slcan" and emulate["stage"]["nodes"] == {"x": 1, "y": 2, "z": 3}
+    stage = emulate["stage"]
+    assert stage["interface"] == "slcan"
+    # the built-in station's stage: three linear carriages and the wrist's two rotary axes
+    assert stage["nodes"] == {"x": 1, "y": 2, "z": 3, "roll": 4, "pitch": 5}
+    assert {axis: scale["kind"] for axis, scale in stage["axes"].items()} == {
+        "x": "linear", "y": "linear", "z": "linear", "roll": "rotary", "pitch": "rotary"}
     assert {"addresses", "netns"} <= set(emulate["cameras"])
     assert Path(emulate["backdoor"]["unix_socket"]).exists()
 

@@ -76,9 +76,11 @@ def test_safe_leaves_the_truth_safe(station: Station) -> None:
     st.table.motor_on(2)
     st.table.move_to(2, 45.0, velocity_dps=10.0)
     st.chamber.ramp_to(45.0, rate_c_per_min=5.0)
-    for axis in st.stage.axes:
+    for axis in st.stage.axes:  # the linear carriages to 0.25 m at 5 mm/s, the wrist's axes to 0.25 rad at 5 mrad/s
+        low, high = st.stage.travel(axis)
+        assert low < 0.25 < high
         st.stage.enable(axis)
-        st.stage.move_to(axis, 0.25, velocity_m_s=0.005)
+        st.stage.move_to(axis, 0.25, velocity=0.005)
     st.imu.start_stream(50.0)
     st.clock.sleep(2.0)
     moving = st.truth()
@@ -95,11 +97,13 @@ def test_safe_leaves_the_truth_safe(station: Station) -> None:
         assert not axis["motor_on"] and axis["done"] and abs(axis["rate_dps"]) < 1e-3
     assert truth["chamber"]["setpoint_c"] == pytest.approx(st.config.chamber.safe_ambient_c)
     assert st.chamber.status_name() == "constant"  # the profile was terminated
+    assert set(truth["stage"]["drive_state"]) == set(st.stage.axes)
     assert set(truth["stage"]["drive_state"].values()) == {"SWITCH_ON_DISABLED"}
-    later = st.truth()["stage"]["position_m"]
-    for axis, position in truth["stage"]["position_m"].items():
+    later = st.truth()["stage"]["position"]
+    assert set(truth["stage"]["position"]) == set(st.stage.axes)
+    for axis, position in truth["stage"]["position"].items():  # every axis, in m or rad
         # moved, never beyond the target, and at rest (the time the table's stop took first is run time too)
-        assert 0.0 < position <= 0.25 + 1e-6 and later[axis] == pytest.approx(position, abs=1e-9)
+        assert 0.0 < position <= 0.25 + 1e-6 and later[axis] == pytest.approx(position, abs=1e-9), axis
 
 
 def test_a_failing_teardown_is_reported_not_raised(station: Station) -> None:
