@@ -191,7 +191,7 @@ py::dict run_eskf(const EskfOptions& options, const TipInitialState& initial, co
                   const IntegrityOptions& integrity_options) {
   const auto epochs = static_cast<py::ssize_t>(imu.size() + 1);
   EpochArrays out(epochs);
-  py::array_t<bool> alarm(epochs);
+  py::array_t<bool> alarm(epochs), alarm_steady(epochs), consistency_alarm(epochs);
   py::array_t<double> tip_bound(epochs), attitude_bound(epochs);
   py::array_t<std::int8_t> tip_outcome(static_cast<py::ssize_t>(tips.size())),
       shaft_outcome(static_cast<py::ssize_t>(shafts.size()));
@@ -255,6 +255,8 @@ py::dict run_eskf(const EskfOptions& options, const TipInitialState& initial, co
       accepted = filter.diagnostics().accepted;
       out.put(k, e, filter.nominal());
       alarm.mutable_data()[k] = status.alarm;
+      alarm_steady.mutable_data()[k] = status.steady;
+      consistency_alarm.mutable_data()[k] = status.consistency;
       tip_bound.mutable_data()[k] = status.tip_bound_m;
       attitude_bound.mutable_data()[k] = status.attitude_bound_rad;
     }
@@ -263,6 +265,8 @@ py::dict run_eskf(const EskfOptions& options, const TipInitialState& initial, co
   py::dict d;
   out.into(d, "");
   d["alarm"] = alarm;
+  d["alarm_steady"] = alarm_steady;
+  d["consistency_alarm"] = consistency_alarm;
   d["tip_bound_m"] = tip_bound;
   d["attitude_bound_rad"] = attitude_bound;
   d["tip_outcome"] = tip_outcome;
@@ -277,6 +281,8 @@ py::dict run_eskf(const EskfOptions& options, const TipInitialState& initial, co
   diag["accepted"] = diagnostics.accepted;
   diag["rejected_by_gate"] = diagnostics.rejected_by_gate;
   diag["saturated_epochs"] = diagnostics.saturated_epochs;
+  diag["reinitializations"] = diagnostics.reinitializations;
+  diag["rebuilt_attitudes"] = diagnostics.rebuilt_attitudes;
   d["diagnostics"] = diag;
   return d;
 }
@@ -318,6 +324,36 @@ void bind_fusion_eskf(py::module_& m) {
       .def_readwrite("time_offset", &EskfBlocks::time_offset)
       .def_readwrite("lever_arm", &EskfBlocks::lever_arm);
 
+  py::class_<ConsistencyOptions>(m, "ConsistencyOptions",
+                                 "The ESKF's consistency test with its tip fixes (core/fusion/consistency_monitor.hpp).")
+      .def(py::init<>())
+      .def_readwrite("enabled", &ConsistencyOptions::enabled)
+      .def_readwrite("window_fixes", &ConsistencyOptions::window_fixes)
+      .def_readwrite("window_false_alarm", &ConsistencyOptions::window_false_alarm)
+      .def_readwrite("gated_run", &ConsistencyOptions::gated_run);
+
+  py::class_<EskfReinitialization>(m, "EskfReinitialization",
+                                   "How the ESKF re-initializes from vision (core/fusion/eskf_options.hpp).")
+      .def(py::init<>())
+      .def_readwrite("max_fix_span_s", &EskfReinitialization::max_fix_span_s)
+      .def_readwrite("acceleration_allowance_m_s2", &EskfReinitialization::acceleration_allowance_m_s2)
+      .def_readwrite("velocity_sigma_m_s", &EskfReinitialization::velocity_sigma_m_s)
+      .def_readwrite("about_shaft_sigma_rad", &EskfReinitialization::about_shaft_sigma_rad)
+      .def_readwrite("gravity_window_s", &EskfReinitialization::gravity_window_s)
+      .def_readwrite("max_shaft_age_s", &EskfReinitialization::max_shaft_age_s);
+
+  py::class_<IntegrityOptions>(m, "IntegrityOptions", "The integrity monitor (core/fusion/integrity_monitor.hpp).")
+      .def(py::init<>())
+      .def_readwrite("tip_limit_m", &IntegrityOptions::tip_limit_m)
+      .def_readwrite("attitude_limit_rad", &IntegrityOptions::attitude_limit_rad)
+      .def_readwrite("sigma_multiplier", &IntegrityOptions::sigma_multiplier)
+      .def_readwrite("clear_fraction", &IntegrityOptions::clear_fraction)
+      .def_readwrite("anchor_fixes", &IntegrityOptions::anchor_fixes)
+      .def_readwrite("clear_dwell_s", &IntegrityOptions::clear_dwell_s)
+      .def_readwrite("steady_raises", &IntegrityOptions::steady_raises)
+      .def_readwrite("steady_window_s", &IntegrityOptions::steady_window_s)
+      .def_readwrite("steady_clear_dwell_s", &IntegrityOptions::steady_clear_dwell_s);
+
   py::class_<EskfOptions>(m, "EskfOptions", "Options of TipTrack's error-state EKF (core/fusion/eskf_options.hpp).")
       .def(py::init<>())
       .def_static(
@@ -346,6 +382,8 @@ void bind_fusion_eskf(py::module_& m) {
       .def_readwrite("accel_range_m_s2", &EskfOptions::accel_range_m_s2)
       .def_readwrite("saturated_rate_sigma_rad_s", &EskfOptions::saturated_rate_sigma_rad_s)
       .def_readwrite("saturated_force_sigma_m_s2", &EskfOptions::saturated_force_sigma_m_s2)
+      .def_readwrite("consistency", &EskfOptions::consistency)
+      .def_readwrite("reinitialization", &EskfOptions::reinitialization)
       .def_property_readonly("calibrated", [](const EskfOptions& o) { return static_cast<bool>(o.calibration); });
 
   m.def(
@@ -357,7 +395,8 @@ void bind_fusion_eskf(py::module_& m) {
          const py::handle& tip_position, const py::handle& tip_covariance, const py::handle& tip_arrival_t_ns,
          const py::handle& shaft_t_ns, const py::handle& shaft_direction, const py::handle& shaft_covariance,
          const py::handle& shaft_arrival_t_ns, double tip_limit_m, double attitude_limit_rad, double sigma_multiplier,
-         bool smooth) {
+         bool smooth, double clear_fraction, double clear_dwell_s, int anchor_fixes, int steady_raises,
+         double steady_window_s, double steady_clear_dwell_s) {
         const TipInitialState initial =
             initial_state(t0_ns, initial_tip_position, initial_tip_velocity, initial_q, initial_omega_b,
                           position_sigma_m, velocity_sigma_m_s, attitude_sigma_rad);
@@ -375,6 +414,12 @@ void bind_fusion_eskf(py::module_& m) {
         integrity.tip_limit_m = tip_limit_m;
         integrity.attitude_limit_rad = attitude_limit_rad;
         integrity.sigma_multiplier = sigma_multiplier;
+        integrity.clear_fraction = clear_fraction;
+        integrity.clear_dwell_s = clear_dwell_s;
+        integrity.anchor_fixes = anchor_fixes;
+        integrity.steady_raises = steady_raises;
+        integrity.steady_window_s = steady_window_s;
+        integrity.steady_clear_dwell_s = steady_clear_dwell_s;
         try {
           py::dict result = run_eskf(options, initial, imu, tips, shafts, arrivals(tip_arrival_t_ns, tips.size(), "tip_arrival_t_ns"),
                                      arrivals(shaft_arrival_t_ns, shafts.size(), "shaft_arrival_t_ns"), integrity);
@@ -405,13 +450,19 @@ void bind_fusion_eskf(py::module_& m) {
       py::arg("shaft_t_ns") = py::none(), py::arg("shaft_direction") = py::none(),
       py::arg("shaft_covariance") = py::none(), py::arg("shaft_arrival_t_ns") = py::none(),
       py::arg("tip_limit_m") = 1e-3, py::arg("attitude_limit_rad") = M_PI / 180.0, py::arg("sigma_multiplier") = IntegrityOptions{}.sigma_multiplier,
-      py::arg("smooth") = false,
+      py::arg("smooth") = false, py::arg("clear_fraction") = IntegrityOptions{}.clear_fraction,
+      py::arg("clear_dwell_s") = IntegrityOptions{}.clear_dwell_s,
+      py::arg("anchor_fixes") = IntegrityOptions{}.anchor_fixes,
+      py::arg("steady_raises") = IntegrityOptions{}.steady_raises,
+      py::arg("steady_window_s") = IntegrityOptions{}.steady_window_s,
+      py::arg("steady_clear_dwell_s") = IntegrityOptions{}.steady_clear_dwell_s,
       "Run the ESKF over N IMU increments (N×3 dtheta rad, N×3 dvel m/s, N dt s, N t_ns) from the initial tip "
       "state, with tip fixes (M tip_t_ns, M×3 tip_position, M×3×3 tip_covariance m²) and shaft directions "
       "(K times, K×3 unit vectors, K×3×3 rank-2 covariances). A measurement is delivered after the epoch at or "
       "after its arrival time (default: right after the epoch nearest to it). Returns per epoch (N+1, epoch 0 = "
       "the initial state): t_ns, tip_position, tip_velocity, q [w,x,y,z], tip_covariance, attitude_covariance, "
-      "gyro_bias, accel_bias, alarm, tip_bound_m, attitude_bound_rad; per measurement: tip_outcome / "
+      "gyro_bias, accel_bias, alarm, alarm_steady, consistency_alarm, tip_bound_m, attitude_bound_rad (the alarm "
+      "from the integrity monitor with the limits, multiplier, clearing dwell and steady state given); per measurement: tip_outcome / "
       "shaft_outcome (0 accepted, 1 rejected by the gate, 2 not used), tip_nis / shaft_nis; diagnostics. With "
       "smooth=True also smoothed_* (RTS, measurements on time).");
 

@@ -17,6 +17,8 @@
 #include <memory>
 #include <string>
 #include <tuple>
+#include "tiptrack/fusion/integrity_monitor.hpp"
+
 #include <vector>
 
 namespace py = pybind11;
@@ -58,6 +60,22 @@ py::dict metrics_dict(const TrialMetrics& m) {
   d["fixes_accepted"] = m.fixes_accepted;
   d["fixes_rejected"] = m.fixes_rejected;
   d["shafts_accepted"] = m.shafts_accepted;
+  d["reinitializations"] = m.reinitializations;
+  const TrialContinuity& c = m.continuity;
+  py::dict continuity;
+  continuity["normal_running_s"] = c.normal_running_s;
+  continuity["false_episodes"] = c.false_episodes;
+  continuity["false_episodes_per_minute"] = c.false_episodes_per_minute;
+  continuity["shortest_false_episode_s"] = c.shortest_false_episode_s;
+  continuity["longest_false_episode_s"] = c.longest_false_episode_s;
+  continuity["false_alarm_s"] = c.false_alarm_s;
+  continuity["alarm_share"] = c.alarm_share;
+  continuity["state_changes"] = c.state_changes;
+  continuity["shortest_state_interval_s"] = c.shortest_state_interval_s;
+  continuity["max_state_changes_per_second"] = c.max_state_changes_per_second;
+  continuity["missed_samples"] = c.missed_samples;
+  continuity["false_episode_durations_s"] = c.false_episode_durations_s;
+  d["continuity"] = continuity;
   return d;
 }
 
@@ -86,7 +104,8 @@ std::shared_ptr<TrialInputs> make_inputs(const std::string& rig, const std::stri
                                          const std::string& detector, const std::string& imu_spec_path,
                                          double camera_latency_s, bool compensate_bandwidth, bool shaft_direction,
                                          const std::string& filter, double min_pixel_sigma_px,
-                                         const py::object& progress) {
+                                         const py::object& progress, double gyro_calibration_scale_error,
+                                         double accel_calibration_scale_error) {
   SimTrialOptions o;
   o.rig = rig;
   o.trajectory = trajectory;
@@ -101,6 +120,8 @@ std::shared_ptr<TrialInputs> make_inputs(const std::string& rig, const std::stri
   o.compensate_bandwidth = compensate_bandwidth;
   o.shaft_direction = shaft_direction;
   o.min_pixel_sigma_px = min_pixel_sigma_px;
+  o.gyro_calibration_scale_error = gyro_calibration_scale_error;
+  o.accel_calibration_scale_error = accel_calibration_scale_error;
   TrialProgress callback;
   double reported = -1.0;
   if (!progress.is_none()) {
@@ -118,8 +139,9 @@ std::shared_ptr<TrialInputs> make_inputs(const std::string& rig, const std::stri
 }
 
 py::dict run_filter(const TrialInputs& inputs, const std::string& filter, bool pcrb, bool keep_series,
-                    const py::object& mean_tip_pcrb_m2) {
+                    const py::object& mean_tip_pcrb_m2, const py::object& integrity) {
   TrialRunOptions options;
+  if (!integrity.is_none()) options.integrity = integrity.cast<fusion::IntegrityOptions>();
   options.pcrb = pcrb;
   options.keep_series = keep_series;
   if (!mean_tip_pcrb_m2.is_none()) options.mean_tip_pcrb_m2 = mean_tip_pcrb_m2.cast<double>();
@@ -173,11 +195,15 @@ void bind_fusion_trial(py::module_& m) {
         py::arg("imu_spec_path") = "", py::arg("camera_latency_s") = 0.03, py::arg("compensate_bandwidth") = true,
         py::arg("shaft_direction") = true, py::arg("filter") = "eskf",
         py::arg("min_pixel_sigma_px") = SimTrialOptions{}.min_pixel_sigma_px, py::arg("progress") = py::none(),
-        "Render, detect and triangulate a simulated trial (occlusions: (camera 0-based, start_s, end_s)). "
+        py::arg("gyro_calibration_scale_error") = 0.0, py::arg("accel_calibration_scale_error") = 0.0,
+        "Render, detect and triangulate a simulated trial (occlusions: (camera 0-based, start_s, end_s); "
+        "*_calibration_scale_error: the scale error a corrupted IMU calibration leaves, 0.01 = 1 %). "
         "ValueError naming the field for invalid settings.");
   m.def("run_trial_filter", &run_filter, py::arg("inputs"), py::arg("filter"), py::arg("pcrb") = true,
-        py::arg("keep_series") = true, py::arg("mean_tip_pcrb_m2") = py::none(),
-        "Run one filter (tip_filter_names()) over TrialInputs: {'filter', 'metrics', 'series'}.");
+        py::arg("keep_series") = true, py::arg("mean_tip_pcrb_m2") = py::none(), py::arg("integrity") = py::none(),
+        "Run one filter (tip_filter_names()) over TrialInputs: {'filter', 'metrics', 'series'}; integrity: an "
+        "IntegrityOptions (default: the monitor's defaults). metrics['continuity']: false-alarm episodes and "
+        "the alarm's share of normal running (core/fusion/trial_continuity.hpp).");
   m.def("trial_filter_names", [] { return fusion::TipFilterFactory{}.names(); },
         "The filter names the trial accepts (the C++ factory's).");
 }

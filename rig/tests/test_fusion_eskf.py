@@ -96,7 +96,8 @@ def test_estimates_follow_the_truth_within_their_covariance() -> None:
     rms = np.sqrt(np.mean(tip_errors(run, out["tip_position"])[late] ** 2))
     sigma = np.sqrt(np.mean(np.trace(out["tip_covariance"][late], axis1=1, axis2=2)))
     assert sigma / 1.5 < rms < 1.5 * sigma
-    assert not out["alarm"][late].any()
+    # The alarm of the start (the initial bound) clears one dwell after the first fixes bring the bound down.
+    assert not out["alarm"][int((0.5 + _core.IntegrityOptions().clear_dwell_s) * RATE_HZ):].any()
 
 
 def test_gate_rejects_an_outlier_and_arrival_times_delay_delivery() -> None:
@@ -125,7 +126,9 @@ def test_alarm_during_an_outage_and_smoother_improves_on_the_filter() -> None:
     assert exceed.any(), "the outage should let the error grow past 1 mm"
     assert not np.any(exceed & ~out["alarm"]), "no epoch may exceed 1 mm without an alarm"
     assert out["alarm"][(t > 3.3) & (t < 4.5)].all()
-    assert not out["alarm"][t > 5.0].any()  # cleared after re-anchoring
+    clear_dwell = _core.IntegrityOptions().clear_dwell_s
+    assert not out["alarm"][t > 5.0 + clear_dwell].any()  # cleared after re-anchoring and the dwell
+    assert out["alarm"][(t > 4.5) & (t < 4.5 + clear_dwell)].all()  # held for the dwell
     smoothed = tip_errors(run, out["smoothed_tip_position"])
     assert np.sqrt(np.mean(smoothed**2)) < np.sqrt(np.mean(errors**2))
 
@@ -166,3 +169,43 @@ def test_input_errors_name_the_argument() -> None:
     with pytest.raises(ValueError, match="snapshot_stride"):
         _core.eskf_run(options, run.measured["dtheta"], run.measured["dvel"], run.exact["dt"], run.exact["t_ns"],
                        initial_tip_position=np.zeros(3))
+
+
+def test_the_accuracy_trials_call_keeps_working_and_reports_the_new_state() -> None:
+    """The signature the accuracy trial uses (limits only) still works; the steady state and the consistency
+    alarm come back per epoch, the re-initializations in the diagnostics."""
+    run = make_run(duration_s=3.0)
+    out = run_filter(run, tip_limit_m=1e-3, attitude_limit_rad=np.radians(1.0))
+    for key in ("alarm", "alarm_steady", "consistency_alarm"):
+        assert out[key].shape == (len(run.exact["dt"]) + 1,) and out[key].dtype == bool, key
+    assert out["diagnostics"]["reinitializations"] == 0
+    assert not out["consistency_alarm"].any()
+    blinking = run_filter(run, clear_dwell_s=0.0, steady_raises=0)
+    assert np.count_nonzero(np.diff(blinking["alarm"].astype(int)) == 1) >= np.count_nonzero(
+        np.diff(out["alarm"].astype(int)) == 1)
+    with pytest.raises(ValueError, match="clear_dwell_s"):
+        run_filter(run, clear_dwell_s=-1.0)
+
+
+def test_a_corrupted_calibration_is_alarmed_and_the_filter_reinitializes() -> None:
+    """1 % scale error in both triads: without the consistency test the filter is lost; with it (the options
+    from the spec, which size the re-initialization) every epoch over 1 mm is alarmed and the error comes back."""
+    run = make_run(duration_s=8.0, seed=3)
+    switches = _core.ErrorSwitches(deterministic=False, thermal=False, saturation=False, bandwidth=False)
+    model = _core.ImuErrorModel(load_spec("3dm-gx1"), _core.ImuParameters.ideal(), switches, 13)
+    options = _core.EskfOptions.from_imu_model(model, ranges=True)
+    options.lever_arm_b = run.options.lever_arm_b
+    measured = {"dtheta": run.measured["dtheta"] * 1.01, "dvel": run.measured["dvel"] * 1.01}
+    corrupted = Run(run.synthesizer, run.exact, measured, run.truth, run.fix_t_ns, run.fix_position,
+                    run.fix_covariance, options)
+    out = run_filter(corrupted)
+    errors = tip_errors(corrupted, out["tip_position"])
+    t = out["t_ns"] * 1e-9
+    assert out["diagnostics"]["reinitializations"] >= 1
+    assert not np.any((errors > 1e-3) & ~out["alarm"]), "every epoch over 1 mm under the alarm"
+    assert out["consistency_alarm"].any()
+    assert np.all(errors[t > 5.0] < 1e-3)
+    options.consistency.enabled = False
+    lost = run_filter(Run(run.synthesizer, run.exact, measured, run.truth, run.fix_t_ns, run.fix_position,
+                          run.fix_covariance, options))
+    assert tip_errors(corrupted, lost["tip_position"])[-1] > 10e-3

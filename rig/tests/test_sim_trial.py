@@ -33,6 +33,7 @@ def test_bad_occlusions_name_the_option_and_the_value(text: str) -> None:
         (SimTrialSettings(trajectory="circle"), "--trajectory"),
         (SimTrialSettings(rig="line"), "--rig"),
         (SimTrialSettings(camera_fps=0.0), "--camera-fps"),
+        (SimTrialSettings(calibration_scale_error=0.7), "--calibration-scale-error"),
         (SimTrialSettings(duration_s=5.0, occlusions=(Occlusion(2, 6.0, 7.0),)), "--occlude"),
     ],
 )
@@ -58,7 +59,7 @@ def test_cli_writes_the_json_keys_and_the_plot(tmp_path: Path) -> None:
                 "nis_mean", "pcrb_efficiency"):
         assert isinstance(report[key], float), key
     assert report["tip_max_mm"] >= report["tip_p95_mm"] >= 0.0
-    # Output at the IMU rate whatever the camera rate (issue 4 acceptance 5).
+    # Output at the IMU rate whatever the camera rate.
     assert report["output_rate_hz"] == pytest.approx(100.0, abs=1.0)
     assert isinstance(report["alarm_missed_samples"], int)
     for episode in report["alarm_episodes"]:
@@ -66,6 +67,12 @@ def test_cli_writes_the_json_keys_and_the_plot(tmp_path: Path) -> None:
         assert episode["end_s"] >= episode["start_s"]
     assert report["settings"]["occlusions"] == ["cam1:1-2s", "cam3:1.5-2s"]
     assert report["settings"]["filter"] == "eskf" and report["settings"]["camera_fps"] == 10.0
+    continuity = report["continuity"]
+    for key in ("false_episodes", "false_episodes_per_minute", "alarm_share", "state_changes",
+                "max_state_changes_per_second", "missed_samples"):
+        assert key in continuity, key
+    assert continuity["missed_samples"] == report["alarm_missed_samples"]
+    assert report["counts"]["reinitializations"] >= 0
     assert report["vision"]["frame_sets"] == 30
     assert plot_path.stat().st_size > 10_000
 

@@ -67,6 +67,8 @@ class SimTrialSettings:
     detector: str = "subpixel"
     camera_latency_s: float = 0.03
     compensate_bandwidth: bool = True
+    #: A corrupted IMU calibration: the scale error it leaves in both triads (0.01 = every gain 1 % high).
+    calibration_scale_error: float = 0.0
 
     def validate(self) -> None:
         def choice(value: str, options: tuple[str, ...], where: str) -> None:
@@ -86,6 +88,9 @@ class SimTrialSettings:
             raise InputError("must not be negative", where="--seed", value=self.seed)
         if not 0 <= self.camera_latency_s <= 1:
             raise InputError("must be in [0, 1] s", where="--camera-latency", value=self.camera_latency_s)
+        if not -0.5 < self.calibration_scale_error < 0.5:
+            raise InputError("must be in (-0.5, 0.5) (a fraction: 0.01 = 1 %)", where="--calibration-scale-error",
+                             value=self.calibration_scale_error)
         for occlusion in self.occlusions:
             if occlusion.start_s >= self.duration_s:
                 raise InputError(f"starts after the end of the run ({self.duration_s:g} s)", where="--occlude",
@@ -112,7 +117,9 @@ def run_sim_trial(settings: SimTrialSettings, progress: Optional[Callable[[float
                                        seed=settings.seed, occlusions=occlusions, detector=settings.detector,
                                        camera_latency_s=settings.camera_latency_s,
                                        compensate_bandwidth=settings.compensate_bandwidth, filter=settings.filter,
-                                       progress=progress)
+                                       progress=progress,
+                                       gyro_calibration_scale_error=settings.calibration_scale_error,
+                                       accel_calibration_scale_error=settings.calibration_scale_error)
         run = core.run_trial_filter(inputs, settings.filter)
     except ValueError as error:
         raise InputError(str(error), where="sim-trial") from None
@@ -135,7 +142,9 @@ def to_json_dict(result: SimTrialResult) -> dict[str, Any]:
         "command": "sim-trial",
         "settings": settings,
         "counts": {k: result.metrics[k] for k in ("samples", "alarm_samples", "fixes_accepted", "fixes_rejected",
-                                                  "shafts_accepted")},
+                                                  "shafts_accepted", "reinitializations")},
+        "continuity": {k: _finite_or_none(v) if not isinstance(v, list) else list(v)
+                       for k, v in result.metrics["continuity"].items()},
         "vision": {k: _finite_or_none(v) for k, v in result.vision.items()},
         "definitions": {
             "tip_error": "|p_tip - p_tip,true| at every IMU epoch (mm)",
@@ -144,6 +153,9 @@ def to_json_dict(result: SimTrialResult) -> dict[str, Any]:
             "nis_mean": "tip-fix NIS (3 dof) of the filter's updates",
             "pcrb_efficiency": "tip RMS / sqrt(mean trace of the tip PCRB of the ESKF model)",
             "alarm_missed_samples": "epochs with true tip error > 1 mm and no integrity alarm",
+            "continuity": "false-alarm episodes: raised in normal running (after 2 s, outside occlusions and 1 s "
+                          "after them) with the true error <= 1 mm throughout; alarm_share: of normal running",
+            "reinitializations": "the ESKF's re-initializations from vision (its consistency test failed)",
         },
     })
     return out

@@ -35,6 +35,10 @@ def _print_summary(result: SimTrialResult, console: Console) -> None:
         table.add_row(label, fmt(m[key]))
     table.add_row("alarm episodes", str(len(m["alarm_episodes"])))
     table.add_row("samples > 1 mm without alarm", str(m["alarm_missed_samples"]))
+    c = m["continuity"]
+    table.add_row("false-alarm episodes / min of normal running", fmt(c["false_episodes_per_minute"], ".3g"))
+    table.add_row("alarm share of normal running", fmt(100.0 * c["alarm_share"], ".3g") + " %")
+    table.add_row("re-initializations", str(m["reinitializations"]))
     table.add_row("tip fixes / frame sets", f"{result.vision['tip_fixes']} / {result.vision['frame_sets']}")
     table.add_row("fix error RMS [mm]", fmt(result.vision["fix_error_rms_mm"]))
     console.print(table)
@@ -55,6 +59,9 @@ def register(app: typer.Typer) -> None:
                                           help="camN:START-ENDs, camera N sees nothing then (repeatable)"),
         detector: str = typer.Option("subpixel", "--detector", help=f"marker detector: {', '.join(DETECTORS)}"),
         camera_latency: float = typer.Option(0.03, "--camera-latency", help="fix delivery after mid-exposure, s"),
+        calibration_scale_error: float = typer.Option(
+            0.0, "--calibration-scale-error",
+            help="a corrupted IMU calibration: scale error left in both triads (0.01 = 1 %)"),
         json_path: Optional[Path] = typer.Option(None, "--json", help="write the figures as JSON here"),
         plot_path: Optional[Path] = typer.Option(None, "--plot", help="write a PNG (error vs time, histogram)"),
     ) -> None:
@@ -66,7 +73,7 @@ def register(app: typer.Typer) -> None:
             rig=rig, camera_fps=camera_fps, filter=filter_name, trajectory=trajectory,
             duration_s=parse_duration(duration, where="--duration"), seed=seed,
             occlusions=tuple(parse_occlusion(o, cameras) for o in occlude) if cameras else (),
-            detector=detector, camera_latency_s=camera_latency)
+            detector=detector, camera_latency_s=camera_latency, calibration_scale_error=calibration_scale_error)
         settings.validate()
         json_path = prepare_output(json_path, "--json")
         plot_path = prepare_output(plot_path, "--plot")
