@@ -22,6 +22,8 @@
 //   - the corrupted calibration (1 % scale error in both triads): missed samples, the first epoch whose true
 //     error is outside the monitor's bound and the alarm's lag after it, the last epoch over 1 mm.
 //   build/<dir>/tools/bench/bench_trial_integrity --continuity [--seeds 20] [--duration 60] [--threads 2]
+//       [--only-5fps-and-calibration | --only-20fps]   (the 5 fps and corrupted-calibration cases alone, or the
+//       20 fps cases and their sweep alone)
 #include "tiptrack/fusion/sim_trial.hpp"
 
 #include <algorithm>
@@ -90,16 +92,21 @@ void for_seeds(int seeds, std::uint64_t first_seed, int threads, const std::func
   for (std::thread& t : pool) t.join();
 }
 
-int continuity(int seeds, std::uint64_t first_seed, double duration, int threads) {
+int continuity(int seeds, std::uint64_t first_seed, double duration, int threads, bool only_defaults_at_5fps,
+               bool only_20fps) {
   struct Threshold {
     const char* label;
     bool norm_quantile;
     double value;  // the probability of the norm quantile, or k of k·√λ_max
+    bool steady = true;
   };
   const std::vector<Threshold> multipliers = {{"k·√λmax, k = 3.7625", false, fusion::kThreeSigmaNorm},
+                                              {"k·√λmax, k = 3.7625, no steady state", false, fusion::kThreeSigmaNorm, false},
                                               {"norm quantile 0.999", true, 0.999},
                                               {"norm quantile 0.9973", true, 0.9973},
+                                              {"norm quantile 0.9973, no steady state", true, 0.9973, false},
                                               {"norm quantile 0.995", true, 0.995},
+                                              {"norm quantile 0.995, no steady state", true, 0.995, false},
                                               {"norm quantile 0.99", true, 0.99}};
   const std::vector<double> dwells = {0.0, 0.25, 0.5, 1.0, 2.0};
   enum Case { kClear20, kOccluded20, kClear5, kCases };
@@ -111,11 +118,15 @@ int continuity(int seeds, std::uint64_t first_seed, double duration, int threads
     std::uint64_t seed;
     double fps, first_outside_s, alarm_lag_s, last_over_s;
     std::int64_t missed, reinitializations;
+    double back_under_s = -1.0;      // first epoch from which the error stays under 1 mm for 1 s
+    double over_share_after_5s = 0.0, rms_after_5s_m = 0.0, max_after_5s_m = 0.0, alarm_share_after_5s = 0.0;
   };
   std::vector<BadStart> bad;
   std::mutex mutex;
   for_seeds(seeds, first_seed, threads, [&](std::uint64_t seed) {
     for (int c = 0; c < kCases; ++c) {
+      if (only_defaults_at_5fps && c != kClear5) continue;
+      if (only_20fps && c == kClear5) continue;
       SimTrialOptions o = trial(seed, duration, c == kClear5 ? 5.0 : 20.0);
       if (c == kOccluded20) {
         const int first = static_cast<int>(seed % 4);
@@ -135,6 +146,7 @@ int continuity(int seeds, std::uint64_t first_seed, double duration, int threads
             s.integrity.norm_quantile_bound = k.norm_quantile;
             if (k.norm_quantile) s.integrity.bound_probability = k.value;
             else s.integrity.sigma_multiplier = k.value;
+            if (!k.steady) s.integrity.steady_raises = 0;
             s.integrity.clear_dwell_s = dwell;
             swept.push_back(run_trial_filter(inputs, "eskf", s).metrics);
           }
@@ -149,6 +161,7 @@ int continuity(int seeds, std::uint64_t first_seed, double duration, int threads
                    static_cast<long long>(m.alarm_missed_samples), static_cast<long long>(m.reinitializations));
     }
     for (double fps : {20.0, 5.0}) {
+      if (only_20fps) break;
       SimTrialOptions o = trial(seed, std::min(duration, 20.0), fps);
       o.gyro_calibration_scale_error = 0.01;
       o.accel_calibration_scale_error = 0.01;
@@ -157,11 +170,27 @@ int continuity(int seeds, std::uint64_t first_seed, double duration, int threads
       const TrialRun run = run_sim_trial(o, {}, r);
       BadStart b{seed, fps, -1.0, -1.0, -1.0, run.metrics.alarm_missed_samples, run.metrics.reinitializations};
       const TrialSeries& s = run.series;
+      std::size_t late = 0, under_run = 0;
+      double sum2 = 0.0;
       for (std::size_t i = 0; i < s.t_s.size(); ++i) {
         const double e = s.tip_error_m[i];
         if (b.first_outside_s < 0.0 && e > s.tip_bound_m[i]) b.first_outside_s = s.t_s[i];
         if (b.first_outside_s >= 0.0 && b.alarm_lag_s < 0.0 && s.alarm[i]) b.alarm_lag_s = s.t_s[i] - b.first_outside_s;
         if (!(e <= 1e-3)) b.last_over_s = s.t_s[i];
+        under_run = e <= 1e-3 ? under_run + 1 : 0;
+        if (b.back_under_s < 0.0 && under_run == 100) b.back_under_s = s.t_s[i + 1 - 100];
+        if (s.t_s[i] >= 5.0) {
+          ++late;
+          sum2 += e * e;
+          b.max_after_5s_m = std::max(b.max_after_5s_m, e);
+          b.over_share_after_5s += e > 1e-3 ? 1.0 : 0.0;
+          b.alarm_share_after_5s += s.alarm[i] ? 1.0 : 0.0;
+        }
+      }
+      if (late > 0) {
+        b.rms_after_5s_m = std::sqrt(sum2 / late);
+        b.over_share_after_5s /= late;
+        b.alarm_share_after_5s /= late;
       }
       std::lock_guard<std::mutex> lock(mutex);
       bad.push_back(b);
@@ -181,43 +210,56 @@ int continuity(int seeds, std::uint64_t first_seed, double duration, int threads
               "samples | re-initializations |\n|---|---|---|---|---|---|---|---|---|---|\n");
   for (int c = 0; c < kCases; ++c) {
     const Sums& x = defaults[static_cast<std::size_t>(c)];
+    if (x.runs == 0) continue;
     std::printf("| %s | %.1f | %d | **%.2f** | %.1f %% | %s / %s | %d | %s | **%lld** | %lld |\n", names[c],
                 x.normal_s / 60.0, x.false_episodes, x.per_minute(), 100.0 * x.alarm_normal_s / std::max(x.normal_s, 1e-9),
                 seconds(x.shortest).c_str(), seconds(x.runs && x.longest > 0.0 ? x.longest : NAN).c_str(),
                 x.max_changes_per_second, seconds(x.shortest_interval).c_str(), static_cast<long long>(x.missed),
                 static_cast<long long>(x.reinitializations));
   }
-  std::printf("\n### Trade-off at 20 fps (same inputs): false episodes per minute of normal running / alarm share / "
-              "missed samples\n\n| bound \\ clear dwell |");
-  for (double d : dwells) std::printf(" %.2f s, no occlusion | %.2f s, occlusions |", d, d);
-  std::printf("\n|---|");
-  for (std::size_t i = 0; i < dwells.size(); ++i) std::printf("---|---|");
-  std::printf("\n");
-  for (std::size_t a = 0; a < multipliers.size(); ++a) {
-    std::printf("| %s |", multipliers[a].label);
-    for (std::size_t b = 0; b < dwells.size(); ++b) {
-      for (int c = 0; c < 2; ++c) {
-        const Sums& x = sweep[a * dwells.size() + b][static_cast<std::size_t>(c)];
-        std::printf(" %.2f / %.1f %% / %lld |", x.per_minute(), 100.0 * x.alarm_normal_s / std::max(x.normal_s, 1e-9),
-                    static_cast<long long>(x.missed));
-      }
-    }
+  if (!only_defaults_at_5fps) {
+    std::printf("\n### Trade-off at 20 fps (same inputs): false episodes per minute of normal running / alarm share / "
+                "missed samples\n\n| bound \\ clear dwell |");
+    for (double d : dwells) std::printf(" %.2f s, no occlusion | %.2f s, occlusions |", d, d);
+    std::printf("\n|---|");
+    for (std::size_t i = 0; i < dwells.size(); ++i) std::printf("---|---|");
     std::printf("\n");
+    for (std::size_t a = 0; a < multipliers.size(); ++a) {
+      std::printf("| %s |", multipliers[a].label);
+      for (std::size_t b = 0; b < dwells.size(); ++b) {
+        for (int c = 0; c < 2; ++c) {
+          const Sums& x = sweep[a * dwells.size() + b][static_cast<std::size_t>(c)];
+          std::printf(" %.2f / %.1f %% / %lld |", x.per_minute(), 100.0 * x.alarm_normal_s / std::max(x.normal_s, 1e-9),
+                      static_cast<long long>(x.missed));
+        }
+      }
+      std::printf("\n");
+    }
   }
   std::sort(bad.begin(), bad.end(), [](const BadStart& a, const BadStart& b) {
     return a.fps != b.fps ? a.fps > b.fps : a.seed < b.seed;
   });
   std::printf("\n### Corrupted calibration: 1 %% scale error in both triads, hand-3d, %g s\n\n| fps | seeds | missed "
-              "samples | first epoch outside the bound, s (max) | alarm lag after it, s (max) | last epoch > 1 mm, s "
-              "(median / max) | re-initializations (median) |\n|---|---|---|---|---|---|---|\n",
+              "samples | first epoch outside the bound, s (max) | alarm lag after it, s (max) | under 1 mm for 1 s "
+              "from, s (median / max) | seeds under 1 mm within 5 s | epochs > 1 mm after 5 s | tip RMS after 5 s, mm "
+              "(median / max) | max error after 5 s, mm (median / max) | alarm share after 5 s (median) | last epoch "
+              "> 1 mm, s (median / max) | re-initializations (median) |\n|---|---|---|---|---|---|---|---|---|---|---|"
+              "---|---|\n",
               std::min(duration, 20.0));
   for (double fps : {20.0, 5.0}) {
     std::int64_t missed = 0;
     double first = -1.0, lag = -1.0;
-    std::vector<double> last;
-    std::vector<double> reinit;
+    std::vector<double> last, reinit, back, rms, worst, alarm_share;
+    double over = 0.0;
+    int recovered = 0;
     for (const BadStart& b : bad) {
       if (b.fps != fps) continue;
+      back.push_back(b.back_under_s < 0.0 ? INFINITY : b.back_under_s);
+      recovered += b.back_under_s >= 0.0 && b.back_under_s <= 5.0 ? 1 : 0;
+      rms.push_back(b.rms_after_5s_m * 1e3);
+      worst.push_back(b.max_after_5s_m * 1e3);
+      alarm_share.push_back(b.alarm_share_after_5s);
+      over += b.over_share_after_5s;
       missed += b.missed;
       first = std::max(first, b.first_outside_s);
       lag = std::max(lag, b.alarm_lag_s);
@@ -229,11 +271,14 @@ int continuity(int seeds, std::uint64_t first_seed, double duration, int threads
                    static_cast<long long>(b.reinitializations));
     }
     if (last.empty()) continue;
-    std::sort(last.begin(), last.end());
-    std::sort(reinit.begin(), reinit.end());
-    std::printf("| %g | %zu | **%lld** | %s | %s | %s / %s | %g |\n", fps, last.size(), static_cast<long long>(missed),
-                seconds(first).c_str(), seconds(lag).c_str(), seconds(last[last.size() / 2]).c_str(),
-                seconds(last.back()).c_str(), reinit[reinit.size() / 2]);
+    for (auto* v : {&last, &reinit, &back, &rms, &worst, &alarm_share}) std::sort(v->begin(), v->end());
+    const std::size_t mid = last.size() / 2;
+    std::printf("| %g | %zu | **%lld** | %s | %s | %s / %s | %d | %.2f %% | %.3f / %.3f | %.2f / %.2f | %.2f | %s / %s | %g "
+                "|\n",
+                fps, last.size(), static_cast<long long>(missed), seconds(first).c_str(), seconds(lag).c_str(),
+                seconds(back[mid]).c_str(), seconds(back.back()).c_str(), recovered, 100.0 * over / last.size(),
+                rms[mid], rms.back(), worst[mid], worst.back(), alarm_share[mid], seconds(last[mid]).c_str(),
+                seconds(last.back()).c_str(), reinit[mid]);
   }
   return 0;
 }
@@ -246,6 +291,7 @@ int main(int argc, char** argv) {
       int seeds = 20, threads = 1;
       std::uint64_t first_seed = 1;
       double duration = 60.0;
+      bool only_5fps = false;
       for (int j = 1; j + 1 < argc; ++j) {
         const std::string arg = argv[j];
         if (arg == "--seeds") seeds = std::stoi(argv[j + 1]);
@@ -253,7 +299,12 @@ int main(int argc, char** argv) {
         else if (arg == "--duration") duration = std::stod(argv[j + 1]);
         else if (arg == "--threads") threads = std::max(1, std::stoi(argv[j + 1]));
       }
-      return continuity(seeds, first_seed, duration, threads);
+      bool only_20fps = false;
+      for (int j = 1; j < argc; ++j) {
+        if (std::string(argv[j]) == "--only-5fps-and-calibration") only_5fps = true;
+        if (std::string(argv[j]) == "--only-20fps") only_20fps = true;
+      }
+      return continuity(seeds, first_seed, duration, threads, only_5fps, only_20fps);
     }
   }
   int seeds = 20;

@@ -399,25 +399,38 @@ void Eskf::remember(const LoggedMeasurement& m) {
 Quat Eskf::reinitialized_attitude(const LoggedMeasurement& fix, Mat3* attitude_covariance) {
   const EskfReinitialization& r = options_.reinitialization;
   const double sigma0 = initial_.attitude_sigma_rad;
-  const Quat own = nominal_.imu.q_nb;
+  const Quat own = nominal_.imu.q_nb;  // at the fix's epoch E
   *attitude_covariance = sigma0 * sigma0 * Mat3::Identity();
   if (!have_shaft_ || std::abs(ns_to_seconds(fix.t_ns - latest_shaft_.t_ns)) > r.max_shaft_age_s) return own;
+  // The shaft direction is compared with the own attitude at ITS epoch S (usually the frame set before the fix,
+  // since a frame set's shaft arrives after its tip): the snapshot there, then the gyro's rotation from S to E.
+  const std::int64_t shaft_epoch =
+      nearest_epoch(ns_to_seconds(latest_shaft_.t_ns - t0_ns_) + nominal_.time_offset_s);
+  if (shaft_epoch > newest_epoch_ || shaft_epoch < 1) return own;
+  const Snapshot& snapshot = snapshots_[static_cast<std::size_t>(
+      (shaft_epoch / options_.snapshot_stride) % snapshots_.size())];
+  if (snapshot.epoch != shaft_epoch) return own;
+  Quat s_to_e = Quat::Identity();  // body rotation from S to E
+  for (std::int64_t e = shaft_epoch + 1; e <= newest_epoch_; ++e) {
+    s_to_e = s_to_e * quat_from_rotvec(corrected(increment_at(e)).delta_theta);
+  }
+  const Quat own_at_shaft = snapshot.nominal.imu.q_nb;
   const Vec3 d = latest_shaft_.value.normalized();
-  const Vec3 predicted = (own * options_.shaft_axis_b).normalized();
+  const Vec3 predicted = (own_at_shaft * options_.shaft_axis_b).normalized();
   const Vec3 axis = predicted.cross(d);
   const double angle = std::atan2(axis.norm(), predicted.dot(d));
   const double shaft_variance = 0.5 * latest_shaft_.covariance.trace();
   const double sigma_perpendicular2 = std::max(sigma0 * sigma0, shaft_variance);
   if (angle * angle <= gate_threshold_[2] * (shaft_variance + sigma0 * sigma0)) return own;
 
-  // Rebuild: the tool axis onto d, then the rotation about d from gravity.
-  Quat q = own;
-  if (axis.norm() > 0.0) q = quat_from_rotvec(axis.normalized() * angle) * own;
-  const double window = std::max(r.gravity_window_s, 0.0);
+  // Rebuild at S: the tool axis onto d, then the rotation about d from gravity.
+  Quat q = own_at_shaft;
+  if (axis.norm() > 0.0) q = quat_from_rotvec(axis.normalized() * angle) * own_at_shaft;
   Vec3 sum_b = Vec3::Zero();
-  Mat3 to_epoch = Mat3::Identity();  // body axes of epoch e → body axes of the newest epoch
+  Mat3 to_epoch = Mat3::Identity();  // body axes of epoch e → body axes of S
   double span = 0.0;
-  for (std::int64_t e = newest_epoch_; e >= 1 && e > newest_epoch_ - (kIncrementRing - 2) && span < window; --e) {
+  for (std::int64_t e = shaft_epoch; e >= 1 && e > newest_epoch_ - (kIncrementRing - 2) && span < r.gravity_window_s;
+       --e) {
     const ImuIncrement inc = corrected(increment_at(e));
     sum_b += to_epoch * inc.delta_velocity;
     to_epoch = to_epoch * quat_from_rotvec(-inc.delta_theta).toRotationMatrix();
@@ -435,9 +448,11 @@ Quat Eskf::reinitialized_attitude(const LoggedMeasurement& fix, Mat3* attitude_c
   } else {
     sigma_about2 = std::max(sigma_about2, sigma0 * sigma0);  // the own rotation about d is kept
   }
-  *attitude_covariance = sigma_perpendicular2 * across + sigma_about2 * d * d.transpose();
+  const Vec3 de = ((q * s_to_e).normalized() * options_.shaft_axis_b).normalized();  // the tool axis at E
+  const Mat3 across_e = Mat3::Identity() - de * de.transpose();
+  *attitude_covariance = sigma_perpendicular2 * across_e + sigma_about2 * de * de.transpose();
   ++diagnostics_.rebuilt_attitudes;
-  return q.normalized();
+  return (q * s_to_e).normalized();
 }
 
 void Eskf::reinitialize(const LoggedMeasurement& fix) {

@@ -36,8 +36,11 @@
 //  - velocity: the chord of the two latest fixes within max_fix_span_s, (p₂ − p₁)/(t₂ − t₁), the velocity at
 //    the middle of their interval: σ_v = √(σ₁² + σ₂²)/Δt + a_allow·Δt/2 (a_allow: the motion's acceleration);
 //    without such a pair the filter's own velocity with σ = velocity_sigma_m_s;
-//  - attitude: its own where still consistent with the latest shaft direction d (within max_shaft_age_s): the
-//    angle between Ĉu and d inside the χ²₂ gate of σ_d² + σ₀² (σ₀ the initial attitude σ); otherwise rebuilt:
+//  - attitude: its own where still consistent with the latest shaft direction d (within max_shaft_age_s),
+//    compared at the shaft's own epoch S (a frame set's shaft arrives after its tip, so d is usually one frame
+//    older than the fix, when a hand turning at 2 rad/s is 0.1 rad away): the angle between Ĉ_S u and d inside
+//    the χ²₂ gate of σ_d² + σ₀² (σ₀ the initial attitude σ); otherwise rebuilt at S, then carried to E by the
+//    gyro's rotation over S..E:
 //    the smallest rotation that takes Ĉu onto d (the tool axis from vision, exact to σ_d), then the rotation
 //    about d that brings the mean specific force of the last gravity_window_s (gyro-rotated into the body axes
 //    of E) closest to −g in the plane normal to d (skipped within 17° of vertical, where gravity cannot see
