@@ -182,12 +182,23 @@ class TipCalibrationResult:
 
 
 def park_stage(stage: Stage, position_m: tuple[float, float, float], timeout_s: float = 30.0) -> None:
-    for axis, target in zip(("x", "y", "z"), position_m):
-        if axis not in stage.axes:
+    """Every axis enabled and parked: the carriage at ``position_m`` and each rotary wrist axis at its neutral angle
+    (0 rad, or the nearest end of its travel); waits until all of them are there. An axis left disabled would read
+    SWITCH ON DISABLED to the wait, so none is skipped."""
+    targets = dict(zip(("x", "y", "z"), position_m))
+    moved: list[str] = []
+    for axis in stage.axes:
+        if axis in targets:
+            target, velocity = targets[axis], 0.05
+        elif stage.axis_kind(axis) == "rotary":
+            low, high = stage.travel(axis)
+            target, velocity = min(max(0.0, low), high), 0.5
+        else:
             continue
         stage.enable(axis)
-        stage.move_to(axis, target, 0.05)
-    for axis in stage.axes:
+        stage.move_to(axis, target, velocity)
+        moved.append(axis)
+    for axis in moved:
         stage.wait_reached(axis, timeout_s)
 
 
