@@ -1,8 +1,8 @@
 """The production run itself, on the emulated station: ``tiptrack run`` with the default sequence (self-check,
-IMU calibration, thermal soak and ramp, tip calibration, accuracy trial) ends with PASS and every output
-(issue 6, acceptance 1); the calibration file loads back into the core; the report opens in headless Chromium
-without errors and its screenshot shows the plots (acceptance 6); a deliberately corrupted IMU calibration (1 %
-scale error, validly re-signed) does not pass the trial silently (acceptance 4, the framework side).
+IMU calibration, thermal soak and ramp, tip calibration, registration, accuracy trial) ends with PASS and every
+output; the calibration file loads back into the core; the report opens in headless Chromium without errors and
+its screenshot shows the plots; known-bad tools (the run's own calibration with the gyro scale factors 1 % off,
+or the tip offset 1.5 mm off, validly re-signed) FAIL the trial through the reference.
 
 The run takes minutes: it is done once per module and shared.
 """
@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SCREENSHOT = ROOT / "tools" / "report_screenshot"
 
 
-PROCEDURES = ("imu_calibration", "thermal", "tip_calibration", "accuracy_trial")
+PROCEDURES = ("imu_calibration", "thermal", "tip_calibration", "registration", "accuracy_trial", "static_accuracy")
 
 
 @pytest.mark.parametrize("name", PROCEDURES)
@@ -96,25 +96,48 @@ def test_the_report_opens_in_headless_chromium_without_errors(production: dict[s
     assert shot.stat().st_size > 50_000
 
 
-@pytest.mark.slow  # a second full accuracy trial (4 x 62 s)
-def test_a_corrupted_imu_calibration_does_not_pass_the_trial_silently(production: dict[str, Any],
-                                                                       tmp_path: Path) -> None:
+def _known_bad(production: dict[str, Any], tmp_path: Path, corrupt: Any) -> tuple[subprocess.CompletedProcess[str],
+                                                                                  dict[str, Any]]:
+    """The production run's calibration, corrupted by ``corrupt(sections)`` and validly re-signed, through
+    ``tiptrack run --calibration`` (the registration and the trial run again on a fresh station of the same
+    seed)."""
     good = load_calibration(production["folder"] / "calibration.yaml")
     sections = copy.deepcopy(good.sections())
-    for triad in ("gyro", "accel"):
-        sections["imu"][triad]["scale_factor"] = [k + 0.01 for k in sections["imu"][triad]["scale_factor"]]
+    corrupt(sections)
     corrupted = tmp_path / "corrupted.yaml"
     write_calibration(corrupted, build_document(tool_serial=SERIAL, created="2026-12-13T00:00:00Z",
                                                 software=good.document["software"], station="emulated",
                                                 operator="test", sections=sections, provenance={}))
     result = subprocess.run([sys.executable, "-m", "tiptrack.cli", "run", "--tool-serial", SERIAL, "--out",
-                             str(tmp_path / "out"), "--seed", "1", "--phases", "self_check,accuracy_trial",
-                             "--calibration", str(corrupted)], capture_output=True, text=True, timeout=1200)
-    record = json.loads((tmp_path / "out" / SERIAL / "record.json").read_text())
-    trial = [m for m in record["measurements"] if m["phase"] == "accuracy_trial"]
-    alarms = [m for m in trial if "alarm" in m["name"].lower() and m["value"] is True]
-    assert record["outcome"] == "FAIL" or alarms, (result.returncode, [(m["name"], m["value"], m["outcome"]) for m in trial])
-    assert result.returncode in (0, 1)
+                             str(tmp_path / "out"), "--seed", "1", "--phases", "self_check,registration,accuracy_trial",
+                             "--calibration", str(corrupted)], capture_output=True, text=True, timeout=1400)
+    return result, json.loads((tmp_path / "out" / SERIAL / "record.json").read_text())
+
+
+def _failed(record: dict[str, Any]) -> list[str]:
+    return [m["name"] for m in record["measurements"] if m["phase"] == "accuracy_trial" and m["outcome"] == "FAIL"]
+
+
+@pytest.mark.slow  # the registration and a second full accuracy trial (4 x 62 s)
+def test_a_tool_whose_gyro_scale_factors_are_1_percent_off_fails_through_the_reference(
+        production: dict[str, Any], tmp_path: Path) -> None:
+    def corrupt(sections: dict[str, Any]) -> None:
+        sections["imu"]["gyro"]["scale_factor"] = [k + 0.01 for k in sections["imu"]["gyro"]["scale_factor"]]
+
+    result, record = _known_bad(production, tmp_path, corrupt)
+    assert record["outcome"] == "FAIL" and result.returncode == 1, (result.returncode, _failed(record))
+    assert any(name.startswith("trial.gyro_scale_") for name in _failed(record)), _failed(record)
+
+
+@pytest.mark.slow  # the registration and a second full accuracy trial (4 x 62 s)
+def test_a_tool_whose_tip_offset_is_1_5_mm_off_fails_through_the_reference(production: dict[str, Any],
+                                                                           tmp_path: Path) -> None:
+    def corrupt(sections: dict[str, Any]) -> None:
+        sections["tip"]["offset_b_m"][0] += 1.5e-3
+
+    result, record = _known_bad(production, tmp_path, corrupt)
+    assert record["outcome"] == "FAIL" and result.returncode == 1, (result.returncode, _failed(record))
+    assert any(name.startswith("trial.lever_arm_x") for name in _failed(record)), _failed(record)
 
 
 @pytest.mark.slow  # the soak's own length (CI covers the same mechanics with chamber_steps in test_run.py)
@@ -190,10 +213,11 @@ def agreement_in_sigma(a: dict[str, Any], b: dict[str, Any]) -> dict[str, float]
     return out
 
 
-def run_from_another_process(folder: Path, seed: int, serial: str, phases: str, block_truth: bool
+def run_from_another_process(folder: Path, seed: int, serial: str, phases: str | None, block_truth: bool
                              ) -> tuple[subprocess.CompletedProcess[str], dict[str, Any]]:
     """``tiptrack run`` against ``tiptrack emulate --write-station`` in another process (the emulated operator
-    through its socket), the emulator's truth blocked throughout when asked (every read of it raises)."""
+    through its socket), the emulator's truth blocked throughout when asked (every read of it raises); ``phases``
+    None: the default sequence."""
     from tiptrack.station.backdoor_client import BackdoorError
     from tiptrack_testing.served_emulator import served_emulator
 
@@ -202,8 +226,9 @@ def run_from_another_process(folder: Path, seed: int, serial: str, phases: str, 
             emulator.request({"op": "block_truth", "blocked": True})
         result = subprocess.run([sys.executable, "-m", "tiptrack.cli", "run", "--tool-serial", serial, "--out",
                                  str(folder / "out"), "--station", str(emulator.station_file), "--operator",
-                                 emulator.operator, "--state-dir", str(folder / "state"), "--phases", phases],
-                                capture_output=True, text=True, timeout=1800)
+                                 emulator.operator, "--state-dir", str(folder / "state"),
+                                 *(["--phases", phases] if phases else [])],
+                                capture_output=True, text=True, timeout=3600)
         if block_truth:  # it stayed blocked: nothing could have read it
             with pytest.raises(BackdoorError, match="TruthBlocked"):
                 emulator.truth()
@@ -230,20 +255,30 @@ def test_the_same_phases_from_another_process_with_the_truth_blocked_agree_with_
     assert ratios[worst] <= 2.0, sorted(ratios.items(), key=lambda kv: -kv[1])[:5]
 
 
-@pytest.mark.slow  # the six phases twice, one in process, one through a station file (about 10 minutes each)
-def test_the_calibration_phases_from_another_process_equal_the_in_process_ones_within_2_sigma(tmp_path: Path) -> None:
-    phases = "self_check,imu_noise,imu_calibration,thermal_soak,thermal_ramp,tip_calibration"
+@pytest.mark.slow  # the whole sequence twice, in process and through a station file (about 30 minutes each)
+def test_the_whole_sequence_from_another_process_gives_the_in_process_verdicts(tmp_path: Path) -> None:
+    """Every default phase, accuracy trial included, against an emulator in another process with its truth
+    blocked: PASS, each phase's and each measurement's verdict (pass, fail or inconclusive) equal to the
+    in-process run of the same seed, and the calibration estimates within 2 sigma of it."""
     serial = "TT-000005"
     local_run = subprocess.run([sys.executable, "-m", "tiptrack.cli", "run", "--tool-serial", serial, "--out",
-                                str(tmp_path / "local"), "--seed", "5", "--phases", phases], capture_output=True,
-                               text=True, timeout=1800)
+                                str(tmp_path / "local"), "--seed", "5"], capture_output=True, text=True, timeout=3600)
     assert local_run.returncode == 0, local_run.stderr[-3000:]
     local = json.loads((tmp_path / "local" / serial / "record.json").read_text())
-    result, remote = run_from_another_process(tmp_path / "remote", 5, serial, phases, block_truth=True)
+    result, remote = run_from_another_process(tmp_path / "remote", 5, serial, None, block_truth=True)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     assert remote["outcome"] == local["outcome"] == "PASS"
     assert {p["name"]: p["outcome"] for p in remote["phases"]} == {p["name"]: p["outcome"] for p in local["phases"]}
-    assert all(p["outcome"] == "answered" for p in remote["prompts"]) and len(remote["prompts"]) == 7
+    assert "accuracy_trial" in {p["name"] for p in remote["phases"]}
+    def verdict(outcome: str) -> str:  # a MARGINAL pass is a pass: the two runs' numbers differ within noise
+        return "PASS" if outcome in ("PASS", "MARGINAL", "INFO") else outcome
+
+    verdicts = {(m["phase"], m["name"]): verdict(m["outcome"]) for m in local["measurements"]}
+    remote_verdicts = {(m["phase"], m["name"]): verdict(m["outcome"]) for m in remote["measurements"]}
+    assert remote_verdicts == verdicts, {k: (verdicts.get(k), v) for k, v in remote_verdicts.items()
+                                         if verdicts.get(k) != v}
+    assert all(p["outcome"] == "answered" for p in remote["prompts"])
+    assert len(remote["prompts"]) == len(local["prompts"])
     ratios = agreement_in_sigma(local, remote)
     worst = max(ratios, key=ratios.get)
     print(f"worst agreement: {worst} at {ratios[worst]:.2f} sigma over {len(ratios)} estimates")
