@@ -21,6 +21,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,6 +31,9 @@ from tiptrack.devices.cameras_aravis import AravisCameraSet, CameraSettings
 from tiptrack.emulators.gige_cameras import BACKLOG_FRAMES, EmulatedCameraSet, PoseSource
 from tiptrack.emulators.sim_clock import MAX_LAG_S, SimulatedClock
 from tiptrack.emulators.world import World
+from tiptrack.errors import InputError
+from tiptrack.station.config import EmulatorSection, load_station
+from tiptrack.station.factory import emulator_spec
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -249,3 +253,20 @@ def test_a_restarted_free_run_sends_nothing_exposed_before_its_start() -> None:
             assert int(first.t_ns.min()) >= started_ns
             s.driver.stop()
 
+
+def test_the_station_file_chooses_the_pacing(tmp_path: Path) -> None:
+    """``emulator.camera_pacing`` (world by default) reaches the emulated cameras through the factory; a bad value
+    is refused naming the file, the field and the value."""
+    assert EmulatorSection().camera_pacing == "world"
+    with pytest.raises(ValueError):
+        EmulatorSection(camera_pacing="fast")
+    bad = tmp_path / "station.yaml"
+    bad.write_text("name: bad\nemulated: true\nemulator:\n  camera_pacing: fast\n")
+    with pytest.raises(InputError) as refused:
+        load_station(bad)
+    assert str(bad) in str(refused.value) and "emulator.camera_pacing" in str(refused.value)
+    assert "'fast'" in str(refused.value) and "'world' or 'wall'" in str(refused.value)
+    station = load_station("emulated")
+    assert emulator_spec(station).camera_pacing == "world"
+    wall = station.model_copy(update={"emulator": station.emulator.model_copy(update={"camera_pacing": "wall"})})
+    assert emulator_spec(wall).camera_pacing == "wall"

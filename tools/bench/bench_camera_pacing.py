@@ -13,7 +13,8 @@ For each pacing, on the built-in emulated station at speed None (the production 
 * a plain acquisition through the station's AravisCameraSet: --seconds of simulated time at --fps with the tool
   in the divot, every set read as it comes: wall time, sets, dropped and refused.
 
-The pacing is set on the emulated camera set right after the station opens, before anything acquires.
+The pacing is set on the emulated camera set right after the station opens, before anything acquires (as the
+station file's ``emulator.camera_pacing`` would set it).
 
 Usage (root, for the cameras' network namespace):
     .venv/bin/python tools/bench/bench_camera_pacing.py [--phases self_check,tip_calibration] [--seconds 60]

@@ -36,6 +36,7 @@ class EmulatedStationSpec:
     cameras: bool = True  # serve the emulated cameras when the core supports them (see camera_support)
     geometry: Any = None  # the camera rig the cameras render (a _core.CameraRig); None: no cameras
     camera_interface: str = "auto"  # tiptrack.emulators.gige_cameras: "auto" | "gige" | "fake"
+    camera_pacing: str = "world"  # tiptrack.emulators.gige_cameras: "world" | "wall" (docs/cameras.md, "Pacing")
     camera_fps: float = 20.0
     tool_serial: str = ""  # the label on the tool in the world (what the operator scans); "" = TT-<seed>
     placement: StagePlacement = field(default_factory=StagePlacement)  # the stage in the navigation frame
@@ -124,7 +125,7 @@ class EmulatedStation:
         from tiptrack.emulators.gige_cameras import EmulatedCameraSet
 
         self.cameras = EmulatedCameraSet(self.world, self.spec.geometry, fps=self.spec.camera_fps,
-                                         interface=self.spec.camera_interface)
+                                         interface=self.spec.camera_interface, pacing=self.spec.camera_pacing)
         served = self.cameras.start()
         self.backdoor.cameras = self.cameras
         self.hands.cameras = self.cameras  # they render the tool once it is moved into their view

@@ -437,6 +437,10 @@ class EmulatorSection(_Section):
     serve_cameras: bool = True  # serve the rig's cameras (when the core has the camera layer)
     # GigE Vision cameras in a network namespace, Aravis' in-process fake, or the first that works (docs/cameras.md)
     camera_interface: Literal["auto", "gige", "fake"] = "auto"
+    # how the emulated GigE cameras send their frames (docs/cameras.md, "Pacing"): as soon as the world has rendered
+    # them ("world": an unpaced world is not held to the host's frame rate in wall time, a paced one sends at its
+    # speed factor), or at the host's frame rate in wall time, whatever the world's speed ("wall")
+    camera_pacing: Literal["world", "wall"] = "world"
 
 
 class StationConfig(_Section):

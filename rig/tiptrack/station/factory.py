@@ -170,7 +170,8 @@ def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = No
 
         geometry = rig_preset(config.geometry.rig)
     return EmulatedStationSpec(bench=bench, stage=stage, cameras=serve_cameras, geometry=geometry,
-                               camera_interface=config.emulator.camera_interface, tool_serial=tool_serial,
+                               camera_interface=config.emulator.camera_interface,
+                               camera_pacing=config.emulator.camera_pacing, tool_serial=tool_serial,
                                placement=stage_placement(config),
                                divot_offset_stage_m=tuple(config.geometry.divot.offset_stage_m))
 
