@@ -1,4 +1,4 @@
-"""``tiptrack emulate`` as a separate process, driven only by third-party clients (issue 5, acceptance 6):
+"""``tiptrack emulate`` as a separate process, driven only by third-party clients:
 minimalmodbus reads the chamber's PV, python-can + canopen reads the stage's identity object over SDO, raw
 pyserial bytes ping the MIP IMU and ask the ESP300 its version, and the backdoor socket returns the truth.
 Nothing here imports a TipTrack driver."""

@@ -1,4 +1,4 @@
-"""Acceptance 2 of issue 6 at the station level: the IMU calibration and the thermal tests, run through
+"""The IMU calibration and the thermal tests at the station level, run through
 ``open_station`` on the emulated station, against the emulator's truth.
 
 * five seeds (five units with different true errors): accel and gyro scale factors within 100 ppm,

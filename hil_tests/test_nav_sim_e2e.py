@@ -25,7 +25,7 @@ def test_nav_sim_sixty_seconds_hand_motion(tmp_path: Path) -> None:
     report = json.loads(json_path.read_text())
     ideal = {c["t_s"]: c for c in report["cases"]["ideal"]["checkpoints"]}
     assert sorted(ideal) == [1.0, 10.0, 60.0]
-    # Issue 2 acceptance 2: the mechanization alone stays below 0.1 mm over the first 10 s.
+    # The mechanization alone stays below 0.1 mm over the first 10 s.
     assert ideal[10.0]["tip_error_max_m"] < 0.1e-3
     # With sensor errors the error grows with time (the reason for the cameras).
     calibrated = [c["tip_error_rms_m"] for c in report["cases"]["calibrated"]["checkpoints"]]

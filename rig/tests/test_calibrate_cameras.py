@@ -1,4 +1,4 @@
-"""calibrate-cameras on the real stereo set (issue 3 acceptance 2) and its input errors.
+"""calibrate-cameras on the real stereo set and its input errors.
 
 The real photographs are read from $TIPTRACK_STEREO_REAL or shared/data/stereo-real beside the checkout (or above
 it); the tests skip only if they are absent.

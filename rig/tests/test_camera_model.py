@@ -1,4 +1,4 @@
-"""Acceptance 1: CameraModel matches cv2.projectPoints to 1e-9 px and unprojection inverts it to 1e-9."""
+"""CameraModel matches cv2.projectPoints to 1e-9 px and unprojection inverts it to 1e-9."""
 
 from __future__ import annotations
 

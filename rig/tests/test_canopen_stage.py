@@ -1,5 +1,5 @@
 """The reference stage: motion physics, the CiA 402 drive emulator, python-can + canopen's BaseNode402 against it
-(issue 5, acceptance 2) and the CanopenStage driver with every CAN fault (acceptance 5).
+and the CanopenStage driver with every CAN fault.
 
 Everything runs on a simulated clock at speed factor 2 over the emulated slcan adapter's pty. "Within the
 deadline" is checked in run time: a call given ``timeout_s`` never raises before ``timeout_s`` has passed on the
@@ -239,7 +239,7 @@ def rig() -> Iterator[Rig]:
 
 def test_canopen_basenode402_enables_moves_and_reads_back(rig: Rig, tmp_path: Path,
                                                           caplog: pytest.LogCaptureFixture) -> None:
-    """Acceptance 2: a third-party CiA 402 master (canopen.BaseNode402 on python-can's slcan) drives an axis."""
+    """A third-party CiA 402 master (canopen.BaseNode402 on python-can's slcan) drives an axis."""
     caplog.set_level(logging.ERROR, logger="canopen")  # it warns on every SDO fallback (we map no PDOs)
     eds = tmp_path / "stage_x.eds"
     eds.write_text(rig.stage.eds("x"))

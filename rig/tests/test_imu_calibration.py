@@ -1,4 +1,4 @@
-"""IMU calibration on the two-axis table (issue 6, acceptance 2): the calibrated model against the core's, the
+"""IMU calibration on the two-axis table: the calibrated model against the core's, the
 estimator on exact synthetic windows, static detection, and one full run against the emulated IMU's truth.
 
 The full run: the emulated serial bench (rate table, chamber, IMU; rig/tiptrack_testing/emulated_bench.py) at speed

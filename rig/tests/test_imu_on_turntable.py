@@ -1,5 +1,5 @@
-"""The IMU on the rate table inside the chamber, read through the MIP driver (issue 5, acceptance 3 and a short
-version of 4): the table's rotation is the IMU's true rate (Earth rate off), the chamber's temperature reaches
+"""The IMU on the rate table inside the chamber, read through the MIP driver (with a short version of the 2-hour
+soak benchmark): the table's rotation is the IMU's true rate (Earth rate off), the chamber's temperature reaches
 the sensor through both lags, and the stream loses nothing.
 
 The expected readings are computed here from the unit's drawn parameters (``ImuPhysics.parameters``), by the

@@ -20,7 +20,8 @@ def _ideal(duration_s: float, rate_hz: float) -> np.ndarray:
 
 
 def test_ideal_mechanization_keeps_the_tip_within_a_tenth_of_a_millimetre_for_ten_seconds() -> None:
-    # Issue 2 acceptance 2 through the user's path (the C++ suite checks the same on its own trajectory seed).
+    # The strapdown specification's < 0.1 mm over the first 10 s, through the user's path (the C++ suite checks the
+    # same on its own trajectory seed).
     at100 = _ideal(10.0, 100.0)
     at200 = _ideal(10.0, 200.0)
     assert at100.max() < 0.1e-3

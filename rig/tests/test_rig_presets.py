@@ -1,4 +1,4 @@
-"""Thesis preset (Tables 4/5) and acceptance 6: semicircle versus straight line coverage of a 0.5 m cube."""
+"""Thesis preset (Tables 4/5) and the coverage check: semicircle versus straight line coverage of a 0.5 m cube."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""slcan (Lawicel) framing and CANopen SDO transfers, byte for byte (issue 5, acceptance 1).
+"""slcan (Lawicel) framing and CANopen SDO transfers, byte for byte.
 
 The frame examples are the ones printed in adapter manuals (Lawicel CAN232/CANUSB, Titan USB-2CAN, ICP DAS
 I-7530): ``t00231199FF`` is id 0x002 with data 11 99 FF, ``t10021133`` id 0x100 with 11 33, ``r0023`` a remote

@@ -1,4 +1,4 @@
-"""Thermal tests (issue 6, thesis §2.1.3): the temperature model (order by cross-validation, the dT/dt term,
+"""Thermal tests (thesis §2.1.3): the temperature model (order by cross-validation, the dT/dt term,
 the refusal of a too-narrow span), the soak's resume, and one soak and one ramp against the emulated unit's
 truth: after compensation the bias residual over -20..60 degC is at most 10 % of the uncompensated spread.
 
@@ -58,8 +58,9 @@ def _fraction(result: object, bench: EmulatedBench) -> dict[str, float]:
     return {triad: thermal_bias_check(result.model, physics, triad).fraction for triad in ("gyro", "accel")}
 
 
-# slow: an acceptance check of issue 6 item 2 that does not hold on every run yet (bias limits on fresh units,
-# RLS-vs-batch agreement, soak residual in temperature order; docs/procedures-imu.md); run with --run-slow.
+# slow: an acceptance check of the IMU calibration and thermal limits that does not hold on every run yet (bias
+# limits on fresh units, RLS-vs-batch agreement, soak residual in temperature order; docs/procedures-imu.md); run
+# with --run-slow.
 @pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_soak_refuses_a_narrow_span_resumes_and_compensates_the_bias_to_a_tenth_of_its_spread() -> None:

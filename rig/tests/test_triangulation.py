@@ -1,4 +1,4 @@
-"""Acceptance 5 (fast form): one camera corrupted by 15 px in 10 % of frames on the thesis rig.
+"""Robust triangulation (fast form): one camera corrupted by 15 px in 10 % of frames on the thesis rig.
 
 The bench (tools/bench/bench_triangulation.py) runs 20 000 frames; here 2000 frames keep the p95 estimate
 within a few per cent (the p95 of 2000 samples has ≈ 2.5 % relative spread), far from the 3x bound."""
