@@ -474,7 +474,7 @@ void bind_render_detect(py::module_& m) {
         return make_thesis_detection_scenario(o);
       },
       py::arg("seed") = 1, py::arg("trajectory") = "hand-3d", py::arg("frame_rate_hz") = 20.0, py::arg("start_s") = 0.0,
-      py::arg("render") = RenderOptions{}, "Acceptance-4 scenario: thesis rig, default pen on the trajectory, 20 frames/s.");
+      py::arg("render") = RenderOptions{}, "Detection scenario: thesis rig, default pen on the trajectory, 20 frames/s.");
 
   // ---- detection -------------------------------------------------------------------------------------------
   m.def("detection_status_names", &status_names, "Names of the status codes returned in result arrays.");

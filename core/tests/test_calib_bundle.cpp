@@ -1,4 +1,4 @@
-// Joint bundle adjustment on synthetic observations of a 4-camera semicircle rig (issue 3 acceptance 3,
+// Joint bundle adjustment on synthetic observations of a 4-camera semicircle rig (rig calibration accuracy,
 // observation-level: exact projections of known corners + 0.2 px Gaussian noise; the image renderer is
 // tested separately). Pipeline as in production: single-camera Zhang → initial rig → joint BA.
 #include "tiptrack/vision/calib_bundle.hpp"

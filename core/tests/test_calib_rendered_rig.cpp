@@ -1,4 +1,4 @@
-// Issue 3, acceptance item 3, on the thesis rig: joint calibration from checkerboards waved in front of the
+// Rig calibration accuracy on the thesis rig: joint calibration from checkerboards waved in front of the
 // four cameras (calib_synthetic_rig.hpp), world = the registration board pose seen by all cameras, registered to
 // the navigation frame by that board's known pose (calib_rig.hpp).
 //  - NoisyTruthCornersMeetTheAcceptance: corner source (b), the renderer's exact corners + N(0, 0.2 px) per

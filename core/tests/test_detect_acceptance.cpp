@@ -1,4 +1,4 @@
-// Issue 3, acceptance 4: detection on rendered frames of the thesis rig with motion blur at hand speeds; the
+// Detection on rendered frames of the thesis rig with motion blur at hand speeds; the
 // sub-pixel detector's tip error ≤ 0.1 px RMS, the thesis pipeline's figure beside it.
 //
 // Scenario (render_thesis_scenario.hpp): the thesis rig's 4 cameras, the default pen on hand-3d (seed 1; tip
@@ -64,7 +64,7 @@ TEST(DetectionAcceptance, SubpixelTipErrorOnTheThesisRigIsBelowATenthOfAPixelRms
       }
     }
   }
-  std::printf("[ acceptance 4 ] tip error RMS: sub-pixel %.4f px (%d found, %.1f %% of unhidden), thesis pipeline "
+  std::printf("[ detection ] tip error RMS: sub-pixel %.4f px (%d found, %.1f %% of unhidden), thesis pipeline "
               "%.4f px (%d found, %.1f %% of unhidden); max tip speed %.2f m/s\n",
               figure[0].rms(), figure[0].found, 100 * figure[0].found_fraction(), figure[1].rms(), figure[1].found,
               100 * figure[1].found_fraction(), max_speed);

@@ -1,4 +1,4 @@
-// The IMU error model: round trip (acceptance item 6), unit draws, each error group's effect.
+// The IMU error model: round trip (correct(measure(x)) returns the truth), unit draws, each error group's effect.
 #include "tiptrack/imu/imu_error_model.hpp"
 
 #include <gtest/gtest.h>

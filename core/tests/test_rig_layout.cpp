@@ -63,11 +63,11 @@ TEST(Coverage, CountsAPointSeenByAllAndNone) {
   EXPECT_EQ(compute_coverage(rig, grid, VisibilityOptions{}).counts[0], 0);
 }
 
-// Acceptance 6 (C++ side). (A) The thesis geometry itself (cameras ≈ 0.84 m from the centre, 77°×50° field):
-// a 0.5 m cube is seen by ≥ 2 cameras everywhere for both the arc and a straight line of four at the same
-// distance, baseline and height; the arc is ahead at ≥ 3 cameras. (B) A semicircle sized by the generator for
-// the 0.5 m workspace (slant range where the 50° vertical field spans 0.5 m, thesis tilt and intrinsics)
-// against the line at the same distance: the arc covers more with ≥ 2 (measured 0.987 vs 0.943 on 21³).
+// Semicircle versus straight-line coverage (C++ side). (A) The thesis geometry itself (cameras ≈ 0.84 m from the
+// centre, 77°×50° field): a 0.5 m cube is seen by ≥ 2 cameras everywhere for both the arc and a straight line of
+// four at the same distance, baseline and height; the arc is ahead at ≥ 3 cameras. (B) A semicircle sized by the
+// generator for the 0.5 m workspace (slant range where the 50° vertical field spans 0.5 m, thesis tilt and
+// intrinsics) against the line at the same distance: the arc covers more with ≥ 2 (measured 0.987 vs 0.943 on 21³).
 TEST(Coverage, ThesisSemicircleBeatsAStraightLineOnAHalfMetreCube) {
   ArcLayoutOptions o = thesis_layout_options();
   WorkspaceGrid grid;

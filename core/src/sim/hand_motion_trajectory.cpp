@@ -2,7 +2,7 @@
 // attitude) is a seeded sum of hand_components sinusoids, 0.1–2 Hz, amplitudes ∝ 1/f and bounded by
 // hand_position_amplitude_m (±10 cm) and hand_attitude_amplitude_rad (±30°); physiological tremor on top.
 //
-// Rate bound (issue 4). With amplitudes ∝ 1/f every component of an angle contributes the same peak rate,
+// Rate bound. With amplitudes ∝ 1/f every component of an angle contributes the same peak rate,
 // 2π·A/Σ(1/f_i), so a draw whose frequencies all fall near 2 Hz turns ±30° at up to 2π·30°·2 Hz = 377 °/s per
 // angle; the default draws reached 345 °/s of body rate, beyond the ±300 °/s of the thesis' 3DM-GX1 (the
 // sensor chosen for this hand-held use), i.e. a tool swung like a whip rather than guided to a target. The

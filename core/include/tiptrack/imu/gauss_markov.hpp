@@ -14,7 +14,7 @@
 // first-order GM processes with correlation times log-spaced over [T_min, T_max]: the sum of their PSDs
 // 2σ²T/(1 + (2πfT)²) approximates the 1/f (flicker) PSD between 1/(2πT_max) and 1/(2πT_min), so the ADEV is
 // flat (within ±5 % for 5 processes over two decades) over roughly [2 T_min, T_max]. Each process remains the
-// first-order GM that the issue asks for; with n = 1 the bank is the single GM.
+// first-order GM that the IMU error model specifies; with n = 1 the bank is the single GM.
 #include <cmath>
 
 namespace tiptrack::imu {

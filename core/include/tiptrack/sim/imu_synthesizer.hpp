@@ -1,6 +1,6 @@
 #pragma once
 // Exact IMU synthesis: the error-free Δθ and Δv a strapdown IMU at the tool's IMU point would report for a
-// trajectory (issue 2). The error model (tiptrack::imu::ImuErrorModel) is applied on top by the caller.
+// trajectory. The error model (tiptrack::imu::ImuErrorModel) is applied on top by the caller.
 //
 // Sample k ends at the nominal instant t_k = k / rate (int64 ns clock, ImuIncrement::t_ns) and covers the
 // interval (τ_{k−1}, τ_k] between the TRUE sampling instants τ_k = t_k + ε_k, ε_k ~ N(0, jitter_sigma_s²)

@@ -1,9 +1,8 @@
 #pragma once
-// Time-continuous trajectories of the hand-held tool, with exact derivatives (issue 2, "Trajectories and IMU
-// synthesis"). A trajectory gives the TOOL TIP's kinematics: position/velocity/acceleration in NED nav, the
-// attitude q_nb and ω_nb^b, ω̇_nb^b. Body axes are the IMU triad's: the IMU sits at the top end of the tool
-// and body z runs along the tool axis towards the tip (thesis Fig. 2), so a level identity attitude is a
-// vertical tool with its tip below the IMU.
+// Time-continuous trajectories of the hand-held tool, with exact derivatives. A trajectory gives the TOOL TIP's
+// kinematics: position/velocity/acceleration in NED nav, the attitude q_nb and ω_nb^b, ω̇_nb^b. Body axes are the
+// IMU triad's: the IMU sits at the top end of the tool and body z runs along the tool axis towards the tip (thesis
+// Fig. 2), so a level identity attitude is a vertical tool with its tip below the IMU.
 #include "tiptrack/common/types.hpp"
 
 #include <memory>

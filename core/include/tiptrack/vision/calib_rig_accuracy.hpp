@@ -1,5 +1,5 @@
 #pragma once
-// Accuracy of a calibrated rig against the truth it was simulated from (issue 3, acceptance item 3).
+// Accuracy of a calibrated rig against the truth it was simulated from.
 //
 // Both rigs are compared in the navigation frame: a point or camera centre X_world of a rig is T_nav_world · X
 // of that rig (the estimate's T_nav_world is its registration, calib_rig.hpp). Per camera: the focal-length

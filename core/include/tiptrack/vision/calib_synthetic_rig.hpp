@@ -2,7 +2,7 @@
 // Synthetic calibration sessions for a camera rig: checkerboard poses as a person waves the board in front of
 // the rig, their rendered 8-bit images through every camera (render_frame.hpp), and the corner observations
 // either detected in those images (calib_detect.hpp) or taken from the renderer's truth plus Gaussian noise.
-// The rig acceptance (issue 3, item 3; test_calib_rendered_rig.cpp, tools/bench/bench_rig_calibration.cpp) runs
+// The rig calibration accuracy check (test_calib_rendered_rig.cpp, tools/bench/bench_rig_calibration.cpp) runs
 // the calibration of calib_rig.hpp on these and compares with the truth (calib_rig_accuracy.hpp).
 //
 // Board poses (all in the truth rig's world frame):

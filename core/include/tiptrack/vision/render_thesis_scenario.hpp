@@ -1,6 +1,6 @@
 #pragma once
-// The detection scenario of issue 3 acceptance 4 and 7, shared by the GoogleTest and tools/bench: the thesis
-// rig (thesis_rig.hpp) watching the default pen (ToolModel::ir_pen) carried by a core/sim trajectory (default
+// The detection scenario (tip error and detection time per frame), shared by the GoogleTest and tools/bench: the
+// thesis rig (thesis_rig.hpp) watching the default pen (ToolModel::ir_pen) carried by a core/sim trajectory (default
 // hand-3d: ±10 cm per axis and ±30° per Euler angle, 0.1–2 Hz, with tremor) whose tip path is centred on the
 // rig's workspace centre, at the thesis frame grabber's 20 frames/s, with the renderer's default exposure
 // (1/60 s, 16 sub-frames of motion blur), defocus and noise, on a flat 20 DN background.
