@@ -1,4 +1,4 @@
-"""IMU calibration on the two-axis table (issue 6): the phase entry point, its configuration and its result.
+"""IMU calibration on the two-axis table: the phase entry point, its configuration and its result.
 
     result = run_imu_calibration(station, ImuCalibrationConfig(), progress)
     result.calibration            # ImuCalibration: apply() to raw increments, to_core_dict() / to_core()

@@ -1,4 +1,4 @@
-"""Monte-Carlo of triangulation on a rig with one bad camera (issue 3, acceptance 5).
+"""Monte-Carlo of triangulation on a rig with one bad camera.
 
 Each frame: a point uniform in a cube around the workspace centre, seen by every camera, pixel noise
 N(0, sigma_px²) per axis; in a fraction of the frames one camera's pixel is moved by `outlier_px` in a uniform

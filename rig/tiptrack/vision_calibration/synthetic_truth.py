@@ -10,7 +10,7 @@ navigation frame is known),
 
     T_nav_world(calibrated) = T_nav_world(truth) · T_world_board(truth, world_frame_view),
 
-and its focal lengths and camera centres are compared with the truth (issue 3, acceptance item 3)::
+and its focal lengths and camera centres are compared with the truth (the rig calibration accuracy check)::
 
     python -m tiptrack.vision_calibration.synthetic_truth --cams cams.yaml --summary summary.json --truth DIR/truth.yaml
 """
