@@ -1,4 +1,4 @@
-// Tip detection on rendered frames of the thesis rig (issue 3, acceptance 4 and 7).
+// Tip detection on rendered frames of the thesis rig: image error against the truth, and time per frame.
 //
 //   bench_detection accuracy [--frames N] [--seed S] [--interlaced] [--subframes K]
 //     Renders N frame sets of the thesis scenario (render_thesis_scenario.hpp: 4 cameras, the default pen on a

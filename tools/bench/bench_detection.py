@@ -1,4 +1,4 @@
-"""Detection time per frame (issue 3, acceptance 7): the thesis pipeline written with OpenCV's Python API against
+"""Detection time per frame: the thesis pipeline written with OpenCV's Python API against
 the C++ detectors, on the same rendered frames, as ratios from one run.
 
     .venv/bin/python tools/bench/bench_detection.py --bench build/dev-detect/tools/bench/bench_detection \

@@ -1,4 +1,4 @@
-// Throughput of TipTrack's ESKF (issue 4, acceptance 5) on one core.
+// Throughput of TipTrack's ESKF on one core.
 //   build/<dir>/tools/bench/bench_eskf [--quick]
 // Data: 60 s of hand-3d at 100 Hz from core/sim with the calibrated 3DM-GX1 error model (white noise and bias
 // drift, saturation off), pre-synthesized so that only the filter is timed; tip fixes from the truth with a

@@ -1,4 +1,4 @@
-// Issue 3, acceptance item 3: joint calibration of the thesis rig from rendered checkerboards.
+// Joint calibration of the thesis rig from rendered checkerboards.
 //
 // A person waves the 8×9-square, 50 mm board (thesis §3.3.2) in front of the four thesis cameras
 // (calib_synthetic_rig.hpp); the rig is calibrated (Zhang per camera, world = the registration board pose seen by

@@ -1,4 +1,4 @@
-"""Soak benchmark (issue 5, acceptance 4): a 2-hour simulated soak with the chamber at 60 degC and the IMU
+"""Soak benchmark: a 2-hour simulated soak with the chamber at 60 degC and the IMU
 streaming at 100 Hz through the MIP driver, on the emulated serial bench. It reports the wall time and
 checks that no sample was lost or out of order.
 

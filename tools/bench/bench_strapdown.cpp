@@ -1,4 +1,5 @@
-// Strapdown mechanization benchmark (issue 2, item 7) and the accuracy figures of items 2–4.
+// Strapdown mechanization benchmark (throughput) and its accuracy figures (hand motion, coning, pivoting about
+// the tip).
 //   build/<dir>/tools/bench/bench_strapdown [--quick]
 // Throughput: one core, increments pre-synthesized (hand-3d, 100 Hz) so that only the mechanization is
 // timed; reported as IMU samples per second, best of 5 repetitions. Accuracy: exact increments from core/sim,
@@ -70,8 +71,8 @@ int main(int argc, char** argv) {
   std::printf("  Strapdown, 2-sample (thesis)   %8.2f M samples/s\n", throughput(increments, two, false, samples) / 1e6);
   std::printf("  TipNavigator, 6-sample         %8.2f M samples/s\n", throughput(increments, six, true, samples) / 1e6);
 
-  // --- accuracy (items 2-4) ---
-  std::printf("\nItem 2, hand-3d, exact increments and initial state (tip error, mm):\n");
+  // --- accuracy ---
+  std::printf("\nHand motion, hand-3d, exact increments and initial state (tip error, mm):\n");
   for (const auto& [label, options] : {std::pair<const char*, StrapdownOptions>{"6-sample", six}, {"2-sample", two}}) {
     const sim::NavigationReplayResult r100 = sim::replay_navigation("hand-3d", hand, 100.0, 60.0, options);
     const sim::NavigationReplayResult r200 = sim::replay_navigation("hand-3d", hand, 200.0, 60.0, options);
@@ -81,7 +82,7 @@ int main(int argc, char** argv) {
                 1e3 * r200.tip_error_at_checkpoint_m, 1e3 * r200.final_tip_error_m,
                 r100.tip_error_at_checkpoint_m / r200.tip_error_at_checkpoint_m, r100.final_tip_error_m / r200.final_tip_error_m);
   }
-  std::printf("\nItem 3, coning 1 deg half-angle, 10 Hz, at 100 Hz, attitude error after 60 s (rad):\n");
+  std::printf("\nConing, 1 deg half-angle, 10 Hz, at 100 Hz, attitude error after 60 s (rad):\n");
   sim::TrajectoryOptions coning;
   coning.coning_half_angle_rad = M_PI / 180.0;
   coning.coning_frequency_hz = 10.0;
@@ -92,7 +93,7 @@ int main(int argc, char** argv) {
   const double drift_six = sim::replay_navigation("coning", coning, 100.0, 60.0, six).final_attitude_error_rad;
   std::printf("  uncompensated %.3e, 2-sample %.3e (%.0fx), 6-sample %.3e (%.0fx)\n", drift_off, drift_two,
               drift_off / drift_two, drift_six, drift_off / drift_six);
-  std::printf("\nItem 4, pivoting about the tip, 10 s at 100 Hz, max distance of the computed tip from the pivot (mm):\n");
+  std::printf("\nPivoting about the tip, 10 s at 100 Hz, max distance of the computed tip from the pivot (mm):\n");
   for (const char* name : {"pivot-roll", "pivot-pitch", "pivot-cone"}) {
     std::printf("  %-12s 6-sample %.2e, 2-sample %.2e\n", name,
                 1e3 * sim::replay_navigation(name, sim::TrajectoryOptions{}, 100.0, 10.0, six).max_tip_distance_from_start_m,

@@ -1,4 +1,4 @@
-// Thesis Table 8 against TRUTH (issue 4, "The accuracy benchmark"): the simulated trial (core/fusion/sim_trial.hpp: 3DM-GX1
+// Thesis Table 8 against TRUTH (the accuracy benchmark): the simulated trial (core/fusion/sim_trial.hpp: 3DM-GX1
 // unit, rendering of the four thesis-rig cameras, sub-pixel detection, robust N-view triangulation) for every
 // seed × camera rate × trajectory, with the six filters run on the same inputs. Writes a markdown file with
 // the tip RMS (median and inter-quartile range over the seeds) beside the thesis' Table 8 (which the thesis

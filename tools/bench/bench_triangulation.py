@@ -1,4 +1,4 @@
-"""Monte-Carlo triangulation on the thesis rig (issue 3, acceptance 5) and the coverage figure (acceptance 6).
+"""Monte-Carlo triangulation on the thesis rig with one bad camera, and the semicircle-versus-line coverage figure.
 
     PYTHONPATH=build/dev-cam/py .venv/bin/python tools/bench/bench_triangulation.py --frames 20000 \
         --coverage-figure docs/figures/vision_coverage.png
