@@ -80,7 +80,7 @@ Scenario bad_calibration(std::uint64_t seed, double scale_error, double duration
   return s;
 }
 
-// The bad start of the brief: 1 % scale error in both triads. Without the consistency test the filter gates out
+// The specified bad start: 1 % scale error in both triads. Without the consistency test the filter gates out
 // every fix and never re-acquires (tens of metres). With it: re-initialized from vision, the alarm up within
 // 1 s of the first epoch outside the bound, no epoch over 1 mm unalarmed, and the error under 1 mm from 5 s on.
 TEST(EskfReinitialization, BadCalibrationRecoversWithinFiveSeconds) {
