@@ -135,7 +135,7 @@ def test_a_one_percent_accelerometer_scale_error_fails_the_trial(registered: Reg
     result = registered.trial(registered.config(imu_calibration=ImuCalibration.from_dict(corrupted)))
     run = result.runs[0]
     assert not result.passed
-    assert abs(run.gravity_error_mg) > result.config.gravity_limit_mg  # 1 % of g is 10 mg; the limit 3 mg
+    assert not result.config.gravity_limit.inside(run.gravity_error_mg)  # 1 % of g is 10 mg; the limit 3 mg
 
 
 def test_a_lever_arm_1_5_mm_off_fails_through_the_reference_though_the_tip_rms_hardly_moves(

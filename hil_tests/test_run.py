@@ -25,6 +25,7 @@ from typing import Any
 
 import pytest
 
+from tiptrack.limits import DEFAULT_LIMITS_PATH
 from tiptrack.records.raw import list_streams, read_stream
 from tiptrack.records.results_db import runs_of
 from tiptrack_testing.served_emulator import ServedEmulator, assert_safe, served_emulator
@@ -143,11 +144,13 @@ def _broken_calibration(path: Path) -> Path:
     return path
 
 
-@pytest.mark.parametrize("case", ["serial", "station", "calibration", "phase", "existing", "resume-nothing"])
+@pytest.mark.parametrize("case", ["serial", "station", "calibration", "phase", "existing", "resume-nothing",
+                                  "limits"])
 def test_bad_input_is_refused_before_anything_moves(tiptrack_command: list[str], tmp_path: Path, case: str) -> None:
     arguments = ["run", "--tool-serial", SERIAL, "--out", str(tmp_path), "--phases", "self_check"]
     expected = {"serial": "--tool-serial", "station": "bad-station.yaml", "calibration": "checksum",
-                "phase": "unknown phase", "existing": "--resume", "resume-nothing": "no run to resume"}[case]
+                "phase": "unknown phase", "existing": "--resume", "resume-nothing": "no run to resume",
+                "limits": 'limits.yaml: phases.tip_calibration["tip.imu.sigma_{axis}"].unit'}[case]
     if case == "serial":
         arguments[2] = "T-42"
     elif case == "station":
@@ -162,6 +165,11 @@ def test_bad_input_is_refused_before_anything_moves(tiptrack_command: list[str],
         (tmp_path / SERIAL).mkdir()
     elif case == "resume-nothing":
         arguments.append("--resume")
+    elif case == "limits":  # a limits file with a wrong unit
+        limits = tmp_path / "limits.yaml"
+        limits.write_text(DEFAULT_LIMITS_PATH.read_text().replace("unit: mm\n      high: 0.5", "unit: um\n      high: 0.5",
+                                                                  1))
+        arguments += ["--limits", str(limits)]
     before = sorted(p.name for p in tmp_path.iterdir())
     result = run_cli(tiptrack_command, *arguments, timeout=60)
     assert result.returncode == 2, result.stdout + result.stderr

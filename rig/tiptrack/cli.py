@@ -9,6 +9,8 @@ import typer
 from tiptrack import __version__
 from tiptrack.commands import allan, calibrate_cameras, emulate, imu_sim, nav_sim, sim_trial
 from tiptrack.commands import export_raw
+from tiptrack.commands import results as results_command
+from tiptrack.commands import limits as limits_command
 from tiptrack.commands import run as run_command
 from tiptrack.errors import TipTrackError
 from tiptrack.logs import console_logging
@@ -21,7 +23,8 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-for command_module in (imu_sim, allan, nav_sim, calibrate_cameras, sim_trial, run_command, emulate, export_raw):
+for command_module in (imu_sim, allan, nav_sim, calibrate_cameras, sim_trial, run_command, limits_command, emulate,
+                       export_raw, results_command):
     command_module.register(app)
 
 

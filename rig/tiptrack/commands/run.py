@@ -79,6 +79,9 @@ def print_summary(outcome: RunOutcome, console: Console) -> None:
     console.print(table)
     style = _STYLE.get(outcome.outcome, "")
     console.print(f"[bold {style}]{outcome.outcome}[/bold {style}]" + (f": {outcome.reason}" if outcome.reason else ""))
+    limits = record.limits
+    if limits:
+        console.print(f"  limits: version {limits.get('version')} (sha256 {str(limits.get('sha256'))[:12]})")
     for name, path in outcome.outputs.items():
         console.print(f"  {name}: {path}")
 
@@ -124,8 +127,11 @@ def register(app: typer.Typer) -> None:
                                      "(the emulated operator of a `tiptrack emulate` in another process)"),
         operator_name: str = typer.Option(_operator_default(), "--operator-name",
                                           help="who runs it, for the record (default: $USER)"),
-        db: Optional[str] = typer.Option(None, "--db", help="results database URL (default sqlite:///DIR/results.sqlite; "
-                                                            "e.g. postgresql+psycopg://user@host/tiptrack)"),
+        db: Optional[str] = typer.Option(None, "--db", help="the line's central results database URL, e.g. "
+                                                            "postgresql+psycopg://user@host/tiptrack: the run is "
+                                                            "committed to DIR/results.sqlite first, then to it; if it "
+                                                            "cannot be reached the run is marked pending there and "
+                                                            "`tiptrack results sync` uploads it later"),
         calibration: Optional[Path] = typer.Option(None, "--calibration",
                                                    help="an existing calibration.yaml for the phases not run "
                                                         "(checked: schema and checksum)"),
@@ -134,10 +140,16 @@ def register(app: typer.Typer) -> None:
                                                                           "~/.local/state/tiptrack hardware)"),
         backdoor: Optional[Path] = typer.Option(None, "--backdoor", help="emulated station: serve the emulator's backdoor "
                                                                          "(truth, fault injection) on this Unix socket"),
+        limits: Optional[Path] = typer.Option(None, "--limits", help="the product limits file the phases are judged by "
+                                                                     "(default: the shipped one; `tiptrack limits` "
+                                                                     "lists it)"),
     ) -> None:
         """The production run of one tool: self-check, IMU noise, IMU calibration, thermal soak and ramp, tip
-        calibration and the accuracy trial, on the station. Writes DIR/SERIAL/{record.json, calibration.yaml, raw/, report.html} and a
-        row in the results database.
+        calibration and the accuracy trial, on the station. Writes DIR/SERIAL/{record.json, calibration.yaml, raw/, report.html} and the
+        run in the results database (DIR/results.sqlite, and --db's).
+
+        The phases are judged by the limits file (--limits; `tiptrack limits` lists it), whose version and SHA-256
+        the record names.
 
         Exit code 0 PASS, 1 a failed limit, 2 error or abort, 3 inconclusive (a measurement within its
         uncertainty of a limit: retest with --resume). Every abort (failed limit that stops the run, device
@@ -150,7 +162,7 @@ def register(app: typer.Typer) -> None:
             phases=tuple(p.strip() for p in phases.split(",") if p.strip()) if phases else None,
             skip=tuple(p.strip() for p in skip.split(",") if p.strip()) if skip else (),
             resume=resume, operator=operator, operator_name=operator_name, db_url=db, calibration_in=calibration,
-            state_dir=state_dir, backdoor=backdoor,
+            state_dir=state_dir, backdoor=backdoor, limits=limits,
         )
         console = Console(stderr=True)
         terminal = operator == "terminal" or (operator is None and station != "emulated")

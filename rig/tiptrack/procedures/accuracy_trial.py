@@ -31,13 +31,16 @@ Coast test: for the last ``coast_s`` of each run the cameras are blocked (no fra
 integrity alarm must fire before the tip error against the reference first reaches 1 mm. Verdict per run: tip
 RMS <= 1 mm and attitude RMS <= 1 deg by the decision rule (outside the coast window and the first
 ``settle_s``).
+
+Every limit named here is the limits file's (``config.limits``, tiptrack.limits; the figures above are the
+shipped file's); the tip and attitude RMS limits are also the tracker's integrity bounds (its alarm).
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -46,6 +49,7 @@ from tiptrack.devices.interfaces import Stage
 from tiptrack.errors import TipTrackError
 from tiptrack.frames import euler_zyx_matrix, matrix_to_quaternion
 from tiptrack.imu_specs import DEFAULT_SPEC
+from tiptrack.limits import Limit, PhaseLimits, default_phase_limits
 from tiptrack.procedures.raw_sink import sink_writer
 from tiptrack.procedures.tip_calibration import _calibrated
 from tiptrack.procedures.reference_budget import ReferenceBudget
@@ -84,24 +88,38 @@ class AccuracyTrialConfig:
     # the tip fixes' mean NIS is 3.9 for 3 dof with the true IMU model. Inflated by this factor the filter is
     # consistent, so that its integrity bound covers the error between fixes at 5 fps.
     fix_covariance_scale: float = 1.5
-    tip_limit_m: float = 1e-3
-    attitude_limit_deg: float = 1.0
     gravity_m_s2: float = 9.80665  # local gravity at the station
-    gravity_limit_mg: float = 3.0  # |mean static specific force| - g (a 1 % scale error is 10 mg)
-    gyro_scale_limit_pct: float = 0.5  # the gyros' scale against the reference (a 1 % scale error is 1 %)
-    lever_arm_limit_m: float = 0.5e-3  # the tip calibration's lever arm against the accelerometers' (per axis)
+    # the tip and attitude RMS, the static gravity error, and the gyro scale and lever arm against the reference
+    limits: PhaseLimits = field(default_factory=lambda: default_phase_limits("accuracy_trial"))
+
+    @property
+    def tip_limit_m(self) -> float:
+        """The tip RMS limit (the limits file's, in mm there), also the tracker's integrity bound on the tip."""
+        return self.limits["trial.{run}.tip_rms"].required("high") * 1e-3
+
+    @property
+    def attitude_limit_deg(self) -> float:
+        """The attitude RMS limit, also the tracker's integrity bound on the attitude."""
+        return self.limits["trial.{run}.attitude_rms"].required("high")
+
+    @property
+    def gravity_limit(self) -> Limit:
+        """|mean static specific force| - g, in mg (a 1 % scale error is 10 mg)."""
+        return self.limits["trial.{run}.static_gravity_error"]
 
     @staticmethod
-    def from_calibration(calibration: dict[str, Any]) -> AccuracyTrialConfig:
-        """The trial of a tool whose calibration sections so far are ``calibration`` (its ``imu`` and ``tip``)."""
+    def from_calibration(calibration: dict[str, Any], limits: PhaseLimits | None = None) -> AccuracyTrialConfig:
+        """The trial of a tool whose calibration sections so far are ``calibration`` (its ``imu`` and ``tip``),
+        judged by ``limits`` (None: the shipped file's)."""
         from tiptrack.procedures.imu_calibration_model import ImuCalibration
 
         imu = calibration.get("imu")
         tip = calibration.get("tip") or {}
         reference = calibration.get("reference")
-        return AccuracyTrialConfig(imu_calibration=ImuCalibration.from_dict(imu) if imu else None,
-                                   tip_offset_b=tuple(tip.get("offset_b_m", DRAWING.tip_offset_b)),
-                                   registration=Registration.from_dict(reference) if reference else None)
+        config = AccuracyTrialConfig(imu_calibration=ImuCalibration.from_dict(imu) if imu else None,
+                                     tip_offset_b=tuple(tip.get("offset_b_m", DRAWING.tip_offset_b)),
+                                     registration=Registration.from_dict(reference) if reference else None)
+        return config if limits is None else replace(config, limits=limits)
 
 
 @dataclass
@@ -140,7 +158,7 @@ class TrialRun:
 
     def calibration_consistent(self, c: AccuracyTrialConfig) -> bool:
         """The tool's IMU calibration agrees with the run: gravity at rest and the angles the cameras saw."""
-        return abs(self.gravity_error_mg) <= c.gravity_limit_mg
+        return c.gravity_limit.inside(self.gravity_error_mg)
 
     @property
     def coast_ok(self) -> bool:
@@ -156,14 +174,14 @@ class AccuracyTrialResult:
     wall_s: float = 0.0
 
     def to_record(self) -> list[dict[str, Any]]:
-        c = self.config
+        lim = self.config.limits
         out: list[dict[str, Any]] = []
         for r in self.runs:
             # judged by ISO 14253-1 with the reference's expanded uncertainty (records/measurements.py)
-            out.append(dict(name=f"trial.{r.label}.tip_rms", value=r.tip_rms_m * 1e3, unit="mm", low=None,
-                            high=c.tip_limit_m * 1e3, marginal=None, uncertainty=r.tip_uncertainty_m * 1e3))
-            out.append(dict(name=f"trial.{r.label}.attitude_rms", value=r.attitude_rms_deg, unit="deg", low=None,
-                            high=c.attitude_limit_deg, marginal=None, uncertainty=r.attitude_uncertainty_deg))
+            out.append(lim.measure("trial.{run}.tip_rms", r.tip_rms_m * 1e3, "mm",
+                                   uncertainty=r.tip_uncertainty_m * 1e3, run=r.label))
+            out.append(lim.measure("trial.{run}.attitude_rms", r.attitude_rms_deg, "deg",
+                                   uncertainty=r.attitude_uncertainty_deg, run=r.label))
             out.append(dict(name=f"trial.{r.label}.tip_max", value=r.tip_max_m * 1e3, unit="mm", low=None, high=None,
                             marginal=None))
             out.append(dict(name=f"trial.{r.label}.coast_alarm_before_1mm", value=bool(r.coast_ok), unit="",
@@ -192,8 +210,7 @@ class AccuracyTrialResult:
                             high=None, marginal=None))
             out.append(dict(name=f"trial.{r.label}.reference", value=r.reference, unit="", low=None,
                             high=None, marginal=None))
-            out.append(dict(name=f"trial.{r.label}.static_gravity_error", value=r.gravity_error_mg, unit="mg",
-                            low=-c.gravity_limit_mg, high=c.gravity_limit_mg, marginal=0.3 * c.gravity_limit_mg))
+            out.append(lim.measure("trial.{run}.static_gravity_error", r.gravity_error_mg, "mg", run=r.label))
             if r.gyro_scale is not None:
                 for i, axis in enumerate("xyz"):
                     if r.gyro_scale.excited[i]:
@@ -209,9 +226,8 @@ class AccuracyTrialResult:
             value, sigma = self.lever_arm_pooled()[i]
             if not math.isfinite(value):
                 continue
-            bound = self.lever_arm_bound_m(i)
-            out.append(dict(name=f"trial.lever_arm_{axis}_vs_reference", value=value * 1e3, unit="mm",
-                            low=-bound * 1e3, high=bound * 1e3, marginal=0.3 * bound * 1e3))
+            out.append(lim.measure("trial.lever_arm_{axis}_vs_reference", value * 1e3, "mm",
+                                   limit=self.lever_arm_limit(i), axis=axis))
             out.append(dict(name=f"trial.lever_arm_{axis}_vs_reference_sigma", value=sigma * 1e3, unit="mm",
                             low=None, high=None, marginal=None))
         pooled = self.gyro_scale_pooled()
@@ -219,9 +235,8 @@ class AccuracyTrialResult:
             value, sigma = pooled[i]
             if not math.isfinite(value):
                 continue  # the stage does not turn the tool about this axis
-            bound = self.gyro_scale_bound_pct(i)
-            out.append(dict(name=f"trial.gyro_scale_{axis}_vs_reference", value=value, unit="%", low=-bound,
-                            high=bound, marginal=0.3 * bound))
+            out.append(lim.measure("trial.gyro_scale_{axis}_vs_reference", value, "%", limit=self.gyro_scale_limit(i),
+                                   axis=axis))
             out.append(dict(name=f"trial.gyro_scale_{axis}_vs_reference_sigma", value=sigma, unit="%", low=None,
                             high=None, marginal=None))
         out.append(dict(name="trial.wall_time", value=self.wall_s, unit="s", low=None, high=None, marginal=None))
@@ -258,11 +273,12 @@ class AccuracyTrialResult:
             out.append((float(np.sum(w * est[good]) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))))
         return out
 
-    def gyro_scale_bound_pct(self, axis: int) -> float:
-        """The gyro check's limit on one axis: the configured one, widened to 3 sigma of the pooled estimate (a
+    def gyro_scale_limit(self, axis: int) -> Limit:
+        """The gyro check's limit on one axis (%): the limits file's, widened to 3 sigma of the pooled estimate (a
         short trial that cannot resolve 0.5 % must not fail a good tool)."""
         _, sigma = self.gyro_scale_pooled()[axis]
-        return max(self.config.gyro_scale_limit_pct, 3.0 * sigma) if math.isfinite(sigma) else math.inf
+        limit = self.config.limits["trial.gyro_scale_{axis}_vs_reference"]
+        return limit.widened_to(3.0 * sigma if math.isfinite(sigma) else math.inf)
 
     def lever_arm_pooled(self) -> list[tuple[float, float]]:
         """The lever-arm check over all runs, per body axis: inverse-variance mean (m) and its sigma."""
@@ -278,19 +294,21 @@ class AccuracyTrialResult:
             out.append((float(np.sum(w * est[good]) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))))
         return out
 
-    def lever_arm_bound_m(self, axis: int) -> float:
-        """The lever-arm check's limit on one axis: the configured one, widened to 3 sigma of the pooled estimate."""
+    def lever_arm_limit(self, axis: int) -> Limit:
+        """The lever-arm check's limit on one axis (mm): the limits file's, widened to 3 sigma of the pooled
+        estimate."""
         _, sigma = self.lever_arm_pooled()[axis]
-        return max(self.config.lever_arm_limit_m, 3.0 * sigma) if math.isfinite(sigma) else math.inf
+        limit = self.config.limits["trial.lever_arm_{axis}_vs_reference"]
+        return limit.widened_to(3e3 * sigma if math.isfinite(sigma) else math.inf)
 
     @property
     def lever_arm_consistent(self) -> bool:
-        return all(not math.isfinite(value) or abs(value) <= self.lever_arm_bound_m(i)
+        return all(not math.isfinite(value) or self.lever_arm_limit(i).inside(value * 1e3)
                    for i, (value, _) in enumerate(self.lever_arm_pooled()))
 
     @property
     def gyro_consistent(self) -> bool:
-        return all(not math.isfinite(value) or abs(value) <= self.gyro_scale_bound_pct(i)
+        return all(not math.isfinite(value) or self.gyro_scale_limit(i).inside(value)
                    for i, (value, _) in enumerate(self.gyro_scale_pooled()))
 
     @property

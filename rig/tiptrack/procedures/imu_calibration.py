@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from tiptrack.imu_specs import DEFAULT_SPEC, load_spec
+from tiptrack.limits import PhaseLimits, default_phase_limits
 from tiptrack.procedures.imu_bias_process import BiasProcess
 from tiptrack.procedures.imu_calibration_estimation import CalibrationFit, Window, fit_imu, predict
 from tiptrack.procedures.imu_calibration_model import ImuCalibration
@@ -38,24 +39,17 @@ MG = 9.80665e-3
 DPS = math.pi / 180.0
 
 
+def _plain(value: Any) -> Any:
+    return value.item() if isinstance(value, (np.floating, np.integer)) else value
+
+
 def measurement(name: str, value: Any, unit: str = "", low: float | None = None, high: float | None = None,
                 marginal: float | None = None) -> dict[str, Any]:
-    if isinstance(value, (np.floating, np.integer)):
-        value = value.item()
-    return {"name": name, "value": value, "unit": unit, "low": low, "high": high, "marginal": marginal}
+    return {"name": name, "value": _plain(value), "unit": unit, "low": low, "high": high, "marginal": marginal}
 
 
-@dataclass(frozen=True)
-class CalibrationLimits:
-    """Plausibility of the estimates (a unit outside them is faulty, not calibrated) and the hold-out limits."""
-
-    scale_factor_ppm: float = 20_000.0  # 4 sigma of the 3DM-GX1's 0.5 %
-    misalignment_deg: float = 1.0
-    accel_bias_mg: float = 30.0
-    gyro_bias_dps: float = 1.5
-    holdout_accel_rms_mg: float = 1.0
-    holdout_gyro_rms_dps: float = 0.1
-    rls_batch_sigma: float = 0.01  # the recursion and the batch solution agree to this many batch sigmas
+def _phase_limits() -> PhaseLimits:
+    return default_phase_limits("imu_calibration")
 
 
 @dataclass(frozen=True)
@@ -72,7 +66,9 @@ class ImuCalibrationConfig:
     bias_model_spec: str | None = DEFAULT_SPEC
     accel_bias_walk_mg_per_sqrt_s: float = 0.025
     gyro_bias_walk_dps_per_sqrt_s: float = 0.0012
-    limits: CalibrationLimits = field(default_factory=CalibrationLimits)
+    # the plausibility of the estimates (a unit outside them is faulty, not calibrated), the RLS-batch agreement
+    # and the hold-out limits: the limits file's (tiptrack.limits)
+    limits: PhaseLimits = field(default_factory=_phase_limits)
     raw_sink: RawSink = _no_sink
 
 
@@ -115,7 +111,7 @@ class ImuCalibrationResult:
     validation: Validation
     simulated_s: float
     wall_s: float
-    limits: CalibrationLimits = field(default_factory=CalibrationLimits)
+    limits: PhaseLimits = field(default_factory=_phase_limits)
 
     @property
     def span_ns(self) -> tuple[int, int]:
@@ -123,23 +119,21 @@ class ImuCalibrationResult:
         return (min(w.t_start_ns for w in self.windows),
                 max(w.t_start_ns + int(round(w.duration_s * 1e9)) for w in self.windows))
 
-    def to_record(self, prefix: str = "imu_cal") -> list[dict[str, Any]]:
+    def to_record(self) -> list[dict[str, Any]]:
         c = self.calibration
         lim = self.limits
+        prefix = "imu_cal"
         out: list[dict[str, Any]] = []
-        for triad, cal, bias_unit, bias_scale, bias_limit in (
-            ("accel", c.accel, "mg", MG, lim.accel_bias_mg),
-            ("gyro", c.gyro, "deg/s", DPS, lim.gyro_bias_dps),
-        ):
+        for triad, cal, bias_unit, bias_scale in (("accel", c.accel, "mg", MG), ("gyro", c.gyro, "deg/s", DPS)):
             fit = self.fit.accel if triad == "accel" else self.fit.gyro
             sigma = dict(zip(fit.names, fit.sigma()))
             for i, axis in enumerate("xyz"):
-                out.append(measurement(f"{prefix}.{triad}.scale_factor.{axis}", cal.scale_factor[i] * 1e6, "ppm",
-                                       -lim.scale_factor_ppm, lim.scale_factor_ppm))
+                out.append(lim.measure(f"{prefix}.{triad}.scale_factor.{{axis}}", _plain(cal.scale_factor[i] * 1e6),
+                                       "ppm", axis=axis))
                 out.append(measurement(f"{prefix}.{triad}.scale_factor_sigma.{axis}",
                                        sigma[f"M{axis}{axis}"] * 1e6, "ppm"))
-                out.append(measurement(f"{prefix}.{triad}.bias.{axis}", cal.bias[i] / bias_scale, bias_unit,
-                                       -bias_limit, bias_limit))
+                out.append(lim.measure(f"{prefix}.{triad}.bias.{{axis}}", _plain(cal.bias[i] / bias_scale), bias_unit,
+                                       axis=axis))
                 out.append(measurement(f"{prefix}.{triad}.bias_sigma.{axis}", sigma[f"b{axis}"] / bias_scale,
                                        bias_unit))
                 out.append(measurement(f"{prefix}.{triad}.asymmetry.{axis}", cal.asymmetry[i] * 1e6, "ppm"))
@@ -147,24 +141,20 @@ class ImuCalibrationResult:
                                        cal.nonlinearity[i] * bias_scale * 1e6, f"ppm/{bias_unit}"))
                 for j, other in enumerate("xyz"):
                     if i != j:
-                        out.append(measurement(f"{prefix}.{triad}.misalignment.{axis}{other}",
-                                               math.degrees(cal.misalignment[i, j]), "deg",
-                                               -lim.misalignment_deg, lim.misalignment_deg))
+                        out.append(lim.measure(f"{prefix}.{triad}.misalignment.{{pair}}",
+                                               math.degrees(cal.misalignment[i, j]), "deg", pair=f"{axis}{other}"))
                         if f"M{axis}{other}" in sigma:  # the matrix term's sigma (a small angle, to first order)
                             out.append(measurement(f"{prefix}.{triad}.misalignment_sigma.{axis}{other}",
                                                    math.degrees(sigma[f"M{axis}{other}"]), "deg"))
             out.append(measurement(f"{prefix}.{triad}.condition_number", fit.condition_number, ""))
             out.append(measurement(f"{prefix}.{triad}.reduced_chi2", fit.reduced_chi2, ""))
-            out.append(measurement(f"{prefix}.{triad}.rls_vs_batch", fit.rls_vs_batch_sigma, "sigma",
-                                   None, lim.rls_batch_sigma))
+            out.append(lim.measure(f"{prefix}.{triad}.rls_vs_batch", _plain(fit.rls_vs_batch_sigma), "sigma"))
         for i, axis in enumerate("xyz"):
             for j, other in enumerate("xyz"):
                 out.append(measurement(f"{prefix}.gyro.g_sensitivity.{axis}{other}",
                                        c.g_sensitivity[i, j] / DPS * 9.80665, "deg/s/g"))
-        out.append(measurement(f"{prefix}.holdout.accel_rms", self.validation.accel_rms_mg, "mg", None,
-                               lim.holdout_accel_rms_mg, 0.2 * lim.holdout_accel_rms_mg))
-        out.append(measurement(f"{prefix}.holdout.gyro_rms", self.validation.gyro_rms_dps, "deg/s", None,
-                               lim.holdout_gyro_rms_dps, 0.2 * lim.holdout_gyro_rms_dps))
+        out.append(lim.measure(f"{prefix}.holdout.accel_rms", self.validation.accel_rms_mg, "mg"))
+        out.append(lim.measure(f"{prefix}.holdout.gyro_rms", self.validation.gyro_rms_dps, "deg/s"))
         out.append(measurement(f"{prefix}.windows_fitted", len(self.windows), ""))
         out.append(measurement(f"{prefix}.windows_holdout", len(self.holdout), ""))
         out.append(measurement(f"{prefix}.temperature", c.temperature_c, "degC"))

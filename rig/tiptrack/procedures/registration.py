@@ -16,19 +16,22 @@ angle is seen across the workspace), with profile moves. At each pose, once the 
 
 The fit's result is the ``reference`` calibration section (the trial reads it) and, in the record, the sigmas of
 the stage's placement (translation, rotation) and of the tool's mount (the tip in wrist axes, the IMU's rotation),
-the residuals and the reduced chi-square.
+the residuals and the reduced chi-square, judged by the limits file's limits (``config.limits``, tiptrack.limits):
+the inliers' tip residual, the registration's tip sigma at the workspace centre, the poses fitted and the fraction
+rejected as outliers.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from tiptrack.errors import TipTrackError
+from tiptrack.limits import PhaseLimits, default_phase_limits
 from tiptrack.procedures.accuracy_trial import park
 from tiptrack.procedures.raw_sink import sink_writer
 from tiptrack.procedures.reference_model import PARAMETERS, Registration, tip_jacobian_registration
@@ -60,20 +63,19 @@ class RegistrationConfig:
     accel_floor_mg: float = 0.1
     move_velocity_m_s: float = 0.1
     imu_calibration: Any = None
-    tip_residual_limit_m: float = 0.1e-3  # the inliers' tip residual RMS: the tracker's static error, bounded
-    # the registration's part of the reference's tip uncertainty at the workspace's centre (k = 1): the stage's
-    # origin itself is far from the workspace, and its sigma says little on its own
-    centre_tip_sigma_limit_m: float = 0.03e-3
+    # where the registration's part of the reference's tip uncertainty is judged (k = 1): the stage's origin itself
+    # is far from the workspace, and its sigma says little on its own
     centre_m: tuple[float, float, float] = (0.15, 0.15, 0.15)
     centre_wrist_deg: tuple[float, float] = (15.0, 0.0)  # the trial's base attitude
-    rejected_fraction_limit: float = 0.25  # more outlier poses than this and the registration is not trusted
+    limits: PhaseLimits = field(default_factory=lambda: default_phase_limits("registration"))
 
     @staticmethod
-    def from_calibration(calibration: dict[str, Any]) -> RegistrationConfig:
+    def from_calibration(calibration: dict[str, Any], limits: PhaseLimits | None = None) -> RegistrationConfig:
         from tiptrack.procedures.imu_calibration_model import ImuCalibration
 
         imu = calibration.get("imu")
-        return RegistrationConfig(imu_calibration=ImuCalibration.from_dict(imu) if imu else None)
+        config = RegistrationConfig(imu_calibration=ImuCalibration.from_dict(imu) if imu else None)
+        return config if limits is None else replace(config, limits=limits)
 
     def poses(self) -> list[dict[str, float]]:
         out = []
@@ -98,14 +100,12 @@ class RegistrationResult:
         return {"reference": self.fit.registration.to_dict()}
 
     def to_record(self) -> list[dict[str, Any]]:
-        c, f = self.config, self.fit
+        lim, f = self.config.limits, self.fit
         sigma = f.sigma
         rms = float(np.sqrt(np.mean(np.sum(f.tip_residuals_m[f.inliers] ** 2, axis=1))))
-        rejected_limit = int(math.floor(c.rejected_fraction_limit * len(self.poses)))
         translation = float(np.linalg.norm(sigma[3:6]))
         out = [
-            dict(name="registration.tip_residual_rms", value=rms * 1e3, unit="mm", low=None,
-                 high=c.tip_residual_limit_m * 1e3, marginal=0.2 * c.tip_residual_limit_m * 1e3),
+            lim.measure("registration.tip_residual_rms", rms * 1e3, "mm"),
             dict(name="registration.axis_residual_rms", value=math.degrees(float(np.sqrt(np.mean(
                 f.axis_residuals_rad**2)))) if f.axis_residuals_rad.size else float("nan"), unit="deg", low=None,
                  high=None, marginal=None),
@@ -113,8 +113,7 @@ class RegistrationResult:
                 f.gravity_residuals_rad**2)))) if f.gravity_residuals_rad.size else float("nan"), unit="deg",
                  low=None, high=None, marginal=None),
             dict(name="registration.reduced_chi2", value=f.reduced_chi2, unit="", low=None, high=None, marginal=None),
-            dict(name="registration.centre_tip_sigma", value=self.centre_tip_sigma_m * 1e3, unit="mm", low=None,
-                 high=c.centre_tip_sigma_limit_m * 1e3, marginal=0.2 * c.centre_tip_sigma_limit_m * 1e3),
+            lim.measure("registration.centre_tip_sigma", self.centre_tip_sigma_m * 1e3, "mm"),
             dict(name="registration.placement_translation_sigma", value=translation * 1e3, unit="mm", low=None,
                  high=None, marginal=None),
             dict(name="registration.placement_rotation_sigma", value=math.degrees(float(np.linalg.norm(sigma[0:3]))),
@@ -123,9 +122,11 @@ class RegistrationResult:
                  low=None, high=None, marginal=None),
             dict(name="registration.mount_rotation_sigma", value=math.degrees(float(np.linalg.norm(sigma[9:12]))),
                  unit="deg", low=None, high=None, marginal=None),
-            dict(name="registration.poses", value=len(self.poses), unit="", low=8, high=None, marginal=None),
-            dict(name="registration.rejected_poses", value=len(f.rejected), unit="", low=None, high=rejected_limit,
+            lim.measure("registration.poses", len(self.poses), ""),
+            dict(name="registration.rejected_poses", value=len(f.rejected), unit="", low=None, high=None,
                  marginal=None),
+            lim.measure("registration.rejected_fraction",
+                        len(f.rejected) / len(self.poses) if self.poses else math.nan, ""),
             dict(name="registration.rejected_pose_numbers", value=" ".join(str(k + 1) for k in f.rejected) or "none",
                  unit="", low=None, high=None, marginal=None),
             dict(name="registration.tracker_tip_sigma", value=f.tracker_tip_sigma_m * 1e3, unit="mm", low=None,

@@ -7,19 +7,22 @@ Reported as the practice reports them, in mm: the mean error vector (the bias) a
 error's length, its 95th percentile and its maximum over every visit; the repeatability (the RMS over the poses
 of the scatter of a pose's visits about their mean); and the spread over the orientations at one point (the
 grid's centre: the largest distance between its orientations' mean tips). Each figure with the reference's
-expanded uncertainty (reference_budget over the poses, no time alignment: the tool is still).
+expanded uncertainty (reference_budget over the poses, no time alignment: the tool is still). The RMS is judged
+only if the limits file gives ``static.rms`` a limit (the shipped file does not: this tool has no static product
+limit), by the decision rule with that uncertainty.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from tiptrack.errors import TipTrackError
+from tiptrack.limits import PhaseLimits, default_phase_limits
 from tiptrack.procedures.accuracy_trial import park
 from tiptrack.procedures.raw_sink import sink_writer
 from tiptrack.procedures.reference_budget import ReferenceBudget, reference_budget
@@ -38,12 +41,13 @@ class StaticAccuracyConfig:
     camera_fps: float = 20.0
     settle_s: float = 0.3
     registration: Registration | None = None
-    rms_limit_m: float | None = None  # a product limit on the static RMS, if the line has one
+    limits: PhaseLimits = field(default_factory=lambda: default_phase_limits("static_accuracy"))
 
     @staticmethod
-    def from_calibration(calibration: dict[str, Any]) -> StaticAccuracyConfig:
+    def from_calibration(calibration: dict[str, Any], limits: PhaseLimits | None = None) -> StaticAccuracyConfig:
         reference = calibration.get("reference")
-        return StaticAccuracyConfig(registration=Registration.from_dict(reference) if reference else None)
+        config = StaticAccuracyConfig(registration=Registration.from_dict(reference) if reference else None)
+        return config if limits is None else replace(config, limits=limits)
 
     def poses(self) -> list[tuple[int, dict[str, float]]]:
         """(pose key, set-points) for every visit: the grid and the centre, each at every orientation, the whole
@@ -93,11 +97,15 @@ class StaticAccuracyResult:
 
     def to_record(self) -> list[dict[str, Any]]:
         u = self.budget.expanded_tip_m * 1e3
+        rms = self.config.limits["static.rms"]
         out = []
         for name, value in self.figures().items():
-            limit = self.config.rms_limit_m * 1e3 if name == "rms" and self.config.rms_limit_m else None
-            out.append(dict(name=f"static.{name}", value=value * 1e3, unit="mm", low=None, high=limit, marginal=None,
-                            **({"uncertainty": u} if limit is not None else {})))
+            if name == "rms":
+                out.append(self.config.limits.measure("static.rms", value * 1e3, "mm",
+                                                      uncertainty=u if rms.judged else None))
+            else:
+                out.append(dict(name=f"static.{name}", value=value * 1e3, unit="mm", low=None, high=None,
+                                marginal=None))
         out.append(dict(name="static.reference_uncertainty", value=u, unit="mm", low=None, high=None, marginal=None))
         out.append(dict(name="static.visits", value=int(self.keys.size), unit="", low=None, high=None, marginal=None))
         out.append(dict(name="static.wall_time", value=self.wall_s, unit="s", low=None, high=None, marginal=None))

@@ -45,6 +45,7 @@ from tiptrack.procedures.imu_calibration_sequence import (
     run_sequence,
 )
 from tiptrack.devices.interfaces import Chamber
+from tiptrack.limits import PhaseLimits, default_phase_limits
 from tiptrack.station.protocol import Station
 from tiptrack.procedures.thermal_model import ThermalModel, ThermalModelConfig, ThermalModelError, fit_thermal
 
@@ -62,19 +63,10 @@ def slice_sequence() -> SequenceConfig:
                           spin_segment_s=5.0, spin_cycles=1)
 
 
-@dataclass(frozen=True)
-class ThermalLimits:
-    """The compensated bias' residual RMS over the steps: twice the unit class' bias instability B (3DM-GX1:
-    0.030 deg/s, 0.30 mg; rig/tiptrack/data/imu_specs/3dm-gx1.yaml). After compensation only the in-run wander should be
-    left, and its scatter between steps hours apart is about B."""
-
-    gyro_bias_residual_rms_dps: float = 0.06
-    accel_bias_residual_rms_mg: float = 0.6
-
-    def pair(self) -> tuple[float, float]:
-        return self.gyro_bias_residual_rms_dps, self.accel_bias_residual_rms_mg
-
-
+# Soak and ramp are judged by their phase's limits (``limits``: the limits file's, tiptrack.limits): the temperature
+# span covered, and the compensated bias' residual RMS over the steps, twice the unit class' bias instability B
+# (3DM-GX1: 0.030 deg/s, 0.30 mg; rig/tiptrack/data/imu_specs/3dm-gx1.yaml). After compensation only the in-run
+# wander should be left, and its scatter between steps hours apart is about B.
 @dataclass(frozen=True)
 class SoakConfig:
     calibration: ImuCalibration | None = None  # the ambient calibration (misalignment etc.); None = nominal
@@ -102,7 +94,7 @@ class SoakConfig:
     accel_bias_walk_mg_per_sqrt_s: float = 0.025
     gyro_bias_walk_dps_per_sqrt_s: float = 0.0012
     raw_sink: RawSink = _no_sink
-    limits: ThermalLimits = field(default_factory=ThermalLimits)
+    limits: PhaseLimits = field(default_factory=lambda: default_phase_limits("thermal_soak"))
 
 
 @dataclass(frozen=True)
@@ -125,7 +117,7 @@ class RampConfig:
     accel_bias_walk_mg_per_sqrt_s: float = 0.025
     gyro_bias_walk_dps_per_sqrt_s: float = 0.0012
     raw_sink: RawSink = _no_sink
-    limits: ThermalLimits = field(default_factory=ThermalLimits)
+    limits: PhaseLimits = field(default_factory=lambda: default_phase_limits("thermal_ramp"))
 
 
 @dataclass
@@ -216,11 +208,11 @@ class ThermalResult:
             out[f"{triad}_bias_residual_rms"] = float(np.sqrt(np.mean(res[f"{triad}_bias"] ** 2)) / unit)
         return out
 
-    def to_record(self, prefix: str | None = None) -> list[dict[str, Any]]:
-        p = prefix or f"thermal_{self.kind}"
+    def to_record(self) -> list[dict[str, Any]]:
+        p = f"thermal_{self.kind}"
+        lim = self.limits or default_phase_limits(p)
         out = [measurement(f"{p}.steps", len(self.steps), ""),
-               measurement(f"{p}.temperature_span", float(np.ptp([s.temperature_c for s in self.steps])), "degC",
-                           self.model_config_span, None)]
+               lim.measure(f"{p}.temperature_span", float(np.ptp([s.temperature_c for s in self.steps])), "degC")]
         summary = self.residual_summary()
         for triad, unit in (("gyro", "deg/s"), ("accel", "mg")):
             spread = summary[f"{triad}_bias_spread"]
@@ -232,9 +224,7 @@ class ThermalResult:
             # fraction of the spread is recorded; against the emulator's truth it is the acceptance figure.
             out.append(measurement(f"{p}.{triad}.bias_residual_fraction", resid / spread if spread > 0 else math.nan,
                                    ""))
-            limit = self.residual_limits[0 if triad == "gyro" else 1]
-            out.append(measurement(f"{p}.{triad}.bias_residual_rms", summary[f"{triad}_bias_residual_rms"], unit,
-                                   None, limit, 0.2 * limit))
+            out.append(lim.measure(f"{p}.{triad}.bias_residual_rms", summary[f"{triad}_bias_residual_rms"], unit))
             out.append(measurement(f"{p}.{triad}.scale_residual_rms", summary[f"{triad}_scale_residual_rms_ppm"],
                                    "ppm"))
             model = getattr(self.model, triad)
@@ -254,8 +244,7 @@ class ThermalResult:
         out.append(measurement(f"{p}.wall_time", self.wall_s, "s"))
         return out
 
-    model_config_span: float = 30.0
-    residual_limits: tuple[float, float] = (0.06, 0.6)  # deg/s, mg: see ThermalLimits
+    limits: PhaseLimits | None = None  # its phase's (thermal_soak, thermal_ramp); None: the shipped file's
 
 
 # --------------------------------------------------------------------------------------------- per step
@@ -395,7 +384,7 @@ def run_soak(station: Station, config: SoakConfig | None = None, progress: Progr
     progress(1.0, "soak model fitted")
     return ThermalResult(kind="soak", steps=steps, model=model, calibration=model.applied_to(base),
                          simulated_s=(rig.clock.now_ns() - t0_sim) * 1e-9, wall_s=time.monotonic() - t0_wall,
-                         model_config_span=config.model.min_span_c, residual_limits=config.limits.pair())
+                         limits=config.limits)
 
 
 def _model(steps: list[StepResult], config: ThermalModelConfig) -> ThermalModel:
@@ -435,7 +424,7 @@ def run_ramp(station: Station, config: RampConfig | None = None, progress: Progr
     progress(1.0, "ramp model fitted")
     return ThermalResult(kind="ramp", steps=steps, model=model, calibration=model.applied_to(base),
                          simulated_s=(rig.clock.now_ns() - t0_sim) * 1e-9, wall_s=time.monotonic() - t0_wall,
-                         model_config_span=config.model.min_span_c, residual_limits=config.limits.pair())
+                         limits=config.limits)
 
 
 def compare_soak_ramp(soak: ThermalResult, ramp: ThermalResult) -> list[dict[str, Any]]:

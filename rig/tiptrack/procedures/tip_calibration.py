@@ -15,16 +15,16 @@
 Verdict, from what the station measures only: the IMU estimate's sigma, the two estimates' axial agreement (in
 mm and in its combined sigma), the sphere fit's residual and its centre against the tip marker's pivot, and the
 vision pivot against where the station file says the divot is (the stage's placement, the divot on the carriage
-and the carriage's encoder position, within their combined uncertainty). How close the estimates come to the
-emulated tool's truth is a test's and a benchmark's question (rig/tiptrack_testing/tip_truth.py), never the
-record's.
+and the carriage's encoder position, within their combined uncertainty); the limits are the limits file's
+(``config.limits``, tiptrack.limits). How close the estimates come to the emulated tool's truth is a test's and a
+benchmark's question (rig/tiptrack_testing/tip_truth.py), never the record's.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -32,6 +32,7 @@ import numpy as np
 from tiptrack.devices.interfaces import ImuSource, Stage
 from tiptrack.errors import TipTrackError
 from tiptrack.imu_specs import DEFAULT_SPEC
+from tiptrack.limits import PhaseLimits, default_phase_limits
 from tiptrack.procedures.raw_sink import sink_writer
 from tiptrack.procedures.tip_estimation import (
     ImuTipEstimate,
@@ -54,19 +55,17 @@ class TipCalibrationConfig:
     imu_calibration: Any = None  # procedures.imu_calibration_model.ImuCalibration; None: raw increments
     spec: str = DEFAULT_SPEC
     imu_to_shaft_marker_m: float = DRAWING.imu_to_shaft_marker_m  # the tool drawing
-    imu_limit_m: float = 1.0e-3
-    agreement_limit_m: float = 1.0e-3
-    agreement_limit_sigma: float = 3.0  # the axial agreement within this many of its combined sigmas
-    sphere_residual_limit_m: float = 1.0e-3
-    divot_limit_sigma: float = 3.0  # the vision pivot within this many sigmas of the surveyed divot
+    limits: PhaseLimits = field(default_factory=lambda: default_phase_limits("tip_calibration"))
 
     @staticmethod
-    def from_calibration(calibration: dict[str, Any]) -> TipCalibrationConfig:
-        """The configuration for a tool whose calibration sections so far are ``calibration`` (its ``imu``)."""
+    def from_calibration(calibration: dict[str, Any], limits: PhaseLimits | None = None) -> TipCalibrationConfig:
+        """The configuration for a tool whose calibration sections so far are ``calibration`` (its ``imu``), judged
+        by ``limits`` (None: the shipped file's)."""
         from tiptrack.procedures.imu_calibration_model import ImuCalibration
 
         imu = calibration.get("imu")
-        return TipCalibrationConfig(imu_calibration=ImuCalibration.from_dict(imu) if imu else None)
+        config = TipCalibrationConfig(imu_calibration=ImuCalibration.from_dict(imu) if imu else None)
+        return config if limits is None else replace(config, limits=limits)
 
 
 @dataclass(frozen=True)
@@ -122,14 +121,13 @@ class TipCalibrationResult:
         return float(math.hypot(self.divot.sigma_m, self.tip_marker_sigma_m or 0.0))
 
     def to_record(self) -> list[dict[str, Any]]:
-        c = self.config
+        lim = self.config.limits
         mm = 1e3
         out: list[dict[str, Any]] = []
         for axis, value, sigma in zip("xyz", self.imu.tip_offset_b, self.imu.sigma_m):
             out.append(dict(name=f"tip.imu.offset_{axis}", value=value * mm, unit="mm", low=None, high=None,
                             marginal=None))
-            out.append(dict(name=f"tip.imu.sigma_{axis}", value=sigma * mm, unit="mm", low=None,
-                            high=c.imu_limit_m * mm / 2, marginal=c.imu_limit_m * mm / 10))
+            out.append(lim.measure("tip.imu.sigma_{axis}", float(sigma) * mm, "mm", axis=axis))
         out.append(dict(name="tip.imu.residual_rms", value=self.imu.residual_rms_m_s2, unit="m/s^2", low=None,
                         high=None, marginal=None))
         if self.vision is not None:
@@ -138,32 +136,28 @@ class TipCalibrationResult:
                                 marginal=None))
             out.append(dict(name="tip.vision.sphere_radius", value=self.vision.radius_m * mm, unit="mm", low=None,
                             high=None, marginal=None))
-            out.append(dict(name="tip.vision.sphere_residual_rms", value=self.vision.residual_rms_m * mm, unit="mm",
-                            low=None, high=c.sphere_residual_limit_m * mm, marginal=0.2 * c.sphere_residual_limit_m * mm))
+            out.append(lim.measure("tip.vision.sphere_residual_rms", self.vision.residual_rms_m * mm, "mm"))
         if self.vision_rho_m is not None:
             out.append(dict(name="tip.vision.tip_to_shaft_marker", value=self.vision_rho_m * mm, unit="mm", low=None,
                             high=None, marginal=None))
         if self.tip_marker_pivot_n is not None and self.vision is not None:
-            out.append(dict(name="tip.vision.sphere_centre_vs_tip_marker",
-                            value=float(np.linalg.norm(self.vision.pivot_n - self.tip_marker_pivot_n)) * mm, unit="mm",
-                            low=None, high=1.0, marginal=0.2))
+            out.append(lim.measure("tip.vision.sphere_centre_vs_tip_marker",
+                                   float(np.linalg.norm(self.vision.pivot_n - self.tip_marker_pivot_n)) * mm, "mm"))
         if self.pivot_vs_divot_m is not None and self.pivot_vs_divot_sigma_m is not None:
-            # a distance of three components: its limit is the combined sigma times the configured factor times
-            # sqrt(3) (the norm of three independent sigma-sized components)
-            limit = c.divot_limit_sigma * math.sqrt(3.0) * self.pivot_vs_divot_sigma_m * mm
             out.append(dict(name="tip.vision.pivot_vs_surveyed_divot", value=self.pivot_vs_divot_m * mm, unit="mm",
-                            low=None, high=limit, marginal=0.2 * limit))
+                            low=None, high=None, marginal=None))
             out.append(dict(name="tip.vision.surveyed_divot_sigma", value=self.pivot_vs_divot_sigma_m * mm,
                             unit="mm", low=None, high=None, marginal=None))
+            # a distance of three components: judged in units of sqrt(3) times the combined sigma per axis (the norm
+            # of three independent sigma-sized components)
+            scale = math.sqrt(3.0) * self.pivot_vs_divot_sigma_m
+            out.append(lim.measure("tip.vision.pivot_vs_surveyed_divot_in_sigma",
+                                   self.pivot_vs_divot_m / scale if scale > 0 else math.nan, "sigma"))
         if self.agreement_m is not None:
-            lim = c.agreement_limit_m * mm
-            out.append(dict(name="tip.imu_vs_vision.axial_length", value=self.agreement_m * mm, unit="mm", low=-lim,
-                            high=lim, marginal=0.2 * lim))
+            out.append(lim.measure("tip.imu_vs_vision.axial_length", self.agreement_m * mm, "mm"))
             sigma = self.agreement_sigma_m
             if sigma:
-                z = c.agreement_limit_sigma
-                out.append(dict(name="tip.imu_vs_vision.axial_length_in_sigma", value=self.agreement_m / sigma,
-                                unit="sigma", low=-z, high=z, marginal=0.2 * z))
+                out.append(lim.measure("tip.imu_vs_vision.axial_length_in_sigma", self.agreement_m / sigma, "sigma"))
         out.append(dict(name="tip.frame_source", value=self.frame_source, unit="", low=None, high=None, marginal=None))
         out.append(dict(name="tip.wall_time", value=self.wall_s, unit="s", low=None, high=None, marginal=None))
         return out

@@ -9,7 +9,8 @@ sentinel (:mod:`tiptrack.run.sentinel`) or the next ``--resume`` marks it ``ABOR
 
 Keys scripts rely on: ``outcome`` (PASS, FAIL, ERROR, ABORTED; RUNNING while in progress), ``phases``
 [{name, outcome, start, end}], ``measurements`` [{name, value, unit, low, high, marginal, outcome}],
-``station``, ``software``, ``tool_serial``.
+``station``, ``software``, ``tool_serial``, ``limits`` ({version, sha256, path} of the limits file the run was
+judged by; a record written before it existed has it empty).
 """
 
 from __future__ import annotations
@@ -80,6 +81,7 @@ class RunRecord:
     calibration_input: str | None = None
     operator_kind: str = ""  # who answers the prompts: terminal, emulated, emulated:SOCKET
     prompts: list[dict[str, Any]] = field(default_factory=list)  # every operator prompt and its answer, in order
+    limits: dict[str, Any] = field(default_factory=dict)  # the limits file: {version, sha256, path}
 
     def log_prompt(self, phase: str | None, entry: dict[str, Any]) -> None:
         """A prompt as asked (a new entry) or as answered (the last entry for it, updated)."""

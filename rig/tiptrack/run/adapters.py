@@ -54,7 +54,7 @@ def run_imu_calibration(station: Any, config: Any, progress: Any) -> ImuCalibrat
 def imu_calibration_config(context: PhaseContext) -> Any:
     from tiptrack.procedures.imu_calibration import ImuCalibrationConfig
 
-    return ImuCalibrationConfig(raw_sink=context.raw_sink)
+    return ImuCalibrationConfig(raw_sink=context.raw_sink, limits=context.limits.phase("imu_calibration"))
 
 
 # ------------------------------------------------------------------------------------------------ thermal
@@ -93,7 +93,7 @@ class ThermalOutputs:
 def soak_config(context: PhaseContext) -> Any:
     from tiptrack.procedures.thermal import SoakConfig
 
-    return SoakConfig(calibration=_ambient_calibration(context))
+    return SoakConfig(calibration=_ambient_calibration(context), limits=context.limits.phase("thermal_soak"))
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,7 @@ def ramp_config(context: PhaseContext) -> RampJob:
     from tiptrack.procedures.thermal import RampConfig
 
     soak = context.results.get("thermal_soak")
-    return RampJob(RampConfig(calibration=_ambient_calibration(context)),
+    return RampJob(RampConfig(calibration=_ambient_calibration(context), limits=context.limits.phase("thermal_ramp")),
                    soak.result if isinstance(soak, ThermalOutputs) else None)
 
 

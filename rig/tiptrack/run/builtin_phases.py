@@ -1,7 +1,8 @@
 """The run's own phases, which drive the station directly: the self-check (always first: every device answers,
 and the tool on the bench is the one the run is for: the operator scans its label), a short rate-table check,
 and a short resumable chamber step test (the framework's own resumable phase; the hil tests use it to exercise
-abort and resume without a full thermal soak).
+abort and resume without a full thermal soak). Their limits are the limits file's (tiptrack.limits), handed in
+through each configuration's ``limits``.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 
 from tiptrack.devices.errors import DeviceError
 from tiptrack.errors import TipTrackError
-from tiptrack.imu_specs import DEFAULT_SPEC
+from tiptrack.limits import PhaseLimits, default_phase_limits
 from tiptrack.operators import prompts
 from tiptrack.run.phases import ProgressCallback
 from tiptrack.station.protocol import Station
@@ -40,6 +41,10 @@ class PhaseResult:
             marginal: float | None = None, abort: bool = False) -> None:
         self.measurements.append({"name": name, "value": value, "unit": unit, "low": low, "high": high,
                                   "marginal": marginal, "abort": abort})
+
+    def judge(self, limits: PhaseLimits, name: str, value: Any, unit: str, **parts: str) -> None:
+        """A measurement judged by the limits file's limit ``name`` (its placeholders filled from ``parts``)."""
+        self.measurements.append(limits.measure(name, value, unit, **parts))
 
 
 # ----------------------------------------------------------------------------------------------- self-check
@@ -75,12 +80,11 @@ def run_self_check(station: Station, config: SelfCheckConfig, progress: Progress
 @dataclass(frozen=True)
 class TableCheckConfig:
     angle_deg: float = 90.0
-    position_tolerance_deg: float = 0.01
     rate_dps: float = 60.0
-    rate_tolerance_dps: float = 1.5  # turn-on bias and scale factor of a 3dm-gx1-class unit, 3 sigma
     imu_rate_hz: float = 50.0
     record_s: float = 4.0
     move_timeout_s: float = 60.0
+    limits: PhaseLimits = field(default_factory=lambda: default_phase_limits("table_check"))
 
 
 def run_table_check(station: Station, config: TableCheckConfig, progress: ProgressCallback,
@@ -102,8 +106,8 @@ def run_table_check(station: Station, config: TableCheckConfig, progress: Progre
             table.move_to(axis, target)
             table.wait_done(axis, config.move_timeout_s)
             reached = table.position_deg(axis)
-            result.add(f"table axis {axis} at {target:g} deg: position error", abs(reached - target), "deg",
-                       None, config.position_tolerance_deg, config.position_tolerance_deg * 0.2)
+            result.judge(config.limits, "table axis {axis} at {angle} deg: position error", abs(reached - target),
+                         "deg", axis=str(axis), angle=f"{target:g}")
             done += 1
     progress(done / steps, f"azimuth at {config.rate_dps:g} deg/s")
     table.spin(axes[0], config.rate_dps)
@@ -124,9 +128,8 @@ def run_table_check(station: Station, config: TableCheckConfig, progress: Progre
     table.stop(axes[0])
     table.wait_done(axes[0], config.move_timeout_s)
     measured = float(np.degrees(np.concatenate(dtheta_z).sum() / (count / config.imu_rate_hz)))
-    result.add("IMU z rate at constant azimuth rate: error", abs(measured - config.rate_dps), "deg/s", None,
-               config.rate_tolerance_dps, config.rate_tolerance_dps * 0.2)
-    result.add("IMU samples missing", float(imu.statistics.missing_samples), "", None, 0.0)
+    result.judge(config.limits, "IMU z rate at constant azimuth rate: error", abs(measured - config.rate_dps), "deg/s")
+    result.judge(config.limits, "IMU samples missing", float(imu.statistics.missing_samples), "")
     for axis in axes:
         table.motor_off(axis)
     progress(1.0, "table check done")
@@ -138,11 +141,12 @@ def run_table_check(station: Station, config: TableCheckConfig, progress: Progre
 class ChamberStepsConfig:
     targets_c: tuple[float, ...] = (24.5, 26.0, 27.5)
     ramp_c_per_min: float = 5.0
-    tolerance_c: float = 0.5
+    tolerance_c: float = 0.5  # how close the chamber must hold before a step records (the PV limit is the file's)
     hold_s: float = 10.0
     timeout_s: float = 1800.0
     imu_rate_hz: float = 50.0
     record_s: float = 4.0
+    limits: PhaseLimits = field(default_factory=lambda: default_phase_limits("chamber_steps"))
 
 
 def run_chamber_steps(station: Station, config: ChamberStepsConfig, progress: ProgressCallback,
@@ -183,9 +187,10 @@ def run_chamber_steps(station: Station, config: ChamberStepsConfig, progress: Pr
     chamber.safe()
     result = PhaseResult()
     for step in steps:
-        result.add(f"chamber at {step['target_c']:g} degC: PV error", abs(step["pv_c"] - step["target_c"]), "degC",
-                   None, config.tolerance_c, config.tolerance_c * 0.2)
-    result.add("steps completed", float(len(steps)), "", float(total), float(total))
+        result.judge(config.limits, "chamber at {target} degC: PV error", abs(step["pv_c"] - step["target_c"]),
+                     "degC", target=f"{step['target_c']:g}")
+    result.add("steps completed", float(len(steps)))
+    result.judge(config.limits, "steps missing", float(total - len(steps)), "")
     result.report["chamber_steps"] = {"target_c": [s["target_c"] for s in steps], "pv_c": [s["pv_c"] for s in steps]}
     progress(1.0, "chamber steps done")
     return result
@@ -196,16 +201,14 @@ def run_chamber_steps(station: Station, config: ChamberStepsConfig, progress: Pr
 class ImuNoiseConfig:
     duration_s: float = 300.0
     imu_rate_hz: float = 100.0
-    spec: str = DEFAULT_SPEC
-    noise_limit_factor: float = 1.5  # ARW / VRW limit: this times the spec's density
+    limits: PhaseLimits = field(default_factory=lambda: default_phase_limits("imu_noise"))
 
 
 def run_imu_noise(station: Station, config: ImuNoiseConfig, progress: ProgressCallback,
                   raw_sink: Any = None) -> PhaseResult:
     """The IMU at rest on the stopped table: a static recording (raw), its overlapping Allan deviation, and the
-    white-noise densities (ARW, VRW) against the spec; bias instability recorded."""
+    white-noise densities (ARW, VRW) against the limits file; bias instability recorded."""
     from tiptrack.allan_analysis import analyse
-    from tiptrack.imu_specs import load_spec
 
     imu, table = station.imu, station.table
     if imu is None:
@@ -214,7 +217,6 @@ def run_imu_noise(station: Station, config: ImuNoiseConfig, progress: ProgressCa
     if table is not None:
         for axis in table.axes:
             table.stop(axis)
-    spec = load_spec(config.spec).to_dict()
     total = int(round(config.duration_s * config.imu_rate_hz))
     chunk = int(round(config.imu_rate_hz))
     imu.start_stream(config.imu_rate_hz)
@@ -234,16 +236,13 @@ def run_imu_noise(station: Station, config: ImuNoiseConfig, progress: ProgressCa
     gyro = analyse("gyro", np.concatenate(rates), config.imu_rate_hz)
     accel = analyse("accel", np.concatenate(forces), config.imu_rate_hz)
     result = PhaseResult()
-    for sensor, limit_si in ((gyro, spec["gyro"]["white_noise_density"]), (accel, spec["accel"]["white_noise_density"])):
-        unit = sensor.units["white_noise_density"]
-        scale = sensor.readouts[0].white_noise_density_eng / sensor.readouts[0].white_noise_density_si
-        limit = limit_si * scale * config.noise_limit_factor
+    for sensor in (gyro, accel):
         for r in sensor.readouts:
-            result.add(f"imu_noise.{sensor.sensor}.white_noise_density.{r.axis}", r.white_noise_density_eng, unit,
-                       None, limit, 0.2 * limit)
+            result.judge(config.limits, f"imu_noise.{sensor.sensor}.white_noise_density.{{axis}}",
+                         r.white_noise_density_eng, sensor.units["white_noise_density"], axis=r.axis)
             result.add(f"imu_noise.{sensor.sensor}.bias_instability.{r.axis}", r.bias_instability_eng,
                        sensor.units["bias_instability"])
-    result.add("imu_noise.samples_missing", float(imu.statistics.missing_samples), "", None, 0.0)
+    result.judge(config.limits, "imu_noise.samples_missing", float(imu.statistics.missing_samples), "")
     result.report["allan"] = {"tau_s": gyro.tau_s, "gyro_adev": np.asarray(gyro.adev_si).T.tolist(),
                               "accel_adev": np.asarray(accel.adev_si).T.tolist()}
     progress(1.0, "IMU noise done")

@@ -3,7 +3,8 @@
 The runner calls ``entry(station, config, progress, ...)`` with only the keyword arguments the entry point
 accepts among ``raw_sink`` and ``resume_from`` (a resumable phase is handed its last checkpoint, or None), and
 judges what ``result.to_record()`` returns. ``make_config(context)`` builds the phase's configuration from what
-the run knows so far (the calibration sections of earlier phases, the seed, the station).
+the run knows so far (the calibration sections of earlier phases, the seed, the station) and the phase's limits
+from the run's limits file (``context.limits.phase(name)``).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from tiptrack.errors import TipTrackError
+from tiptrack.limits import LimitsFile
 
 
 class Aborted(TipTrackError):
@@ -28,6 +30,7 @@ class PhaseContext:
     station: Any
     seed: int | None
     tool_serial: str
+    limits: LimitsFile
     calibration: dict[str, Any] = field(default_factory=dict)  # sections so far: imu, thermal, tip, camera_rig
     results: dict[str, Any] = field(default_factory=dict)  # phase name -> result object (this process only)
     phase: str = ""  # the phase whose configuration is being made

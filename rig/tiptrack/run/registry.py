@@ -3,6 +3,8 @@ noise at rest (Allan deviation), the IMU calibration on the rate table, the ther
 calibration, the registration of the stage (the accuracy reference) and the accuracy trial against it. The run's
 own short table and chamber checks and the static accuracy test are selectable with ``--phases``.
 
+Every configuration carries its phase's limits from the run's limits file (``context.limits``).
+
 A procedure module is imported only when its phase runs (``load``, or inside the adapter of
 :mod:`tiptrack.run.adapters`), so a missing or broken procedure makes that phase ERROR with the reason instead
 of breaking the command.
@@ -25,12 +27,13 @@ def _entry(module: str, name: str) -> Callable[[], Callable[..., Any]]:
     return load
 
 
-def _from_calibration(module: str, cls: str) -> Callable[[PhaseContext], Any]:
-    """``cls.from_calibration(sections)`` of the procedure module: its configuration for the tool's calibration
-    sections so far (the earlier phases', or the ``--calibration`` file's)."""
+def _from_calibration(module: str, cls: str, phase: str) -> Callable[[PhaseContext], Any]:
+    """``cls.from_calibration(sections, limits)`` of the procedure module: its configuration for the tool's
+    calibration sections so far (the earlier phases', or the ``--calibration`` file's) and the phase's limits."""
 
     def make(context: PhaseContext) -> Any:
-        return getattr(importlib.import_module(module), cls).from_calibration(context.calibration)
+        return getattr(importlib.import_module(module), cls).from_calibration(context.calibration,
+                                                                              context.limits.phase(phase))
     return make
 
 
@@ -40,12 +43,13 @@ def default_registry() -> list[Phase]:
         Phase("self_check", "station self-check and the tool's label", entry=builtin.run_self_check,
               make_config=lambda c: builtin.SelfCheckConfig(tool_serial=c.tool_serial), stop_on_fail=True),
         Phase("table_check", "rate-table and IMU check", entry=builtin.run_table_check,
-              make_config=lambda c: builtin.TableCheckConfig(), default=False, needs=("turntable", "imu")),
+              make_config=lambda c: builtin.TableCheckConfig(limits=c.limits.phase("table_check")), default=False,
+              needs=("turntable", "imu")),
         Phase("chamber_steps", "short chamber step test (resumable)", entry=builtin.run_chamber_steps,
-              make_config=lambda c: builtin.ChamberStepsConfig(), resumable=True, default=False,
-              needs=("chamber", "imu")),
+              make_config=lambda c: builtin.ChamberStepsConfig(limits=c.limits.phase("chamber_steps")),
+              resumable=True, default=False, needs=("chamber", "imu")),
         Phase("imu_noise", "IMU noise at rest (Allan deviation)", entry=builtin.run_imu_noise,
-              make_config=lambda c: builtin.ImuNoiseConfig(), needs=("imu",)),
+              make_config=lambda c: builtin.ImuNoiseConfig(limits=c.limits.phase("imu_noise")), needs=("imu",)),
         Phase("imu_calibration", "IMU calibration on the rate table", entry=adapters.run_imu_calibration,
               make_config=adapters.imu_calibration_config, stop_on_fail=True,
               needs=("turntable", "imu")),
@@ -57,18 +61,18 @@ def default_registry() -> list[Phase]:
               needs=("turntable", "chamber", "imu")),
         Phase("tip_calibration", "tip (lever-arm) calibration",
               load=_entry(f"{p}.tip_calibration", "run_tip_calibration"),
-              make_config=_from_calibration(f"{p}.tip_calibration", "TipCalibrationConfig"), stop_on_fail=True,
-              needs=("stage", "imu")),
+              make_config=_from_calibration(f"{p}.tip_calibration", "TipCalibrationConfig", "tip_calibration"),
+              stop_on_fail=True, needs=("stage", "imu")),
         Phase("registration", "stage-to-world registration and the tool's mount (the reference)",
               load=_entry(f"{p}.registration", "run_registration"),
-              make_config=_from_calibration(f"{p}.registration", "RegistrationConfig"), stop_on_fail=True,
-              needs=("stage", "imu", "cameras")),
+              make_config=_from_calibration(f"{p}.registration", "RegistrationConfig", "registration"),
+              stop_on_fail=True, needs=("stage", "imu", "cameras")),
         Phase("accuracy_trial", "end-to-end accuracy trial against the stage's encoders",
               load=_entry(f"{p}.accuracy_trial", "run_accuracy_trial"),
-              make_config=_from_calibration(f"{p}.accuracy_trial", "AccuracyTrialConfig"),
+              make_config=_from_calibration(f"{p}.accuracy_trial", "AccuracyTrialConfig", "accuracy_trial"),
               needs=("stage", "imu", "cameras")),
         Phase("static_accuracy", "static accuracy over a grid of points and orientations (ASTM F2554 style)",
               load=_entry(f"{p}.static_accuracy", "run_static_accuracy"),
-              make_config=_from_calibration(f"{p}.static_accuracy", "StaticAccuracyConfig"), default=False,
-              needs=("stage", "imu", "cameras")),
+              make_config=_from_calibration(f"{p}.static_accuracy", "StaticAccuracyConfig", "static_accuracy"),
+              default=False, needs=("stage", "imu", "cameras")),
     ]

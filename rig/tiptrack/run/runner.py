@@ -1,7 +1,7 @@
-"""The production run: checks every input before anything moves, then opens the station and runs the selected
-phases in order, rewriting ``record.json`` at every phase boundary, and ends every path (pass, failed limit,
-device fault, Ctrl-C, SIGTERM) in the bounded teardown. Then the outputs: ``calibration.yaml``, ``report.html``
-and the results-database row. A failed output is an ERROR, never a silent PASS.
+"""The production run: checks every input before anything moves (the limits file among them), then opens the station and runs the selected phases in order,
+each judged by its limits from the run's limits file, rewriting ``record.json`` at every phase boundary, and ends
+every path (pass, failed limit, device fault, Ctrl-C, SIGTERM) in the bounded teardown. Then the outputs:
+``calibration.yaml``, ``report.html`` and the results-database row. A failed output is an ERROR, never a silent PASS.
 
 Resume (``--resume``): an ABORTED or ERROR run in ``DIR/SN`` (or one left RUNNING by a process that died)
 continues with the same phase selection; phases that completed (PASS or FAIL) keep their results, the others
@@ -21,6 +21,7 @@ from typing import Any, Protocol
 
 from tiptrack.devices.errors import OperatorStop
 from tiptrack.errors import InputError, TipTrackError
+from tiptrack.limits import LimitsFile, PhaseLimits, UndeclaredLimit, load_limits
 from tiptrack.logs import run_log
 from tiptrack.operators import parse_operator
 from tiptrack.records.atomic import write_atomic
@@ -40,6 +41,7 @@ from tiptrack.records.record import (
 )
 from tiptrack.records.report import write_report
 from tiptrack.records.results_db import check_url, store_run
+from tiptrack.records.results_migrate import redact
 from tiptrack.run.phases import Aborted, Phase, PhaseContext
 from tiptrack.run.safety import (
     AbortSignals,
@@ -95,11 +97,12 @@ class RunSettings:
     resume: bool = False
     operator_name: str = ""  # who runs it (the record's ``operator``)
     operator: str | None = None  # who answers the prompts: terminal, emulated, emulated:SOCKET (None: the station's)
-    db_url: str | None = None  # None: sqlite at DIR/results.sqlite
+    db_url: str | None = None  # the central results database (the run is always stored in DIR/results.sqlite)
     calibration_in: Path | None = None
     state_dir: Path | None = None
     teardown_timeout_s: float = 60.0
     backdoor: Path | None = None  # emulated station: serve the backdoor (truth, faults) on this Unix socket
+    limits: Path | None = None  # the limits file (None: the shipped one)
 
 
 @dataclass
@@ -144,6 +147,16 @@ def _station_record(config: StationConfig) -> dict[str, Any]:
     return to_jsonable(config.model_dump(mode="json"))
 
 
+def check_declared(limits: PhaseLimits, measurements: list[dict[str, Any]]) -> None:
+    """Every measurement a phase judges against a limit is one its limits file declares (UndeclaredLimit if not:
+    a limit in a phase's code that the file does not hold)."""
+    for m in measurements:
+        if (m.get("low") is not None or m.get("high") is not None) and limits.declaring(str(m.get("name"))) is None:
+            raise UndeclaredLimit(f"phase {limits.phase!r} judged {m.get('name')!r} against a limit "
+                                  f"(low {m.get('low')}, high {m.get('high')}) that the limits file {limits.source} "
+                                  "does not declare")
+
+
 class Runner:
     """The run of one tool: ``open_station`` opens the station (the factory's, handed in by the command line)."""
 
@@ -159,9 +172,10 @@ class Runner:
         self.state_dir = self.folder / "state"
         self.signals = AbortSignals()
         self._current_phase: str | None = None  # the phase running now (for the prompts' record)
+        self._stored: dict[str, Any] | None = None  # the record as the results database got it
 
     # ---------------------------------------------------------------------------------------- preparation
-    def _prepare(self) -> tuple[Any, RunRecord, Calibration | None, Path]:
+    def _prepare(self) -> tuple[StationConfig, RunRecord, Calibration | None, Path, LimitsFile]:
         """Every check that can fail on bad input, before anything moves."""
         s = self.settings
         check_tool_serial(s.tool_serial)
@@ -171,16 +185,18 @@ class Runner:
         if not config.emulated and (s.seed is not None or s.speed is not None or s.backdoor is not None):
             raise InputError("--seed, --speed and --backdoor apply to the emulated station only", where="--station",
                              value=s.station)
+        limits = load_limits(s.limits)
         calibration = load_calibration(s.calibration_in) if s.calibration_in is not None else None
         if calibration is not None and calibration.tool_serial != s.tool_serial:
             raise InputError(f"is for tool {calibration.tool_serial}, not {s.tool_serial}",
                              where=str(s.calibration_in), value=calibration.tool_serial)
-        check_url(self.db_url)
+        if s.db_url:
+            check_url(s.db_url)
         selection = select_phases(self.registry, s.phases, s.skip)
         latch = latch_path(s.state_dir or default_state_dir(config.emulated, s.out), config.name)
         refuse_if_broken(latch, config.name)
         if s.resume:
-            record = self._resume_record(selection)
+            record = self._resume_record(selection, limits)
         else:
             if self.folder.exists():
                 raise InputError("a run of this tool is already here; use --resume to continue it, or another --out",
@@ -193,6 +209,7 @@ class Runner:
                 timestamps={"created": utc_now(), "started": None, "ended": None},
                 calibration_input=str(s.calibration_in) if s.calibration_in else None,
                 operator_kind=s.operator or ("emulated" if config.emulated else "terminal"),
+                limits=limits.provenance(),
             )
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
@@ -201,13 +218,14 @@ class Runner:
         except OSError as error:
             raise InputError(f"cannot create the run folder ({error.strerror})", where="--out",
                              value=str(self.folder)) from None
-        return config, record, calibration, latch
+        return config, record, calibration, latch, limits
 
     @property
-    def db_url(self) -> str:
-        return self.settings.db_url or f"sqlite:///{(self.settings.out / 'results.sqlite').resolve()}"
+    def local_db_url(self) -> str:
+        """The station's own results database, which every run is committed to first."""
+        return f"sqlite:///{(self.settings.out / 'results.sqlite').resolve()}"
 
-    def _resume_record(self, selection: list[str]) -> RunRecord:
+    def _resume_record(self, selection: list[str], limits: LimitsFile) -> RunRecord:
         s = self.settings
         if not self.record_path.is_file():
             raise InputError("there is no run to resume here (no record.json)", where="--resume",
@@ -230,6 +248,12 @@ class Runner:
                              "leave out --phases/--skip", where="--resume", value=selection)
         if s.seed is not None and record.seed is not None and s.seed != record.seed:
             raise InputError(f"the run was started with --seed {record.seed}", where="--seed", value=s.seed)
+        started = record.limits
+        if started and started.get("sha256") != limits.sha256:
+            raise InputError(f"the run was judged by the limits file {started.get('path')} (version "
+                             f"{started.get('version')}, sha256 {started.get('sha256')}); a resumed run keeps it: "
+                             "pass that file with --limits", where="--limits", value=str(limits.path))
+        record.limits = limits.provenance()
         return record
 
     # ------------------------------------------------------------------------------------------- helpers
@@ -251,17 +275,19 @@ class Runner:
     def run(self) -> RunOutcome:
         """Check the inputs, then run with everything the package logs (the drivers' wire trace included) in
         ``DIR/SERIAL/run.log``, appended to by a resumed run."""
-        config, record, calibration_in, latch = self._prepare()
+        config, record, calibration_in, latch, limits = self._prepare()
         with run_log(self.folder / "run.log"):
             logger.info("run of %s on station %r: phases %s%s", record.tool_serial, config.name,
                         ", ".join(record.selection), " (resumed)" if self.settings.resume else "")
-            outcome = self._run(config, record, calibration_in, latch)
+            logger.info("limits file %s: version %s, sha256 %s", record.limits.get("path"),
+                        record.limits.get("version"), record.limits.get("sha256"))
+            outcome = self._run(config, record, calibration_in, latch, limits)
             logger.info("run of %s ended %s%s", record.tool_serial, outcome.outcome,
                         f": {outcome.reason}" if outcome.reason else "")
         return outcome
 
     def _run(self, config: StationConfig, record: RunRecord, calibration_in: Calibration | None,
-             latch: Path) -> RunOutcome:
+             latch: Path, limits: LimitsFile) -> RunOutcome:
         s = self.settings
         resumed = s.resume
         record.attempts.append(Attempt(pid=os.getpid(), host=socket.gethostname(), start=utc_now(), resumed=resumed))
@@ -275,7 +301,7 @@ class Runner:
         sentinel = start_sentinel(self.record_path, os.getpid())
         phase_data = self._load_phase_data(record)
         context = PhaseContext(station=None, seed=s.seed if s.seed is not None else record.seed,
-                               tool_serial=s.tool_serial)
+                               tool_serial=s.tool_serial, limits=limits)
         provenance: dict[str, str] = {}
         if calibration_in is not None:
             for name, section in calibration_in.sections().items():
@@ -295,6 +321,7 @@ class Runner:
                 self.ui.start([(p.name, p.title) for p in self.registry if p.name in record.selection and p.name not in kept])
                 if kept:
                     self.ui.note(f"resuming: kept from the interrupted run: {', '.join(kept)}")
+                self.ui.note(f"limits: version {record.limits.get('version')} ({record.limits.get('path')})")
                 try:
                     station = self._open_station(config, record)
                     context.station = station
@@ -329,7 +356,8 @@ class Runner:
             for attempt in record.attempts:
                 if attempt.pid == os.getpid() and attempt.outcome == "RUNNING":
                     attempt.outcome, attempt.end = record.outcome, utc_now()
-            self._save(record)
+            if self._stored is None or record.to_json() != self._stored:  # unchanged: keep the hash stored
+                self._save(record)
             stop_sentinel(sentinel)
             self.ui.stop()
         return RunOutcome(record.outcome, record.reason, self.folder, record, EXIT_CODES[record.outcome], outputs)
@@ -391,7 +419,9 @@ class Runner:
         try:
             config = phase.make_config(context)
             result = phase.call(station, config, progress, raw_sink=sink, resume_from=resume_from)
-            measurements = [measurement_from_dict(m, phase.name) for m in (result.to_record() or [])]
+            produced = list(result.to_record() or [])
+            check_declared(context.limits.phase(phase.name), produced)
+            measurements = [measurement_from_dict(m, phase.name) for m in produced]
             calibration = to_jsonable(result.to_calibration()) if hasattr(result, "to_calibration") else {}
             report = to_jsonable(result.to_report()) if hasattr(result, "to_report") else {}
         except BaseException as error:
@@ -503,9 +533,16 @@ class Runner:
             outputs["report"] = str(self.folder / "report.html")
 
         def database() -> None:
-            record.outputs = {**outputs, "database": self.db_url}
-            store_run(self.db_url, record.to_json(), str(self.record_path))
-            outputs["database"] = self.db_url
+            # the record is saved as stored, so that the database's hash of record.json is the file's
+            named = {"database": self.local_db_url, **({"central_database": redact(s.db_url)} if s.db_url else {})}
+            record.outputs = {**outputs, **named}
+            self._save(record)
+            self._stored = record.to_json()
+            result = store_run(self.local_db_url, self._stored, str(self.record_path), central_url=s.db_url)
+            outputs.update(named)
+            if result.central_error is not None:
+                self.ui.note(f"central results database {result.central} not reached ({result.central_error}); "
+                             f"the run is marked pending: `tiptrack results sync --db URL --from {s.out}` uploads it")
 
         steps += [("report.html", report), ("results database", database)]
         rendered: tuple[str, str | None] | None = None
