@@ -28,6 +28,7 @@ import pytest
 from tiptrack.limits import DEFAULT_LIMITS_PATH
 from tiptrack.records.raw import list_streams, read_stream
 from tiptrack.records.results_db import runs_of
+from tiptrack.station.config import STATIONS_DIR
 from tiptrack_testing.served_emulator import ServedEmulator, assert_safe, served_emulator
 
 pytestmark = pytest.mark.timeout(900)
@@ -145,11 +146,12 @@ def _broken_calibration(path: Path) -> Path:
 
 
 @pytest.mark.parametrize("case", ["serial", "station", "calibration", "phase", "existing", "resume-nothing",
-                                  "limits"])
+                                  "calibration-due", "limits"])
 def test_bad_input_is_refused_before_anything_moves(tiptrack_command: list[str], tmp_path: Path, case: str) -> None:
     arguments = ["run", "--tool-serial", SERIAL, "--out", str(tmp_path), "--phases", "self_check"]
     expected = {"serial": "--tool-serial", "station": "bad-station.yaml", "calibration": "checksum",
                 "phase": "unknown phase", "existing": "--resume", "resume-nothing": "no run to resume",
+                "calibration-due": "reference stage's calibration (certificate EMU-CAL-STAGE) was due on 2020-01-31",
                 "limits": 'limits.yaml: phases.tip_calibration["tip.imu.sigma_{axis}"].unit'}[case]
     if case == "serial":
         arguments[2] = "T-42"
@@ -165,6 +167,11 @@ def test_bad_input_is_refused_before_anything_moves(tiptrack_command: list[str],
         (tmp_path / SERIAL).mkdir()
     elif case == "resume-nothing":
         arguments.append("--resume")
+    elif case == "calibration-due":  # the emulated station with its stage's certificate lapsed
+        lapsed = tmp_path / "lapsed-station.yaml"
+        lapsed.write_text((STATIONS_DIR / "emulated.yaml").read_text().replace(
+            "{certificate: EMU-CAL-STAGE, due: 2099-12-31}", "{certificate: EMU-CAL-STAGE, due: 2020-01-31}"))
+        arguments += ["--station", str(lapsed)]
     elif case == "limits":  # a limits file with a wrong unit
         limits = tmp_path / "limits.yaml"
         limits.write_text(DEFAULT_LIMITS_PATH.read_text().replace("unit: mm\n      high: 0.5", "unit: um\n      high: 0.5",

@@ -141,6 +141,9 @@ def test_both_shipped_station_files_validate() -> None:
     (lambda d: d["stage"]["axes"]["y"].update(node_id=200), "stage.axes.y.node_id", 200),
     (lambda d: d["chamber"]["limits"].update(max_c="hot"), "chamber.limits.max_c", "hot"),
     (lambda d: d.update(colour="blue"), "colour", "blue"),
+    (lambda d: d["calibration"]["stage"].update(due="soon"), "calibration.stage.due", "soon"),
+    (lambda d: d["calibration"]["chamber"].pop("certificate"), "calibration.chamber.certificate", None),
+    (lambda d: d["product"].update(part_number=""), "product.part_number", ""),
 ])
 def test_a_bad_station_file_names_file_field_and_value(tmp_path: Path, edit,  # noqa: ANN001
                                                        field: str, value: object) -> None:

@@ -218,6 +218,7 @@ def test_the_run_judges_by_its_limits_file_and_records_its_version_and_checksum(
     default = _stand_in_run(tmp_path, [_tip_phase()], None, "default")
     assert default["outcome"] == "PASS", default["reason"]
     assert default["limits"] == load_limits().provenance()
+    assert default["traceability"]["limits_version"] == load_limits().version
 
     path = write_limits(tmp_path / "tight.yaml", tighten)
     tight = _stand_in_run(tmp_path, [_tip_phase()], path, "tight")

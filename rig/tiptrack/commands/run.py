@@ -79,7 +79,12 @@ def print_summary(outcome: RunOutcome, console: Console) -> None:
     console.print(table)
     style = _STYLE.get(outcome.outcome, "")
     console.print(f"[bold {style}]{outcome.outcome}[/bold {style}]" + (f": {outcome.reason}" if outcome.reason else ""))
-    limits = record.limits
+    trace, limits = record.traceability, record.limits
+    if trace:
+        console.print(f"  part {trace.get('part_number')} rev {trace.get('revision')}"
+                      + (f", batch {trace['batch']}" if trace.get("batch") else "")
+                      + (f", slot {trace['slot']}" if trace.get("slot") else "")
+                      + f"; station {trace.get('station_id')}, fixture {trace.get('fixture_id') or '-'}")
     if limits:
         console.print(f"  limits: version {limits.get('version')} (sha256 {str(limits.get('sha256'))[:12]})")
     for name, path in outcome.outputs.items():
@@ -127,11 +132,8 @@ def register(app: typer.Typer) -> None:
                                      "(the emulated operator of a `tiptrack emulate` in another process)"),
         operator_name: str = typer.Option(_operator_default(), "--operator-name",
                                           help="who runs it, for the record (default: $USER)"),
-        db: Optional[str] = typer.Option(None, "--db", help="the line's central results database URL, e.g. "
-                                                            "postgresql+psycopg://user@host/tiptrack: the run is "
-                                                            "committed to DIR/results.sqlite first, then to it; if it "
-                                                            "cannot be reached the run is marked pending there and "
-                                                            "`tiptrack results sync` uploads it later"),
+        db: Optional[str] = typer.Option(None, "--db", help="results database URL (default sqlite:///DIR/results.sqlite; "
+                                                            "e.g. postgresql+psycopg://user@host/tiptrack)"),
         calibration: Optional[Path] = typer.Option(None, "--calibration",
                                                    help="an existing calibration.yaml for the phases not run "
                                                         "(checked: schema and checksum)"),
@@ -143,19 +145,28 @@ def register(app: typer.Typer) -> None:
         limits: Optional[Path] = typer.Option(None, "--limits", help="the product limits file the phases are judged by "
                                                                      "(default: the shipped one; `tiptrack limits` "
                                                                      "lists it)"),
+        part_number: Optional[str] = typer.Option(None, "--part-number",
+                                                  help="the tool's part number (default: the station file's "
+                                                       "product.part_number)"),
+        revision: Optional[str] = typer.Option(None, "--revision", help="the tool's revision (default: the station "
+                                                                        "file's product.revision)"),
+        batch: Optional[str] = typer.Option(None, "--batch", help="the tool's production batch (default: none)"),
+        slot: Optional[str] = typer.Option(None, "--slot", help="the fixture slot the tool is in (default: none)"),
     ) -> None:
         """The production run of one tool: self-check, IMU noise, IMU calibration, thermal soak and ramp, tip
-        calibration and the accuracy trial, on the station. Writes DIR/SERIAL/{record.json, calibration.yaml, raw/, report.html} and the
-        run in the results database (DIR/results.sqlite, and --db's).
+        calibration and the accuracy trial, on the station. Writes DIR/SERIAL/{record.json, calibration.yaml, raw/, report.html} and a
+        row in the results database.
 
-        The phases are judged by the limits file (--limits; `tiptrack limits` lists it), whose version and SHA-256
-        the record names.
+        The record names the tool's part number, revision, batch and slot, the station's and its fixture's ids,
+        the limits file's version and SHA-256, and the instruments' calibration certificates; a run on a station
+        whose instrument is out of calibration is refused.
 
         Exit code 0 PASS, 1 a failed limit, 2 error or abort, 3 inconclusive (a measurement within its
         uncertainty of a limit: retest with --resume). Every abort (failed limit that stops the run, device
         fault, Ctrl-C, SIGTERM) ends in a bounded teardown to a safe state; a teardown that fails latches the station
         broken until `tiptrack rehome`. An existing DIR/SERIAL is refused unless --resume."""
         from tiptrack.run.runner import RunSettings, run_production
+        from tiptrack.run.traceability import Product
 
         settings = RunSettings(
             tool_serial=tool_serial, out=out.expanduser(), station=station, seed=seed, speed=speed,
@@ -163,6 +174,7 @@ def register(app: typer.Typer) -> None:
             skip=tuple(p.strip() for p in skip.split(",") if p.strip()) if skip else (),
             resume=resume, operator=operator, operator_name=operator_name, db_url=db, calibration_in=calibration,
             state_dir=state_dir, backdoor=backdoor, limits=limits,
+            product=Product(part_number=part_number, revision=revision, batch=batch, slot=slot),
         )
         console = Console(stderr=True)
         terminal = operator == "terminal" or (operator is None and station != "emulated")

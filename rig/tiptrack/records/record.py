@@ -10,7 +10,10 @@ sentinel (:mod:`tiptrack.run.sentinel`) or the next ``--resume`` marks it ``ABOR
 Keys scripts rely on: ``outcome`` (PASS, FAIL, ERROR, ABORTED; RUNNING while in progress), ``phases``
 [{name, outcome, start, end}], ``measurements`` [{name, value, unit, low, high, marginal, outcome}],
 ``station``, ``software``, ``tool_serial``, ``limits`` ({version, sha256, path} of the limits file the run was
-judged by; a record written before it existed has it empty).
+judged by) and ``traceability`` ({part_number, revision, batch, slot, station_id, fixture_id, operator,
+software_version, git_commit, limits_version, calibration_due: {instrument: {certificate, due}}}), with the tool
+under test also as ``unit`` ({serial, part_number, revision, batch, slot}) and the station's id as ``station.id``.
+A record written before these existed has them empty.
 """
 
 from __future__ import annotations
@@ -82,6 +85,8 @@ class RunRecord:
     operator_kind: str = ""  # who answers the prompts: terminal, emulated, emulated:SOCKET
     prompts: list[dict[str, Any]] = field(default_factory=list)  # every operator prompt and its answer, in order
     limits: dict[str, Any] = field(default_factory=dict)  # the limits file: {version, sha256, path}
+    traceability: dict[str, Any] = field(default_factory=dict)  # part, batch, station, instruments' certificates
+    unit: dict[str, Any] = field(default_factory=dict)  # the tool under test: serial, part number, revision, ...
 
     def log_prompt(self, phase: str | None, entry: dict[str, Any]) -> None:
         """A prompt as asked (a new entry) or as answered (the last entry for it, updated)."""

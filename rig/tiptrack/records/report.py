@@ -287,6 +287,15 @@ def render_report(record: dict[str, Any], phase_data: dict[str, dict[str, Any]])
              ("station", station.get("name")), ("software", f"{software.get('version')} ({software.get('git_commit')})"),
              ("started", record["timestamps"].get("started")), ("ended", record["timestamps"].get("ended")),
              ("attempts", len(record.get("attempts", [])))]
+    trace = record.get("traceability") or {}
+    limits = record.get("limits") or {}
+    facts += [(key.replace("_", " "), trace.get(key)) for key in ("part_number", "revision", "batch", "slot",
+                                                                   "station_id", "fixture_id") if key in trace]
+    if limits:
+        facts.append(("limits", f"{limits.get('version')} (sha256 {str(limits.get('sha256'))[:12]}, "
+                                f"{limits.get('path')})"))
+    for instrument, certificate in (trace.get("calibration_due") or {}).items():
+        facts.append((f"{instrument} calibration", f"{certificate.get('certificate')}, due {certificate.get('due')}"))
     parts.append("<table class='facts'>" + "".join(f"<tr><th>{k}</th><td>{_fmt(v)}</td></tr>" for k, v in facts)
                  + "</table>")
 

@@ -1,4 +1,5 @@
-"""The production run: checks every input before anything moves (the limits file among them), then opens the station and runs the selected phases in order,
+"""The production run: checks every input before anything moves (the limits file, the station's calibration
+certificates and the tool's part number among them), then opens the station and runs the selected phases in order,
 each judged by its limits from the run's limits file, rewriting ``record.json`` at every phase boundary, and ends
 every path (pass, failed limit, device fault, Ctrl-C, SIGTERM) in the bounded teardown. Then the outputs:
 ``calibration.yaml``, ``report.html`` and the results-database row. A failed output is an ERROR, never a silent PASS.
@@ -41,7 +42,6 @@ from tiptrack.records.record import (
 )
 from tiptrack.records.report import write_report
 from tiptrack.records.results_db import check_url, store_run
-from tiptrack.records.results_migrate import redact
 from tiptrack.run.phases import Aborted, Phase, PhaseContext
 from tiptrack.run.safety import (
     AbortSignals,
@@ -54,6 +54,7 @@ from tiptrack.run.safety import (
 )
 from tiptrack.run.sentinel import start_sentinel, stop_sentinel
 from tiptrack.run.software import software_info
+from tiptrack.run.traceability import Product, check_calibration, check_resumed, traceability, utc_today
 from tiptrack.station.config import StationConfig, load_station
 from tiptrack.station.protocol import Station, StationOpener
 
@@ -97,12 +98,13 @@ class RunSettings:
     resume: bool = False
     operator_name: str = ""  # who runs it (the record's ``operator``)
     operator: str | None = None  # who answers the prompts: terminal, emulated, emulated:SOCKET (None: the station's)
-    db_url: str | None = None  # the central results database (the run is always stored in DIR/results.sqlite)
+    db_url: str | None = None  # None: sqlite at DIR/results.sqlite
     calibration_in: Path | None = None
     state_dir: Path | None = None
     teardown_timeout_s: float = 60.0
     backdoor: Path | None = None  # emulated station: serve the backdoor (truth, faults) on this Unix socket
     limits: Path | None = None  # the limits file (None: the shipped one)
+    product: Product = field(default_factory=Product)  # part number, revision, batch, slot (None: not given)
 
 
 @dataclass
@@ -144,7 +146,8 @@ def select_phases(registry: list[Phase], phases: tuple[str, ...] | None, skip: t
 
 
 def _station_record(config: StationConfig) -> dict[str, Any]:
-    return to_jsonable(config.model_dump(mode="json"))
+    """The validated station file, and its ``id`` for records (``station_id``, or its name)."""
+    return to_jsonable({**config.model_dump(mode="json"), "id": config.identity})
 
 
 def check_declared(limits: PhaseLimits, measurements: list[dict[str, Any]]) -> None:
@@ -172,7 +175,6 @@ class Runner:
         self.state_dir = self.folder / "state"
         self.signals = AbortSignals()
         self._current_phase: str | None = None  # the phase running now (for the prompts' record)
-        self._stored: dict[str, Any] | None = None  # the record as the results database got it
 
     # ---------------------------------------------------------------------------------------- preparation
     def _prepare(self) -> tuple[StationConfig, RunRecord, Calibration | None, Path, LimitsFile]:
@@ -190,26 +192,28 @@ class Runner:
         if calibration is not None and calibration.tool_serial != s.tool_serial:
             raise InputError(f"is for tool {calibration.tool_serial}, not {s.tool_serial}",
                              where=str(s.calibration_in), value=calibration.tool_serial)
-        if s.db_url:
-            check_url(s.db_url)
+        check_url(self.db_url)
         selection = select_phases(self.registry, s.phases, s.skip)
         latch = latch_path(s.state_dir or default_state_dir(config.emulated, s.out), config.name)
         refuse_if_broken(latch, config.name)
         if s.resume:
-            record = self._resume_record(selection, limits)
+            record = self._resume_record(selection, config, limits)
         else:
+            software = software_info()
+            trace = traceability(config, s.product, operator=s.operator_name, software=software, limits=limits,
+                                 today=utc_today())
             if self.folder.exists():
                 raise InputError("a run of this tool is already here; use --resume to continue it, or another --out",
                                  where="--out", value=str(self.folder))
             record = RunRecord(
                 tool_serial=s.tool_serial, operator=s.operator_name, station=_station_record(config),
-                software=software_info(), selection=selection, seed=s.seed,
+                software=software, selection=selection, seed=s.seed,
                 phases=[PhaseEntry(p.name, "NOT_RUN" if p.name in selection else "SKIPPED", resumable=p.resumable)
                         for p in self.registry],
                 timestamps={"created": utc_now(), "started": None, "ended": None},
                 calibration_input=str(s.calibration_in) if s.calibration_in else None,
                 operator_kind=s.operator or ("emulated" if config.emulated else "terminal"),
-                limits=limits.provenance(),
+                limits=limits.provenance(), traceability=trace.to_json(), unit=trace.unit(s.tool_serial),
             )
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
@@ -221,11 +225,10 @@ class Runner:
         return config, record, calibration, latch, limits
 
     @property
-    def local_db_url(self) -> str:
-        """The station's own results database, which every run is committed to first."""
-        return f"sqlite:///{(self.settings.out / 'results.sqlite').resolve()}"
+    def db_url(self) -> str:
+        return self.settings.db_url or f"sqlite:///{(self.settings.out / 'results.sqlite').resolve()}"
 
-    def _resume_record(self, selection: list[str], limits: LimitsFile) -> RunRecord:
+    def _resume_record(self, selection: list[str], config: StationConfig, limits: LimitsFile) -> RunRecord:
         s = self.settings
         if not self.record_path.is_file():
             raise InputError("there is no run to resume here (no record.json)", where="--resume",
@@ -253,7 +256,11 @@ class Runner:
             raise InputError(f"the run was judged by the limits file {started.get('path')} (version "
                              f"{started.get('version')}, sha256 {started.get('sha256')}); a resumed run keeps it: "
                              "pass that file with --limits", where="--limits", value=str(limits.path))
+        check_resumed(record.traceability, s.product)
+        due = check_calibration(config, utc_today())  # still in calibration now
         record.limits = limits.provenance()
+        if record.traceability:
+            record.traceability["calibration_due"] = due
         return record
 
     # ------------------------------------------------------------------------------------------- helpers
@@ -356,8 +363,7 @@ class Runner:
             for attempt in record.attempts:
                 if attempt.pid == os.getpid() and attempt.outcome == "RUNNING":
                     attempt.outcome, attempt.end = record.outcome, utc_now()
-            if self._stored is None or record.to_json() != self._stored:  # unchanged: keep the hash stored
-                self._save(record)
+            self._save(record)
             stop_sentinel(sentinel)
             self.ui.stop()
         return RunOutcome(record.outcome, record.reason, self.folder, record, EXIT_CODES[record.outcome], outputs)
@@ -533,16 +539,9 @@ class Runner:
             outputs["report"] = str(self.folder / "report.html")
 
         def database() -> None:
-            # the record is saved as stored, so that the database's hash of record.json is the file's
-            named = {"database": self.local_db_url, **({"central_database": redact(s.db_url)} if s.db_url else {})}
-            record.outputs = {**outputs, **named}
-            self._save(record)
-            self._stored = record.to_json()
-            result = store_run(self.local_db_url, self._stored, str(self.record_path), central_url=s.db_url)
-            outputs.update(named)
-            if result.central_error is not None:
-                self.ui.note(f"central results database {result.central} not reached ({result.central_error}); "
-                             f"the run is marked pending: `tiptrack results sync --db URL --from {s.out}` uploads it")
+            record.outputs = {**outputs, "database": self.db_url}
+            store_run(self.db_url, record.to_json(), str(self.record_path))
+            outputs["database"] = self.db_url
 
         steps += [("report.html", report), ("results database", database)]
         rendered: tuple[str, str | None] | None = None

@@ -6,7 +6,11 @@ hardware station names a real port for every device it has. Any device section m
 without a stage has ``Station.stage`` None). ``geometry`` says where things are, as a bench has them from its
 drawings or a survey, each with its standard uncertainty: the camera rig, the stage in the navigation frame and
 the pivot divot on the stage carriage. ``clock`` says where the station's time comes from: the wall clock (a
-bench), or an emulated world in another process (a file written by ``tiptrack emulate --write-station``). This
+bench), or an emulated world in another process (a file written by ``tiptrack emulate --write-station``).
+Traceability: ``station_id`` and ``fixture_id`` (the station's and its tool fixture's asset ids), ``product``
+(the part number and revision a run tests unless ``tiptrack run --part-number/--revision`` say otherwise) and
+``calibration`` (per instrument, the reference stage, rate table, chamber and cameras, its calibration certificate
+and the date it is due; a run refuses to start on a lapsed one: tiptrack.run.traceability). This
 module imports neither drivers nor the emulated world; the station factory (rig/tiptrack/station/factory.py)
 turns the validated settings into both.
 
@@ -16,6 +20,7 @@ the file, the field (dotted path, e.g. ``chamber.limits.max_c``) and the offendi
 
 from __future__ import annotations
 
+import datetime as _dt
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
@@ -443,9 +448,41 @@ class EmulatorSection(_Section):
     camera_pacing: Literal["world", "wall"] = "world"
 
 
+# --------------------------------------------------------------------------------------------- traceability
+class ProductSection(_Section):
+    """The product the station tests: a run's part number and revision unless its options say otherwise."""
+
+    part_number: str = Field(min_length=1)
+    revision: str = Field(min_length=1)
+
+
+class CertificateSection(_Section):
+    """An instrument's calibration certificate: its id and the date its calibration is due (valid through it)."""
+
+    certificate: str = Field(min_length=1)
+    due: _dt.date
+
+
+INSTRUMENTS = ("stage", "turntable", "chamber", "cameras")  # the station's measuring instruments, in this order
+
+
+class CalibrationSection(_Section):
+    """The calibration certificate of each instrument the station has (the reference stage, the rate table, the
+    thermal chamber, the cameras)."""
+
+    stage: CertificateSection | None = None
+    turntable: CertificateSection | None = None
+    chamber: CertificateSection | None = None
+    cameras: CertificateSection | None = None
+
+
 class StationConfig(_Section):
     name: str
     emulated: bool = False
+    station_id: str | None = Field(None, min_length=1)  # the station's asset id (left out: its name)
+    fixture_id: str = ""  # the tool fixture's asset id
+    product: ProductSection | None = None
+    calibration: CalibrationSection = Field(default_factory=CalibrationSection)
     imu: ImuSection | None = None
     turntable: Esp300Section | None = None
     chamber: WatlowF4Section | None = None
@@ -461,6 +498,15 @@ class StationConfig(_Section):
         """The device sections present, in set-up order."""
         sections = {"stage": self.stage, "chamber": self.chamber, "turntable": self.turntable, "imu": self.imu}
         return {name: section for name, section in sections.items() if section is not None}
+
+    @property
+    def identity(self) -> str:
+        """The station's id for records: ``station_id``, or its name."""
+        return self.station_id or self.name
+
+    def instruments(self) -> tuple[str, ...]:
+        """The measuring instruments the station has (each needs a calibration certificate), in INSTRUMENTS order."""
+        return tuple(name for name in INSTRUMENTS if getattr(self, name) is not None)
 
 
 # ------------------------------------------------------------------------------------------------- loading

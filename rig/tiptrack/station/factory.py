@@ -534,8 +534,9 @@ def start_emulator(config: StationConfig, seed: int = 1, speed: float | None = 1
 
 def remote_station_document(config: StationConfig, emulator: EmulatedStation, socket_path: str) -> dict[str, Any]:
     """A hardware-style station file for the running ``emulator``: every device's section of ``config`` with the
-    emulator's endpoint as its port, the cameras' addresses and network namespace, the geometry, and the clock
-    from the emulator's backdoor socket. Any station tool can then be pointed at the emulator as at a bench."""
+    emulator's endpoint as its port, the cameras' addresses and network namespace, the geometry, the station's ids,
+    product and calibration certificates, and the clock from the emulator's backdoor socket. Any station tool can
+    then be pointed at the emulator as at a bench."""
     endpoints = emulator.endpoints()
     document: dict[str, Any] = {"name": f"{config.name}-remote", "emulated": False,
                                 "clock": {"source": "emulator", "socket": socket_path}}
@@ -556,6 +557,9 @@ def remote_station_document(config: StationConfig, emulator: EmulatedStation, so
         document["cameras"] = {**config.cameras.model_dump(mode="json", exclude_none=True),
                                "addresses": list(cameras["addresses"]), "netns": cameras.get("netns")}
     document["geometry"] = config.geometry.model_dump(mode="json", exclude_none=True)
+    # what a run records of the station: its ids, its product, its instruments' calibration certificates
+    document.update(config.model_dump(mode="json", include={"station_id", "fixture_id", "product", "calibration"},
+                                      exclude_none=True))
     return document
 
 

@@ -2,6 +2,18 @@
 # Copy it, set the ports of your bench, and pass it with `--station FILE`.
 name: bench-example
 emulated: false
+station_id: TT-STATION-001  # the station's asset id (records and the results database carry it)
+fixture_id: TT-FIXTURE-001  # the tool fixture's asset id
+
+product:                    # what a run tests unless --part-number / --revision say otherwise
+  part_number: TT-100
+  revision: A
+
+calibration:                # each instrument's calibration certificate (its id) and the date it is due; a run
+  stage: {certificate: CAL-2026-0101, due: 2027-06-30}          # refuses to start once one has lapsed
+  turntable: {certificate: CAL-2026-0102, due: 2027-06-30}
+  chamber: {certificate: CAL-2026-0103, due: 2027-03-31}
+  cameras: {certificate: CAL-2026-0104, due: 2027-06-30}
 
 imu:
   driver: mip            # or gx1 for the thesis' 3DM-GX1 (baudrate 38400)

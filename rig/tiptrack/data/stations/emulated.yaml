@@ -3,6 +3,18 @@
 # Same drivers and settings as the bench (bench-example.yaml), so the harness code is the same.
 name: emulated
 emulated: true
+station_id: EMU-STATION-1   # the station's asset id (records and the results database carry it)
+fixture_id: EMU-FIXTURE-1   # the tool fixture's asset id
+
+product:                    # what a run tests unless --part-number / --revision say otherwise
+  part_number: TT-100
+  revision: A
+
+calibration:                # each instrument's calibration certificate and its due date: a run refuses to start
+  stage: {certificate: EMU-CAL-STAGE, due: 2099-12-31}          # on a lapsed one (the emulated instruments'
+  turntable: {certificate: EMU-CAL-TABLE, due: 2099-12-31}      # certificates are far in the future)
+  chamber: {certificate: EMU-CAL-CHAMBER, due: 2099-12-31}
+  cameras: {certificate: EMU-CAL-CAMERAS, due: 2099-12-31}
 
 imu:
   driver: mip            # mip | gx1 (the emulator serves both; gx1 on a second pty)
