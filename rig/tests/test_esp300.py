@@ -1,11 +1,13 @@
 """The ESP300 rate-table driver (rig/tiptrack/devices/esp300.py) against the emulated controller and table
 (esp300_server.py, turntable_physics.py): limits on the host, the error queue, moves with settling, rate mode,
-stop, home and safe()."""
+stop, home and safe(); and the emulated controller as third-party clients drive it: raw serial (read-only
+commands with and without their ``?``) and pymeasure's ESP300 class, when pymeasure is installed."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import serial
 
 from tiptrack.devices.errors import DeviceLimitError, DeviceRejected
 from tiptrack.devices.esp300 import AxisLimits, Esp300Config, Esp300Table
@@ -122,6 +124,69 @@ def test_safe_stops_every_axis_and_switches_the_motors_off(bench: SerialBench, t
     assert all(not axis["motor_on"] for axis in truth), truth
     assert all(axis["done"] and abs(axis["rate_dps"]) < 0.1 for axis in truth), truth  # at most the servo's tail
     assert table.query_number("1DV?") == 0.0 and table.query_number("2DV?") == 0.0
+
+
+# ------------------------------------------------------------------ third-party clients: raw serial, pymeasure
+READ_ONLY = ("1TP", "2TP", "1TV", "2TV", "1DP", "2DP", "1DV", "2DV", "1MD", "2MD", "VE", "TB")
+
+
+def test_read_only_commands_answer_with_and_without_the_question_mark(bench: SerialBench) -> None:
+    """Raw serial on the pty: a read-only command (``TP TV DP DV MD``, ``VE TE TB``) answers the same with or
+    without its ``?`` and queues no error; a command that also sets reads only with the ``?``."""
+    with serial.Serial(bench.endpoints()["turntable"], 19200, timeout=2.0) as port:
+
+        def ask(line: str) -> str:
+            port.write(line.encode() + b"\r")
+            reply = port.read_until(b"\r\n")
+            assert reply.endswith(b"\r\n"), (line, reply)
+            return reply[:-2].decode()
+
+        def silent(line: str) -> None:  # no answer: ask the error queue behind it, on the same line
+            assert ask(f"{line};TE?") in ("0", "38"), line
+
+        silent("1MO")
+        silent("1PA12.5")
+        bench.clock.sleep(3.0)  # 12.5 deg at 20 deg/s, then the servo settles
+        for command in READ_ONLY:
+            assert ask(command) == ask(f"{command}?"), command
+            assert ask("TE") == "0", command
+        assert ask("1TP") == "12.50000" and ask("1MD") == "1" and ask("2TP") == "0.00000"
+        assert ask("1TP;2TP?;1MD;TE") == "12.50000,0.00000,1,0"  # several on one line, both forms
+        assert ask("VE").startswith("ESP300")
+        assert ask("1MO?") == "1"  # MO sets (motor on) without its "?"
+        port.write(b"1SL;TE?\r")  # SL sets: without a value it is refused, parameter missing
+        assert port.read_until(b"\r\n") == b"38\r\n"
+        assert ask("2SL?") == "-95.00000" and ask("TE?") == "0"
+
+
+@pytest.mark.filterwarnings("ignore:It is not known whether this device support SCPI")
+def test_pymeasure_esp300_reads_positions_and_states(bench: SerialBench) -> None:
+    """pymeasure's ESP300 class (it reads positions with ``1TP``, states with ``MO?``, ``MD?``, ``SN?``,
+    ``SL?``): motor on, a move, the position it reports, and an empty error queue after all of it."""
+    esp300 = pytest.importorskip("pymeasure.instruments.newport.esp300")
+    adapters = pytest.importorskip("pymeasure.adapters")
+    adapter = adapters.SerialAdapter(bench.endpoints()["turntable"], baudrate=19200, timeout=2.0,
+                                     write_termination="\r", read_termination="\r\n")
+    controller = esp300.ESP300(adapter)
+    try:
+        tilt = controller.y
+        assert tilt.units == "degree" and tilt.left_limit == -95.0 and tilt.right_limit == 95.0
+        tilt.enable()
+        assert tilt.enabled and tilt.position == pytest.approx(0.0)
+        tilt.position = -20.0  # 2PA-20
+        assert not tilt.motion_done
+        for _ in range(100):
+            if tilt.motion_done:
+                break
+            bench.clock.sleep(0.1)
+        assert tilt.motion_done
+        assert tilt.position == pytest.approx(-20.0, abs=0.002)
+        assert controller.x.position == pytest.approx(0.0)
+        assert controller.errors == []
+        tilt.disable()
+        assert not tilt.enabled
+    finally:
+        adapter.close()
 
 
 def test_servo_respects_limits_and_overshoots_by_the_deceleration_lag() -> None:

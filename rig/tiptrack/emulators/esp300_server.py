@@ -9,6 +9,11 @@ Implemented: ``VE?`` / ``*IDN?``, ``TE?``, ``TB?``; per axis ``PA PR VA AC AG VU
 TP? TV? DP? DV? MD? SN SL SR`` (setters and queries where the real controller has them); ``ST`` and ``AB``
 without an axis act on all axes. Units are degrees only (``SN7``; any other unit is refused with error 7).
 
+**Read-only commands answer with or without the ``?``.** ``VE TE TB`` and, per axis, ``TP TV DP DV MD`` only
+read: ``1TP`` answers as ``1TP?`` does (the manual's examples write ``3TP?``; pymeasure's ESP300 driver sends
+``1TP``). A command that also sets needs the ``?`` to read: ``1MO`` turns the motor on, ``1SL`` without a value
+is refused with error 38 (parameter missing), ``1SL?`` reads the limit. ``*IDN?`` keeps its ``?`` (IEEE 488.2).
+
 Error codes are those of :mod:`tiptrack.devices.esp300` (the ESP300 manual's table). A move that would break
 a limit is refused and its error queued, as the controller does.
 
@@ -48,6 +53,7 @@ _GLOBAL = {"VE", "*IDN", "TE", "TB", "ST", "AB"}
 _AXIS = {"PA", "PR", "VA", "AC", "AG", "VU", "AU", "MV", "ST", "MO", "MF", "OR", "DH", "TP", "TV", "DP", "DV",
          "MD", "SN", "SL", "SR"}
 _MOTION = {"PA", "PR", "MV", "OR"}
+_READ_ONLY = {"VE", "TE", "TB", "TP", "TV", "DP", "DV", "MD"}  # a query with or without its "?"
 
 
 @dataclass
@@ -151,7 +157,7 @@ class Esp300Server:
         mnemonic = mnemonic.upper()
         if mnemonic not in _GLOBAL | _AXIS:
             raise _Refused(COMMAND_DOES_NOT_EXIST)
-        query = parameter == "?"
+        query = parameter == "?" or (parameter is None and mnemonic in _READ_ONLY)
         injected = self._injected(mnemonic, query)
         if injected is not None:
             raise _Refused(injected)
@@ -174,7 +180,7 @@ class Esp300Server:
             raise _Refused(AXIS_OUT_OF_RANGE)
         if mnemonic not in _AXIS:
             raise _Refused(COMMAND_DOES_NOT_EXIST)
-        return self._axis_command(number, mnemonic, parameter, now)
+        return self._axis_command(number, mnemonic, parameter, query, now)
 
     def _value(self, parameter: str | None) -> float:
         if parameter is None or parameter in ("?", "+", "-"):
@@ -190,11 +196,11 @@ class Esp300Server:
         if abort:
             axis.motor_on = False
 
-    def _axis_command(self, number: int, mnemonic: str, parameter: str | None, now: float) -> str | None:
+    def _axis_command(self, number: int, mnemonic: str, parameter: str | None, query: bool, now: float
+                      ) -> str | None:
         index = number - 1
         axis = self.table.axis[index]
         s = self.settings[index]
-        query = parameter == "?"
         error_base = number * 100
         reading = axis.position_offset_deg
 
