@@ -28,6 +28,8 @@ def test_commands_encode_to_the_documented_packets() -> None:
     assert mip.get_imu_base_rate().encode() == bytes.fromhex("75 65 0C 02 02 06 F0 F7")
     assert mip.get_device_info().encode() == bytes.fromhex("75 65 01 02 02 03 E2 C8")
     assert mip.stream_enable(True).encode() == bytes.fromhex("75 65 0C 05 05 11 01 01 01 04 1A")
+    # the read form of control data stream: function 2 and the selector, no enable byte
+    assert mip.read_stream_enable().encode() == bytes.fromhex("75 65 0C 04 04 11 02 01 02 0F")
 
 
 def test_decode_frame_round_trip_and_field_layout() -> None:

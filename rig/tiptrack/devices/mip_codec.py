@@ -14,7 +14,9 @@ Commands used here, per descriptor set:
   IMU data packet (set 0x80) with the requested fields, in that order, for the current instant; get IMU base
   rate 0x06 (reply 0x83, u16 Hz; the GX3/GX4 form), get base rate of a data set 0x0E (reply 0x8E: set, u16
   Hz), message format 0x0F (function, data set, count, count x (descriptor, u16 decimation); read reply
-  0x8F), control data stream 0x11 (function, device selector 1 = IMU or data set 0x80, enable).
+  0x8F), control data stream 0x11 (function, device selector 1 = IMU or data set 0x80, enable; the read form,
+  function 2, has no enable byte (``75 65 0C 04 04 11 02 01 02 0F``) and is answered by the ACK and a 0x85 field
+  with the selector and that stream's enable state: ``75 65 0C 08 04 F1 11 00 04 85 01 01 7F 52`` while on).
 
 Every command is answered in its own descriptor set by an ACK/NACK field ``04 F1 <command> <code>`` (0 ok,
 1 unknown command, 2 bad checksum, 3 bad parameter, 4 failed, 5 timeout), followed by any reply fields.
@@ -325,6 +327,12 @@ def message_format(
 
 def stream_enable(enable: bool, selector: int = DEVICE_SELECTOR_IMU, function: int = FUNCTION_APPLY) -> MipPacket:
     return MipPacket(THREEDM_SET, (MipField(CMD_STREAM_ENABLE, bytes((function, selector, 1 if enable else 0))),))
+
+
+def read_stream_enable(selector: int = DEVICE_SELECTOR_IMU) -> MipPacket:
+    """Read whether a data stream is enabled (function 2, no enable byte): answered by the ACK and a 0x85 field
+    ``selector, enabled``."""
+    return MipPacket(THREEDM_SET, (MipField(CMD_STREAM_ENABLE, bytes((FUNCTION_READ, selector))),))
 
 
 def ack_field(command: int, code: int) -> MipField:

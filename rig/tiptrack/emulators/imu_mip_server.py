@@ -25,6 +25,12 @@ initial value (the spec's reference temperature; the first sample sets it to the
 time, and a poll that asks for 0x04, 0x05, 0x07 or 0x08 is NACKed 4 (failed). The poll is answered whether or
 not the stream runs.
 
+**Control data stream (0x0C/0x11).** Apply (function 1) takes the device selector (1, the IMU, or its data set
+0x80) and the enable byte. Read (function 2) takes the selector alone, as the MIP command reference gives it (an
+enable byte after it is ignored), and is answered by the ACK and field 0x85: the selector as asked and 1 or 0,
+whether that stream is enabled. The unit has one data stream, the IMU's: another selector, a short apply, and
+the other functions are NACKed 3.
+
 Faults: ``ErrorReply(code, command)`` answers the next (matching) command with NACK ``code`` and does not
 execute it. Byte faults and disconnects act in the endpoint.
 """
@@ -199,17 +205,23 @@ class MipImuServer:
             if d == mip.CMD_MESSAGE_FORMAT:
                 return self._message_format(data)
             if d == mip.CMD_STREAM_ENABLE:
-                if len(data) != 3 or data[1] not in (mip.DEVICE_SELECTOR_IMU, mip.IMU_DATA_SET):
-                    raise _Nack(mip.NACK_BAD_PARAMETER)
-                if data[0] == mip.FUNCTION_APPLY:
-                    self.stream_enabled = bool(data[2])
-                    self._acc = _Accumulator()
-                    return []
-                if data[0] == mip.FUNCTION_READ:
-                    return [mip.MipField(mip.REPLY_STREAM_ENABLE, bytes((data[1], int(self.stream_enabled))))]
-                raise _Nack(mip.NACK_BAD_PARAMETER)
+                return self._stream_enable(data)
             raise _Nack(mip.NACK_UNKNOWN_COMMAND)
         raise _Nack(mip.NACK_UNKNOWN_COMMAND)
+
+    def _stream_enable(self, data: bytes) -> list[mip.MipField]:
+        """Control data stream (0x0C/0x11): apply takes the enable byte; read needs none (one is ignored) and
+        answers 0x85 with the selector as asked and the stream's enable state (see the module docstring)."""
+        if len(data) < 2 or data[1] not in (mip.DEVICE_SELECTOR_IMU, mip.IMU_DATA_SET):
+            raise _Nack(mip.NACK_BAD_PARAMETER)
+        function = data[0]
+        if function == mip.FUNCTION_APPLY and len(data) == 3:
+            self.stream_enabled = bool(data[2])
+            self._acc = _Accumulator()
+            return []
+        if function == mip.FUNCTION_READ and len(data) in (2, 3):
+            return [mip.MipField(mip.REPLY_STREAM_ENABLE, bytes((data[1], int(self.stream_enabled))))]
+        raise _Nack(mip.NACK_BAD_PARAMETER)
 
     def _message_format(self, data: bytes) -> list[mip.MipField]:
         if len(data) < 2 or data[1] != mip.IMU_DATA_SET:
