@@ -1,6 +1,7 @@
 """``tiptrack emulate`` as a separate process, driven only by third-party clients:
 minimalmodbus reads the chamber's PV, python-can + canopen reads the stage's identity object over SDO, raw
-pyserial bytes ping the MIP IMU and ask the ESP300 its version, and the backdoor socket returns the truth.
+pyserial bytes ping the MIP IMU, read its stream one data packet per sample period, and ask the ESP300 its
+version, and the backdoor socket returns the truth.
 Nothing here imports a TipTrack driver."""
 
 from __future__ import annotations
@@ -137,6 +138,56 @@ def test_raw_mip_ping_is_acknowledged(emulate: dict) -> None:
         port.write(ping + fletcher(ping))
         reply = _read_until(port, lambda d: ack_body + fletcher(ack_body) in d)
     assert ack_body + fletcher(ack_body) in reply
+
+
+def _mip(descriptor_set: int, payload: str) -> bytes:
+    body = bytes([0x75, 0x65, descriptor_set, len(bytes.fromhex(payload))]) + bytes.fromhex(payload)
+    return body + fletcher(body)
+
+
+def test_raw_mip_stream_comes_one_packet_per_sample_period(emulate: dict) -> None:
+    """At --speed 1 a 100 Hz stream (delta theta and the reference time) reaches a raw client one data packet at a
+    time, 10 ms apart in device time and no faster than that in wall time, as a real unit sends it."""
+    commands = [_mip(0x01, "02 02"), _mip(0x0C, "0B 0F 01 80 02 07 00 01 D5 00 01"), _mip(0x0C, "05 11 01 01 01"),
+                _mip(0x01, "02 06")]
+    stream = bytearray()
+    reads: list[tuple[float, int]] = []  # (wall time, stream length after the read)
+    with serial.Serial(emulate["imu"], 115200, timeout=0.05) as port:
+        for command in commands:
+            port.write(command)
+        end = time.monotonic() + 1.5
+        while time.monotonic() < end:
+            data = port.read(max(1, port.in_waiting))
+            if data:
+                stream += data
+                reads.append((time.monotonic(), len(stream)))
+        port.write(_mip(0x0C, "05 11 01 01 00"))
+        port.write(_mip(0x01, "02 02"))
+    packets = []  # (reference time ns, the read that completed the packet)
+    at = 0
+    while (start := stream.find(b"\x75\x65", at)) >= 0 and start + 4 <= len(stream):
+        end_offset = start + 6 + stream[start + 3]
+        if end_offset > len(stream):
+            break
+        frame = bytes(stream[start:end_offset])
+        assert frame[-2:] == fletcher(frame[:-2]), frame.hex(" ")
+        if frame[2] == 0x80:
+            assert frame[4:6] == bytes([0x0E, 0x07]) and frame[18:20] == bytes([0x0A, 0xD5])
+            read = next(i for i, (_, length) in enumerate(reads) if length >= end_offset)
+            packets.append((int.from_bytes(frame[20:28], "big"), read))
+        at = end_offset
+    assert len(packets) > 50
+    assert {b[0] - a[0] for a, b in zip(packets, packets[1:])} == {10_000_000}
+    per_read: dict[int, int] = {}
+    for _, read in packets:
+        per_read[read] = per_read.get(read, 0) + 1
+    # two in one read only after the client itself stalled past the emulator's output hold (0.25 s)
+    stalled = {read for read in per_read if read and reads[read][0] - reads[read - 1][0] > 0.25}
+    assert all(count == 1 for read, count in per_read.items() if read not in stalled), per_read
+    wall_s = reads[packets[-1][1]][0] - reads[packets[0][1]][0]
+    # never ahead of wall time at speed 1, but for the pacing's catch-up: a world that has fallen behind by less
+    # than 0.2 s runs on without sleeping until it is level again (docs/serial-devices.md, "Time and deadlines")
+    assert len(packets) - 1 <= (wall_s + 0.2) / 0.01 + 2
 
 
 def test_esp300_answers_its_version(emulate: dict) -> None:

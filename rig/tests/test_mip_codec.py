@@ -261,3 +261,24 @@ def test_driver_identity_base_rate_and_a_decimated_stream_with_every_field() -> 
         np.testing.assert_allclose(batch.gyro[:, 2], np.radians(45.0), rtol=1e-6)
         np.testing.assert_allclose(batch.accel, np.tile([0.0, 0.0, -9.80665], (50, 1)), atol=1e-5)
         np.testing.assert_allclose(batch.dvel, batch.accel * 0.04, atol=1e-7)
+
+
+@pytest.mark.timeout(60)
+def test_driver_reads_a_stream_released_one_packet_per_sample_instant() -> None:
+    """The MIP driver on the per-sample release (docs/serial-devices.md, "MIP IMU: when the packets leave"): the
+    samples come in order, 10 ms apart, none missing, each packet on the line at its own instant."""
+    from tiptrack.devices.imu_mip import MipImu, MipImuConfig
+    from tiptrack.emulators.serial_bench import SerialBench, SerialBenchConfig
+
+    with SerialBench(SerialBenchConfig(speed=None, serve_gx1=False, mip_release="sample")) as bench:
+        imu = MipImu(MipImuConfig(bench.endpoints()["imu"]), bench.clock)
+        imu.open()
+        trace = bench.ports["imu"].trace_output()
+        imu.start_stream(100.0)
+        batch = imu.read(300)
+        imu.safe()
+        stamps = [t for t, _, _ in trace]
+    assert set(np.diff(batch.t_ns).tolist()) == {10_000_000}
+    assert (imu.statistics.missing_samples, imu.statistics.out_of_order, imu.statistics.rejected_frames) == (0, 0, 0)
+    # the stream's writes are one per sample instant: 300 samples took (at least) 300 distinct instants
+    assert len({t for t in stamps if batch.t_ns[0] <= t <= batch.t_ns[-1]}) == 300

@@ -31,6 +31,16 @@ enable byte after it is ignored), and is answered by the ACK and field 0x85: the
 whether that stream is enabled. The unit has one data stream, the IMU's: another selector, a short apply, and
 the other functions are NACKed 3.
 
+**When the packets leave.** Each data packet goes out at its own instant, the stamp of the last base sample it
+covers, as a real unit sends one packet per (decimated) sample period: the serial bench steps the world to each
+packet's instant (``next_packet_ns``; serial_bench, ``mip_release``), the packet is written in that step, so it
+reaches the host when the simulated clock reads its 0xD5 time, and at speed 1 one packet a period. A command
+that starts the stream (enable, resume, a new message format) while a world step is under way (a host that
+the world does not gate can send one then) takes effect at the end of that step: the stream begins with the
+step's last packet, and the step's earlier samples are not sent. In the bench's "step" release (its default
+when the world runs unpaced or fast) the packets of one world step go out together at its end, each with its own
+stamp.
+
 Faults: ``ErrorReply(code, command)`` answers the next (matching) command with NACK ``code`` and does not
 execute it. Byte faults and disconnects act in the endpoint.
 """
@@ -95,6 +105,8 @@ class MipImuServer:
         self.format: list[tuple[int, int]] = []
         self._pending_errors: list[ErrorReply] = []
         self._acc = _Accumulator()
+        self._fresh = True  # the stream has sent nothing since it (re)started (see "When the packets leave")
+        self.release_per_sample = False  # the serial bench's "sample" release (set by the bench)
         self._latest: _Sample | None = None
         self._polled: list[bytes] = []  # data packets that answer a poll, sent after its reply
         self.packets_sent = 0
@@ -119,6 +131,17 @@ class MipImuServer:
     def streaming(self) -> bool:
         """Data packets go out as samples arrive (the world then keeps its fine step)."""
         return self.stream_enabled and not self.idle and bool(self.format)
+
+    def next_packet_ns(self, now_ns: int) -> int | None:
+        """While streaming, the instant of the next data packet: the stamp of the last of the d base samples it
+        covers (``now_ns`` when its samples are already made and wait for the endpoint's tick); None otherwise."""
+        entries = self.format  # read once: the endpoint thread may set a new one meanwhile
+        if not (self.stream_enabled and not self.idle and entries):
+            return None
+        missing = entries[0][1] - len(self._acc.t_ns) - self._queue.pending_samples()
+        if missing <= 0:
+            return now_ns
+        return self.physics.next_sample_ns(now_ns) + (missing - 1) * self.physics.period_ns
 
     # ---------------------------------------------------------------------------------------------- handler
     def on_bytes(self, data: bytes, endpoint: PtyEndpoint) -> None:
@@ -152,9 +175,18 @@ class MipImuServer:
         self._latest = _Sample(int(last.t_ns[-1]), last.dt_s, last.dtheta[-1].copy(), last.dvel[-1].copy(),
                                float(last.temperature_c[-1]))
         if not self.streaming:
-            self._acc = _Accumulator()
+            self._restart()
             return
-        endpoint.send(self._encode(batches))
+        after_ns = None
+        if self._fresh and self.release_per_sample:  # begun inside a world step: with that step's last packet
+            after_ns = endpoint.clock.now_ns() - self.format[0][1] * self.physics.period_ns
+        self._fresh = False
+        endpoint.send(self._encode(batches, after_ns))
+
+    def _restart(self) -> None:
+        """The next data packet starts afresh: no samples carried, the stream's start (above) to come."""
+        self._acc = _Accumulator()
+        self._fresh = True
 
     # ---------------------------------------------------------------------------------------------- commands
     def _answer(self, packet: mip.MipPacket, now_ns: int) -> bytes:
@@ -181,7 +213,7 @@ class MipImuServer:
                 return []
             if d == mip.CMD_SET_IDLE:
                 self.idle = True
-                self._acc = _Accumulator()
+                self._restart()
                 return []
             if d == mip.CMD_RESUME:
                 self.idle = False
@@ -217,7 +249,7 @@ class MipImuServer:
         function = data[0]
         if function == mip.FUNCTION_APPLY and len(data) == 3:
             self.stream_enabled = bool(data[2])
-            self._acc = _Accumulator()
+            self._restart()
             return []
         if function == mip.FUNCTION_READ and len(data) in (2, 3):
             return [mip.MipField(mip.REPLY_STREAM_ENABLE, bytes((data[1], int(self.stream_enabled))))]
@@ -242,7 +274,7 @@ class MipImuServer:
         if any(desc not in _SUPPORTED_FIELDS for desc, _ in entries) or len(decimations) > 1 or 0 in decimations:
             raise _Nack(mip.NACK_BAD_PARAMETER)
         self.format = list(entries)
-        self._acc = _Accumulator()
+        self._restart()
         return []
 
     def _poll(self, data: bytes, now_ns: int) -> bytes:
@@ -270,7 +302,8 @@ class MipImuServer:
                                            dtheta / sample.dt_s, dtheta, dvel, np.array([sample.temperature_c]))
 
     # ------------------------------------------------------------------------------------------------ stream
-    def _encode(self, batches: list[ImuSampleBatch]) -> bytes:
+    def _encode(self, batches: list[ImuSampleBatch], after_ns: int | None = None) -> bytes:
+        """The data packets of the carried and new samples (those stamped after ``after_ns``, when given)."""
         decimation = self.format[0][1]
         descriptors = [desc for desc, _ in self.format]
         with_temperature = mip.FIELD_TEMPERATURE_STATISTICS in descriptors
@@ -280,6 +313,10 @@ class MipImuServer:
         dvel = np.concatenate([carry.dvel] + [b.dvel for b in batches])
         temperature = (np.concatenate([carry.temperature_c] + [b.temperature_c for b in batches])
                        if with_temperature else carry.temperature_c)
+        if after_ns is not None:
+            keep = t_ns > after_ns
+            t_ns, dtheta, dvel = t_ns[keep], dtheta[keep], dvel[keep]
+            temperature = temperature[keep] if with_temperature else temperature
         dt = batches[0].dt_s * decimation
         used = (len(t_ns) // decimation) * decimation
         self._acc = _Accumulator(t_ns[used:], dtheta[used:], dvel[used:], temperature[used:])

@@ -126,6 +126,11 @@ class SampleQueue:
                 self._batches.popleft()
                 self.dropped_batches += 1
 
+    def pending_samples(self) -> int:
+        """Samples put and not taken yet."""
+        with self._lock:
+            return sum(len(batch) for batch in self._batches)
+
     def take_until(self, now_ns: int) -> list[ImuSampleBatch]:
         """Every batch whose last stamp is at or before ``now_ns``."""
         out = []
@@ -256,6 +261,11 @@ class ImuPhysics:
         """On the table no limit (the table states its own; a stream is its server's activity, serial_bench); a
         tool in motion (its track is filled step by step) needs the fine step."""
         return None if self.on_table else 0
+
+    def next_sample_ns(self, now_ns: int) -> int:
+        """The stamp of the next sample the IMU generates (before its first step: the first after ``now_ns``)."""
+        index = self._next_sample if self._next_sample is not None else now_ns // self.period_ns + 1
+        return index * self.period_ns
 
     # ------------------------------------------------------------------------------------------------- step
     def step(self, t_ns: int, dt_ns: int) -> None:

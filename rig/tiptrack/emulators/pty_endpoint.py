@@ -11,6 +11,9 @@ not read is buffered up to ``max_pending`` bytes; beyond that the oldest bytes a
 (``overrun_bytes``), as a UART's receive buffer overruns. The emulator keeps its own slave descriptor open, so a
 host closing and re-opening the port never hangs up the device; ``disconnect()`` (the Disconnect fault) closes
 both sides, and the host sees a hang-up.
+
+``trace_output()`` makes the endpoint note every write to the line (the simulated and the wall time, and how
+many bytes), for tests that check when a device's output reaches its host.
 """
 
 from __future__ import annotations
@@ -18,7 +21,9 @@ from __future__ import annotations
 import os
 import select
 import threading
+import time
 import tty
+from collections import deque
 from typing import Protocol
 
 from tiptrack.emulators.faults import ByteFaults
@@ -69,6 +74,7 @@ class PtyEndpoint:
         self._wakes_asked = 0
         self._wakes_served = 0
         self._servicing = False
+        self.output_trace: deque[tuple[int, float, int]] | None = None  # see trace_output
 
     # ------------------------------------------------------------------------------------------------ control
     def start(self) -> PtyEndpoint:
@@ -97,6 +103,12 @@ class PtyEndpoint:
                 os.close(fd)
             except OSError:
                 pass
+
+    def trace_output(self, max_writes: int = 100_000) -> deque[tuple[int, float, int]]:
+        """From now on note each write to the line as (simulated ns, ``time.monotonic()`` s, bytes written), the
+        last ``max_writes`` of them; returns the record."""
+        self.output_trace = deque(maxlen=max_writes)
+        return self.output_trace
 
     def disconnect(self) -> None:
         """The device goes away: close the pseudo-terminal (from any thread)."""
@@ -157,6 +169,8 @@ class PtyEndpoint:
                 return
             self.bytes_out += written
             del self._pending[:written]
+            if self.output_trace is not None:
+                self.output_trace.append((self.clock.now_ns(), time.monotonic(), written))
 
     def _run(self) -> None:
         try:

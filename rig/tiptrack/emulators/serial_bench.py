@@ -14,6 +14,17 @@ from the host not yet read by the endpoint, or being answered, or an answer (or 
 reading. So a device answers at the simulated time its request arrived, and a stream never outruns a live
 reader, even when the machine gives the endpoint and host threads little CPU. A host that stops reading
 releases the hold after tiptrack.emulators.line_hold.OUTPUT_HOLD_S (its UART then overruns, as a real one).
+
+**The MIP unit's packets** (``mip_release``). "sample": each data packet leaves at its own instant, as a real
+unit's (one every 10 ms at 100 Hz): the stream limits the world's step to the time to its next packet, so the
+world steps on every packet's instant and the endpoint writes that packet in that step. "step": the packets of
+one world step leave together at its end (up to 25 at the long stream step), each with its own 0xD5 stamp,
+which costs a fraction of the world steps. "auto" (the default) is "sample" while the clock is paced slowly
+enough that a sample period lasts at least ``MIP_SAMPLE_WALL_NS`` (2 ms) of wall time (speed 5 or less at
+100 Hz; ``tiptrack emulate`` serves third-party clients at speed 1), and "step" when it is paced faster or runs
+unpaced: a world step with its hand-overs costs about 1.4 ms of wall time here, so per-packet steps would hold
+a 100 Hz stream to about 7 times real time whatever the speed factor asks, while the host (the MIP driver) reads
+the device time. Both give the same samples.
 """
 
 from __future__ import annotations
@@ -32,6 +43,10 @@ from tiptrack.emulators.sim_clock import SimulatedClock
 from tiptrack.emulators.turntable_physics import TableAxisSpec, TurntablePhysics
 from tiptrack.emulators.watlow_f4_server import F4Controller, WatlowF4Server
 from tiptrack.emulators.world import DEFAULT_STEP_NS, QUIET_STEP_NS, STREAM_STEP_NS, World
+
+
+MIP_RELEASES = ("auto", "sample", "step")
+MIP_SAMPLE_WALL_NS = 2_000_000  # "auto" releases per sample while a sample period lasts this long in wall time
 
 
 def _default_axes() -> tuple[TableAxisSpec, ...]:
@@ -55,6 +70,13 @@ class SerialBenchConfig:
     chamber: ChamberSpec = field(default_factory=ChamberSpec)
     modbus_address: int = 1
     max_pending_bytes: int = 1 << 20
+    # when the MIP unit's data packets leave (the module text): "sample", each at its own instant; "step", a
+    # world step's packets together at its end; "auto", "sample" on a clock paced slowly enough, else "step"
+    mip_release: str = "auto"
+
+    def __post_init__(self) -> None:
+        if self.mip_release not in MIP_RELEASES:
+            raise ValueError(f"mip_release must be one of {', '.join(MIP_RELEASES)}, got {self.mip_release!r}")
 
 
 class SerialBench:
@@ -85,10 +107,32 @@ class SerialBench:
         for port in self.ports.values():
             self.hold_while_busy(port)
         for server in self.servers.values():
-            if hasattr(server, "streaming"):  # a stream limits the step (World, "Longer steps")
+            if isinstance(server, MipImuServer) and self.mip_per_sample:  # each packet at its instant
+                server.release_per_sample = True
+                self.world.add_activity(lambda server=server: self._until_packet_ns(server))
+            elif hasattr(server, "streaming"):  # a stream limits the step (World, "Longer steps")
                 self.world.add_activity(lambda server=server: STREAM_STEP_NS if server.streaming else None)
         self.backdoor = Backdoor(self.world, self.ports, self.servers, self.imu, self.table, self.chamber)
         self._started = False
+
+    @property
+    def mip_per_sample(self) -> bool:
+        """Whether the MIP unit's data packets leave at their own instants (``mip_release``; "auto": while a
+        sample period lasts at least MIP_SAMPLE_WALL_NS of wall time at the speed factor)."""
+        release, speed = self.config.mip_release, self.config.speed
+        if release != "auto":
+            return release == "sample"
+        return speed is not None and self.imu.period_ns / speed >= MIP_SAMPLE_WALL_NS
+
+    def _until_packet_ns(self, server: MipImuServer) -> int | None:
+        """The MIP stream's limit on the world's step: the time to its next data packet, so that a step ends on
+        each packet's instant (World, "Shorter steps"). A packet already due (its samples made, not yet sent;
+        or, for an IMU on the stage, samples that trail the clock) asks for one base period."""
+        now = self.clock.now_ns()
+        due = server.next_packet_ns(now)
+        if due is None:
+            return None
+        return due - now if due > now else self.imu.period_ns
 
     def hold_while_busy(self, endpoint: PtyEndpoint, count_output: bool = True) -> None:
         """Keep the world's clock still while a request to ``endpoint`` is in flight (see ``line_busy``)."""

@@ -14,10 +14,11 @@ boundary.
 
 **Shorter steps when a component's next event comes sooner.** A limit between 0 and the fine step (exclusive)
 is the time to that component's next event, e.g. a CANopen drive that produces SYNC (the time to its next SYNC)
-or streams set-points (to the next multiple of its interpolation period): the step is then the shortest such
-limit, exactly, paced or not, whatever the long step. While the stage streams at 250 Hz the world therefore steps
-every 4 ms, on the SYNCs (a component without ``max_step_ns`` gets these short steps too); once nobody asks for
-them, the steps are the fine or long ones again.
+or streams set-points (to the next multiple of its interpolation period), or a MIP stream released per sample
+(the time to its next data packet; serial_bench): the step is then the shortest such limit, exactly, paced or
+not, whatever the long step. While the stage streams at 250 Hz the world therefore steps every 4 ms, on the
+SYNCs (a component without ``max_step_ns`` gets these short steps too); once nobody asks for them, the steps are
+the fine or long ones again.
 
 **Longer steps when nothing needs the fine one.** With ``quiet_step_ns`` set (the emulated station: 1 s),
 and the clock unpaced (``speed=None``; a paced world keeps the fine step), each step is as long as every
@@ -25,9 +26,11 @@ component and activity allows: ``max_step_ns()`` on a component, or a callable
 given to ``add_activity``, returns None (no limit), 0 (the fine step) or a length; a component without
 ``max_step_ns`` always gets the fine step. The step is then rounded down to a multiple of the fine step and
 ends on a multiple of itself. Who asks for what: the stage, a tool in motion and cameras rendering need the
-fine step; the rate table in motion and an IMU stream take ``STREAM_STEP_NS`` (the table is analytic, the
-IMU generates each sample at its own instant inside any step, and the stream goes out in bursts of up to 25
-samples, each with its own timestamp); the chamber (it sub-steps itself) and everything at rest take the long
+fine step; the rate table in motion and an IMU stream sent in bursts take ``STREAM_STEP_NS`` (the table is
+analytic, the IMU generates each sample at its own instant inside any step, and such a stream goes out in bursts
+of up to 25 samples, each with its own timestamp: the 3DM-GX1's, and the MIP unit's in the serial bench's
+"step" release); a MIP stream released per packet asks for the time to its next packet (a shorter step, above;
+serial_bench, ``mip_release``); the chamber (it sub-steps itself) and everything at rest take the long
 step. A thermal soak's dwell thus costs a few calls per simulated second instead of twenty steps, each waking
 every endpoint, and a table calibration a fifth of the host/world hand-overs. What a longer step changes: a
 command takes effect on a step boundary (the harness' ``clock.sleep`` wakes there), and a CANopen drive at rest
