@@ -132,8 +132,11 @@ def register(app: typer.Typer) -> None:
                                      "(the emulated operator of a `tiptrack emulate` in another process)"),
         operator_name: str = typer.Option(_operator_default(), "--operator-name",
                                           help="who runs it, for the record (default: $USER)"),
-        db: Optional[str] = typer.Option(None, "--db", help="results database URL (default sqlite:///DIR/results.sqlite; "
-                                                            "e.g. postgresql+psycopg://user@host/tiptrack)"),
+        db: Optional[str] = typer.Option(None, "--db", help="the line's central results database URL, e.g. "
+                                                            "postgresql+psycopg://user@host/tiptrack: the run is "
+                                                            "committed to DIR/results.sqlite first, then to it; if it "
+                                                            "cannot be reached the run is marked pending there and "
+                                                            "`tiptrack results sync` uploads it later"),
         calibration: Optional[Path] = typer.Option(None, "--calibration",
                                                    help="an existing calibration.yaml for the phases not run "
                                                         "(checked: schema and checksum)"),
@@ -154,8 +157,8 @@ def register(app: typer.Typer) -> None:
         slot: Optional[str] = typer.Option(None, "--slot", help="the fixture slot the tool is in (default: none)"),
     ) -> None:
         """The production run of one tool: self-check, IMU noise, IMU calibration, thermal soak and ramp, tip
-        calibration and the accuracy trial, on the station. Writes DIR/SERIAL/{record.json, calibration.yaml, raw/, report.html} and a
-        row in the results database.
+        calibration and the accuracy trial, on the station. Writes DIR/SERIAL/{record.json, calibration.yaml, raw/, report.html} and the
+        run in the results database (DIR/results.sqlite, and --db's).
 
         The record names the tool's part number, revision, batch and slot, the station's and its fixture's ids,
         the limits file's version and SHA-256, and the instruments' calibration certificates; a run on a station

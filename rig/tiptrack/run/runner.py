@@ -42,6 +42,7 @@ from tiptrack.records.record import (
 )
 from tiptrack.records.report import write_report
 from tiptrack.records.results_db import check_url, store_run
+from tiptrack.records.results_migrate import redact
 from tiptrack.run.phases import Aborted, Phase, PhaseContext
 from tiptrack.run.safety import (
     AbortSignals,
@@ -98,7 +99,7 @@ class RunSettings:
     resume: bool = False
     operator_name: str = ""  # who runs it (the record's ``operator``)
     operator: str | None = None  # who answers the prompts: terminal, emulated, emulated:SOCKET (None: the station's)
-    db_url: str | None = None  # None: sqlite at DIR/results.sqlite
+    db_url: str | None = None  # the central results database (the run is always stored in DIR/results.sqlite)
     calibration_in: Path | None = None
     state_dir: Path | None = None
     teardown_timeout_s: float = 60.0
@@ -175,6 +176,7 @@ class Runner:
         self.state_dir = self.folder / "state"
         self.signals = AbortSignals()
         self._current_phase: str | None = None  # the phase running now (for the prompts' record)
+        self._stored: dict[str, Any] | None = None  # the record as the results database got it
 
     # ---------------------------------------------------------------------------------------- preparation
     def _prepare(self) -> tuple[StationConfig, RunRecord, Calibration | None, Path, LimitsFile]:
@@ -192,7 +194,8 @@ class Runner:
         if calibration is not None and calibration.tool_serial != s.tool_serial:
             raise InputError(f"is for tool {calibration.tool_serial}, not {s.tool_serial}",
                              where=str(s.calibration_in), value=calibration.tool_serial)
-        check_url(self.db_url)
+        if s.db_url:
+            check_url(s.db_url)
         selection = select_phases(self.registry, s.phases, s.skip)
         latch = latch_path(s.state_dir or default_state_dir(config.emulated, s.out), config.name)
         refuse_if_broken(latch, config.name)
@@ -225,8 +228,9 @@ class Runner:
         return config, record, calibration, latch, limits
 
     @property
-    def db_url(self) -> str:
-        return self.settings.db_url or f"sqlite:///{(self.settings.out / 'results.sqlite').resolve()}"
+    def local_db_url(self) -> str:
+        """The station's own results database, which every run is committed to first."""
+        return f"sqlite:///{(self.settings.out / 'results.sqlite').resolve()}"
 
     def _resume_record(self, selection: list[str], config: StationConfig, limits: LimitsFile) -> RunRecord:
         s = self.settings
@@ -363,7 +367,8 @@ class Runner:
             for attempt in record.attempts:
                 if attempt.pid == os.getpid() and attempt.outcome == "RUNNING":
                     attempt.outcome, attempt.end = record.outcome, utc_now()
-            self._save(record)
+            if self._stored is None or record.to_json() != self._stored:  # unchanged: keep the hash stored
+                self._save(record)
             stop_sentinel(sentinel)
             self.ui.stop()
         return RunOutcome(record.outcome, record.reason, self.folder, record, EXIT_CODES[record.outcome], outputs)
@@ -539,9 +544,16 @@ class Runner:
             outputs["report"] = str(self.folder / "report.html")
 
         def database() -> None:
-            record.outputs = {**outputs, "database": self.db_url}
-            store_run(self.db_url, record.to_json(), str(self.record_path))
-            outputs["database"] = self.db_url
+            # the record is saved as stored, so that the database's hash of record.json is the file's
+            named = {"database": self.local_db_url, **({"central_database": redact(s.db_url)} if s.db_url else {})}
+            record.outputs = {**outputs, **named}
+            self._save(record)
+            self._stored = record.to_json()
+            result = store_run(self.local_db_url, self._stored, str(self.record_path), central_url=s.db_url)
+            outputs.update(named)
+            if result.central_error is not None:
+                self.ui.note(f"central results database {result.central} not reached ({result.central_error}); "
+                             f"the run is marked pending: `tiptrack results sync --db URL --from {s.out}` uploads it")
 
         steps += [("report.html", report), ("results database", database)]
         rendered: tuple[str, str | None] | None = None
