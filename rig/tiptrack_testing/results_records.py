@@ -88,9 +88,11 @@ class LineRun:
 
 
 def production_line(units: int, seed: int = 7) -> list[LineRun]:
-    """A line's runs, oldest first: each unit is tested at one of two stations (batches LOT-1/LOT-2, revisions
-    B/C); a unit that fails is retested (up to three attempts) at the other station. The tip RMS is drawn from a
-    normal distribution that fails about a fifth of first attempts."""
+    """A line's runs, oldest first: each unit is tested at one of two stations (the first half of the units in
+    batch LOT-1, revision B, the rest LOT-2, C). Every fourth unit (n = 1, 5, 9, ...) fails its first attempt and
+    every tenth (n = 3, 13, ...) its first two; a unit that fails is retested at the other station, but for
+    n = 7, 17, ..., which fail once and are scrapped. The tip RMS
+    of a passing attempt is drawn about 0.40 mm, of a failing one above its 0.5 mm limit."""
     rng = np.random.default_rng(seed)
     runs: list[LineRun] = []
     moment = T0
@@ -98,13 +100,15 @@ def production_line(units: int, seed: int = 7) -> list[LineRun]:
         serial = f"TT-{n + 1:06d}"
         station = ("line1-st1", "line1-st2")[n % 2]
         batch, revision = ("LOT-1", "B") if n < units // 2 else ("LOT-2", "C")
-        for attempt in range(3):
+        failures = 2 if n % 10 == 3 else 1 if n % 4 == 1 or n % 10 == 7 else 0
+        scrapped = n % 10 == 7  # not retested after its failure
+        for attempt in range(failures + (0 if scrapped else 1)):
             moment += _dt.timedelta(minutes=int(rng.integers(30, 90)))
-            values = {"trial.tip_rms": float(rng.normal(0.40, 0.08)), "imu.gyro_bias_x": float(rng.normal(0.5, 2.5))}
-            r = record(serial, moment, values, station=station, batch=batch, revision=revision)
-            runs.append(LineRun(serial, r))
-            if r["outcome"] == "PASS":
-                break
+            tip = 0.5 + abs(float(rng.normal(0.05, 0.03))) + 1e-3 if attempt < failures else \
+                min(float(rng.normal(0.40, 0.04)), 0.49)
+            values = {"trial.tip_rms": tip, "imu.gyro_bias_x": float(rng.normal(0.5, 2.5))}
+            runs.append(LineRun(serial, record(serial, moment, values, station=station, batch=batch,
+                                               revision=revision)))
             station = "line1-st2" if station == "line1-st1" else "line1-st1"
     return runs
 
