@@ -37,7 +37,7 @@ from tiptrack.records.results_bundle import (
     bundle_from_record,
     run_id,
 )
-from tiptrack.records.results_migrate import check_url, open_engine, redact, upgrade_on
+from tiptrack.records.results_migrate import check_url, open_engine, redact, upgrade, writing
 from tiptrack.records.results_schema import as_utc, attachment, measurement, pending_sync, phase, run, unit
 
 logger = logging.getLogger(__name__)
@@ -160,8 +160,8 @@ def clear_pending(connection: Connection, identifier: str, target: str) -> None:
 def _store(url: str, bundle: RunBundle) -> None:
     engine = open_engine(url)
     try:
-        with engine.begin() as connection:
-            upgrade_on(connection, url)
+        upgrade(engine, url)
+        with writing(engine, url) as connection:
             write_bundle(connection, bundle)
     finally:
         engine.dispose()

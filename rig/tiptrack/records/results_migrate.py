@@ -13,15 +13,18 @@ upgrades a database itself: every run and every sync calls :func:`upgrade` befor
 * at the newest revision: nothing.
 
 The upgrade runs in one transaction under a lock, so that two stations starting on a new central database do
-not both create it: PostgreSQL's transaction-level advisory lock, SQLite's ``BEGIN IMMEDIATE`` (every SQLite
-transaction opened through :func:`open_engine` is immediate: a writer waits for another instead of failing
-half-way, up to the busy timeout).
+not both create it: on PostgreSQL a transaction-level advisory lock, which an upgrade takes exclusively and each
+writer (:func:`writing`) shared, so that writers run side by side and never under an upgrade; on SQLite
+``BEGIN IMMEDIATE`` (every SQLite transaction opened through :func:`open_engine` is immediate: a writer waits for
+another instead of failing half-way, up to the busy timeout).
 """
 
 from __future__ import annotations
 
 import logging
 import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -120,9 +123,11 @@ def _config() -> Config:
     return config
 
 
-def _lock(connection: Connection) -> None:
+def _lock(connection: Connection, shared: bool = False) -> None:
+    """PostgreSQL's transaction-level advisory lock: shared by writers, exclusive for an upgrade."""
     if connection.dialect.name == "postgresql":
-        connection.exec_driver_sql(f"SELECT pg_advisory_xact_lock({_ADVISORY_LOCK})")
+        function = "pg_advisory_xact_lock_shared" if shared else "pg_advisory_xact_lock"
+        connection.exec_driver_sql(f"SELECT {function}({_ADVISORY_LOCK})")
 
 
 def revision_of(connection: Connection) -> tuple[str, ...]:
@@ -188,11 +193,25 @@ def upgrade_on(connection: Connection, url: str) -> None:
 
 
 def upgrade(engine: Engine, url: str) -> tuple[str, ...]:
-    """Upgrade in a transaction of its own; returns the revision the database was at before."""
+    """Upgrade in a transaction of its own; returns the revision the database was at before. A database at the
+    newest revision is only looked at (under the shared lock, beside the writers)."""
     with engine.begin() as connection:
+        _lock(connection, shared=True)
         before = revision_of(connection)
-        upgrade_on(connection, url)
+    if before != (HEAD,):
+        with engine.begin() as connection:
+            upgrade_on(connection, url)
     return before
+
+
+@contextmanager
+def writing(engine: Engine, url: str) -> Iterator[Connection]:
+    """A write transaction on a database at the newest revision (call :func:`upgrade` first): it holds the
+    advisory lock shared, so that writers run side by side and no upgrade runs under them."""
+    with engine.begin() as connection:
+        _lock(connection, shared=True)
+        require_head(connection, url)
+        yield connection
 
 
 def require_head(connection: Connection, url: str) -> None:

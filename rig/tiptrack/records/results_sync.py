@@ -25,7 +25,7 @@ from sqlalchemy.exc import DBAPIError, OperationalError, SQLAlchemyError
 
 from tiptrack.errors import InputError, TipTrackError
 from tiptrack.records.results_db import clear_pending, read_bundle, write_bundle
-from tiptrack.records.results_migrate import open_engine, redact, upgrade, upgrade_on
+from tiptrack.records.results_migrate import open_engine, redact, upgrade, writing
 from tiptrack.records.results_schema import pending_sync, run
 
 logger = logging.getLogger(__name__)
@@ -103,8 +103,7 @@ def _upload(local: Engine, central: Engine, central_url: str, identifier: str) -
         bundle = read_bundle(connection, identifier)
     if bundle is None:
         return  # removed from the local database since the list was read
-    with central.begin() as connection:
-        upgrade_on(connection, central_url)
+    with writing(central, central_url) as connection:
         write_bundle(connection, bundle)
 
 
@@ -129,8 +128,8 @@ def sync(local_url: str, central_url: str, policy: RetryPolicy | None = None,
         report.local_runs = len(mine)
 
         def theirs() -> dict[str, str | None]:
+            upgrade(central, central_url)
             with central.begin() as connection:
-                upgrade_on(connection, central_url)
                 return _digests(connection, list(mine))
 
         try:
