@@ -12,7 +12,6 @@ import json
 import math
 import re
 from collections import defaultdict
-from pathlib import Path
 from typing import Any
 
 import numpy as np

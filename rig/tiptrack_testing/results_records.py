@@ -131,7 +131,7 @@ def _write(local: str, central: str, station: str, ready: str, go: str, start: s
         result = store_run(local, record(serial, created, {"trial.tip_rms": 0.3 + 0.01 * i}, station=station),
                            f"{station}/{serial}/record.json", central_url=central)
         pending += result.central_error is not None
-    print(json.dumps({"station": station, "stored": int(count), "pending": pending}))
+    sys.stdout.write(json.dumps({"station": station, "stored": int(count), "pending": pending}) + "\n")
 
 
 if __name__ == "__main__":
