@@ -147,6 +147,8 @@ class TrialRun:
     stage_late: int = 0  # TPDOs after the next SYNC
     setpoints_late: int = 0
     t_start_s: float = float("nan")  # the run's start on the station clock (arrays["t_s"] are from it)
+    alarm_share: float = float("nan")  # share of the scored epochs (normal running) with the alarm up
+    reinitializations: int = 0  # the ESKF's re-initializations from vision (a failed consistency test)
 
     @property
     def tip_uncertainty_m(self) -> float:
@@ -188,6 +190,10 @@ class AccuracyTrialResult:
                             low=None, high=None, marginal=None))
             out.append(dict(name=f"trial.{r.label}.unalarmed_epochs_over_1mm", value=r.unalarmed_over_limit, unit="",
                             low=None, high=None, marginal=None))  # record only: the limit is the coast test
+            out.append(dict(name=f"trial.{r.label}.alarm_share_normal_running", value=r.alarm_share, unit="",
+                            low=None, high=None, marginal=None))  # record only: continuity, not a pass criterion
+            out.append(dict(name=f"trial.{r.label}.eskf_reinitializations", value=r.reinitializations, unit="",
+                            low=None, high=None, marginal=None))
             out.append(dict(name=f"trial.{r.label}.stage.syncs", value=r.stage_syncs, unit="", low=None, high=None,
                             marginal=None))
             out.append(dict(name=f"trial.{r.label}.stage.missing_pdos", value=r.stage_missing, unit="", low=None,
@@ -474,7 +480,9 @@ def _run_one(station: Station, config: AccuracyTrialConfig, path: str, fps: floa
                     budget=errors.budget, time_offset_s=track.offset.offset_s,
                     time_offset_sigma_s=track.offset.sigma_s, stage_syncs=len(record),
                     stage_missing=sum(record.missing.values()), stage_late=sum(record.late.values()),
-                    setpoints_late=record.setpoints_late, t_start_s=t_start)
+                    setpoints_late=record.setpoints_late, t_start_s=t_start,
+                    alarm_share=float(np.mean(alarm[scored])) if scored.any() else float("nan"),
+                    reinitializations=int(result["diagnostics"]["reinitializations"]))
 
 
 def run_accuracy_trial(station: Station, config: AccuracyTrialConfig, progress: Any,
