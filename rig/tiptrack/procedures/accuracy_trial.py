@@ -1,13 +1,16 @@
 """End-to-end accuracy trial: the tool on the reference stage, tracked by IMU + cameras through the ESKF, scored
 against the stage's encoders (docs/accuracy-reference.md).
 
-Per run (path x camera rate): the stage parks at the path's start with the wrist at its base attitude; the tool
+Per path, one motion: the stage parks at the path's start with the wrist at its base attitude; the tool
 is clamped in the wrist's holder (through the station's fixture, before the first run); the stage then makes
 the whole motion in cyclic synchronous position mode: the path of the carriage with a hand-like wobble and
 physiological tremor of the wrist (trial_motion.HandMotion: still for ``static_s``, for levelling and the initial
 fix, then faded in; faded out at the end), a set-point per axis per SYNC, the encoders' positions recorded at
-every SYNC (Stage.stream). The IMU streams at 100 Hz through its driver; frame sets come from the station's
-cameras, detected as they arrive. Detection -> triangulation -> ``_core.eskf_run`` (tip fixes and shaft
+every SYNC (Stage.stream). The IMU streams at 100 Hz through its driver; frame sets come from the station's cameras
+at the highest camera rate, detected as they arrive; every lower rate that divides it is a run of its own on every
+k-th frame set (5 fps: every fourth set of 20 fps) through its own tracker (acquisition_groups), so that the rates
+are compared on the same motion, IMU data and reference, and the trial makes one motion per path, not one per path
+and rate. Per run (path x camera rate): detection -> triangulation -> ``_core.eskf_run`` (tip fixes and shaft
 directions, lever arm = the tool's tip calibration, increments corrected with the tool's IMU calibration).
 Initial attitude: roll/pitch from the static accelerometer mean, yaw from the first shaft direction seen by the
 cameras; initial tip: the first fix.
@@ -20,7 +23,7 @@ RMS each with the reference's expanded uncertainty, judged by ISO 14253-1 (PASS,
 Calibration consistency (so that a wrongly calibrated tool cannot pass silently): the static specific force
 must have the magnitude of local gravity (an accelerometer scale error of 1 % is 10 mg; the limit is 3 mg),
 and the calibrated gyros must turn as the reference does (trial_scoring.gyro_scale_against_reference: per body
-axis the stage turns the tool about, the scale error per run, pooled over the runs by inverse variance; limit
+axis the stage turns the tool about, the scale error per run, pooled over the motions by inverse variance; limit
 0.5 %, widened to 3 sigma of the pooled estimate so that a short trial cannot fail a good tool), and the lever
 arm the tip calibration gave must be the one the accelerometers feel (trial_scoring.lever_arm_against_reference;
 per body axis, pooled likewise; limit 0.5 mm, widened to 3 sigma). The cameras fix the tip itself, so a lever
@@ -149,6 +152,7 @@ class TrialRun:
     t_start_s: float = float("nan")  # the run's start on the station clock (arrays["t_s"] are from it)
     alarm_share: float = float("nan")  # share of the scored epochs (normal running) with the alarm up
     reinitializations: int = 0  # the ESKF's re-initializations from vision (a failed consistency test)
+    motion: str = ""  # the stage motion (acquisition) the run was scored on; the rates of a path share one
 
     @property
     def tip_uncertainty_m(self) -> float:
@@ -264,13 +268,25 @@ class AccuracyTrialResult:
                                        "attitude_error_deg": a["attitude_error_deg"].tolist(), "alarm": episodes}
         return out
 
+    @property
+    def _motions(self) -> list[TrialRun]:
+        """One run per stage motion: the gyro and lever-arm checks read the IMU against the reference, which the
+        rates of one motion share, so pooling every run would count the same data twice."""
+        seen: set[str] = set()
+        out = []
+        for r in self.runs:
+            if r.motion not in seen or not r.motion:
+                seen.add(r.motion)
+                out.append(r)
+        return out
+
     def gyro_scale_pooled(self) -> list[tuple[float, float]]:
-        """The gyro scale check over all runs, per body axis: the inverse-variance mean of the runs' estimates (%)
+        """The gyro scale check over all motions, per body axis: the inverse-variance mean of their estimates (%)
         and its sigma (NaN for an axis no run excited)."""
         out = []
         for i in range(3):
-            est = np.array([r.gyro_scale.error_pct[i] if r.gyro_scale is not None else np.nan for r in self.runs])
-            sig = np.array([r.gyro_scale.sigma_pct[i] if r.gyro_scale is not None else np.nan for r in self.runs])
+            est = np.array([r.gyro_scale.error_pct[i] if r.gyro_scale is not None else np.nan for r in self._motions])
+            sig = np.array([r.gyro_scale.sigma_pct[i] if r.gyro_scale is not None else np.nan for r in self._motions])
             good = np.isfinite(est) & np.isfinite(sig) & (sig > 0)
             if not good.any():
                 out.append((float("nan"), float("nan")))
@@ -290,8 +306,8 @@ class AccuracyTrialResult:
         """The lever-arm check over all runs, per body axis: inverse-variance mean (m) and its sigma."""
         out = []
         for i in range(3):
-            est = np.array([r.lever_arm.error_b[i] if r.lever_arm is not None else np.nan for r in self.runs])
-            sig = np.array([r.lever_arm.sigma_b[i] if r.lever_arm is not None else np.nan for r in self.runs])
+            est = np.array([r.lever_arm.error_b[i] if r.lever_arm is not None else np.nan for r in self._motions])
+            sig = np.array([r.lever_arm.sigma_b[i] if r.lever_arm is not None else np.nan for r in self._motions])
             good = np.isfinite(est) & np.isfinite(sig) & (sig > 0)
             if not good.any():
                 out.append((float("nan"), float("nan")))
@@ -352,17 +368,47 @@ def park(stage: Stage, targets: dict[str, float], timeout_s: float = 30.0) -> No
         stage.wait_reached(axis, timeout_s)
 
 
-def _run_one(station: Station, config: AccuracyTrialConfig, path: str, fps: float, progress: Any, write: Any,
-             first: bool) -> TrialRun:
-    from tiptrack import _core
-    from tiptrack.imu_specs import load_spec
-    from tiptrack.procedures.tip_estimation import bandwidth_filter, gyro_bandwidth_filter, sensor_delays_s
+def acquisition_groups(rates_fps: tuple[float, ...]) -> list[tuple[float, dict[float, int]]]:
+    """The camera rates grouped into acquisitions: each at the highest rate not yet covered, with every rate that
+    divides it (a rate and its decimation factor: 5 fps is every fourth frame set of a 20 fps acquisition). Rates
+    in their given order inside a group."""
+    groups: list[tuple[float, dict[float, int]]] = []
+    left = list(rates_fps)
+    while left:
+        base = max(left)
+        members = {}
+        for rate in list(left):
+            factor = base / rate
+            if abs(factor - round(factor)) < 1e-9:
+                members[rate] = int(round(factor))
+                left.remove(rate)
+        groups.append((base, members))
+    return groups
+
+
+@dataclass
+class _Acquisition:
+    """One motion of the stage along a path, recorded once: the IMU, the stage's SYNC record and, per camera rate,
+    the fixes of a tracker fed every k-th frame set."""
+
+    path: str
+    base_fps: float
+    t_start: float
+    total_s: float
+    parts: list[Any]
+    record: Any
+    trackers: dict[float, Any]
+
+
+def _acquire(station: Station, config: AccuracyTrialConfig, path: str, base_fps: float, rates: dict[float, int],
+             progress: Any, write: Any, first: bool) -> _Acquisition:
     from tiptrack.procedures.vision_fixes import MarkerTracker, frame_set_time_ns
 
     assert station.imu is not None and station.stage is not None and station.cameras is not None
-    assert config.registration is not None
     imu, stage, cameras, clock = station.imu, station.stage, station.cameras, station.clock
-    label = f"{path}@{fps:g}fps"
+    fps = base_fps
+    label = f"{path} at {fps:g} fps" + (f" (scored at {', '.join(f'{r:g}' for r in rates)} fps)" if len(rates) > 1
+                                         else "")
     total_s = config.static_s + config.duration_s
     motion = HandMotion(path, config.stage_centre_m, seed=config.motion_seed, static_s=config.static_s,
                         ramp_s=config.ramp_s, stop_s=total_s)
@@ -371,7 +417,8 @@ def _run_one(station: Station, config: AccuracyTrialConfig, path: str, fps: floa
     if first:
         station.fixture.move_tool("stage")  # the tool clamped in the wrist's holder; it stays for every run
     rig = station.camera_rig()
-    tracker = MarkerTracker(rig, frame_rate_hz=fps)
+    trackers = {rate: MarkerTracker(rig, frame_rate_hz=rate) for rate in rates}
+    frame_sets = 0
     last_set_ns = -1
     frame_period_ns = int(round(1e9 / fps))
     per_chunk = max(1, int(round(0.1 * config.imu_rate_hz)))
@@ -399,12 +446,16 @@ def _run_one(station: Station, config: AccuracyTrialConfig, path: str, fps: floa
                 if not keep.all():
                     batch = type(batch)(t_ns=batch.t_ns[keep], dtheta=batch.dtheta[keep], dvel=batch.dvel[keep])
                 parts.append(batch)
-                write(f"trial/{label}/imu", t_ns=batch.t_ns, dtheta=batch.dtheta, dvel=batch.dvel)
+                write(f"trial/{path}/imu", t_ns=batch.t_ns, dtheta=batch.dtheta, dvel=batch.dvel)
                 while last_set_ns < int(batch.t_ns[-1]) - frame_period_ns:  # frame sets up to the chunk, as they come
                     frame_set = cameras.read_frame_set()
                     last_set_ns = frame_set_time_ns(frame_set)
                     if last_set_ns >= int(round(t_start * 1e9)):
-                        tracker.add(last_set_ns, np.asarray(frame_set.images))
+                        images = np.asarray(frame_set.images)
+                        for rate, factor in rates.items():
+                            if frame_sets % factor == 0:
+                                trackers[rate].add(last_set_ns, images)
+                        frame_sets += 1
                 read_s = (batch.t_ns[-1] - first_ns) * 1e-9
                 progress(min(1.0, read_s / total_s), f"{label}: {read_s:.0f} s")
             clock.sleep(config.ramp_s + 0.1)  # the motion dies out and the stage comes to rest
@@ -412,9 +463,24 @@ def _run_one(station: Station, config: AccuracyTrialConfig, path: str, fps: floa
     finally:
         imu.stop_stream()
         cameras.stop()
-    write(f"trial/{label}/stage", sync_t_ns=record.sync_t_ns,
+    write(f"trial/{path}/stage", sync_t_ns=record.sync_t_ns,
           **{f"position_{a}": record.positions[a] for a in record.axes},
           **{f"setpoint_{a}": record.setpoints[a] for a in record.axes})
+    return _Acquisition(path, base_fps, t_start, total_s, parts, record, trackers)
+
+
+def _score_run(station: Station, config: AccuracyTrialConfig, acquisition: _Acquisition, fps: float,
+               write: Any) -> TrialRun:
+    """One run (a path at a camera rate) from its acquisition: the IMU calibrated, the rate's fixes into the ESKF,
+    the reference along the run, the errors, the budget and the checks."""
+    from tiptrack import _core
+    from tiptrack.imu_specs import load_spec
+    from tiptrack.procedures.tip_estimation import bandwidth_filter, gyro_bandwidth_filter, sensor_delays_s
+
+    assert config.registration is not None
+    label = f"{acquisition.path}@{fps:g}fps"
+    parts, record, tracker = acquisition.parts, acquisition.record, acquisition.trackers[fps]
+    t_start, total_s = acquisition.t_start, acquisition.total_s
     t_ns = np.concatenate([b.t_ns for b in parts])
     dt = 1.0 / config.imu_rate_hz
     dth, dv = _calibrated(config.imu_calibration, np.concatenate([b.dtheta for b in parts]),
@@ -482,7 +548,8 @@ def _run_one(station: Station, config: AccuracyTrialConfig, path: str, fps: floa
                     stage_missing=sum(record.missing.values()), stage_late=sum(record.late.values()),
                     setpoints_late=record.setpoints_late, t_start_s=t_start,
                     alarm_share=float(np.mean(alarm[scored])) if scored.any() else float("nan"),
-                    reinitializations=int(result["diagnostics"]["reinitializations"]))
+                    reinitializations=int(result["diagnostics"]["reinitializations"]),
+                    motion=f"{acquisition.path}@{acquisition.base_fps:g}fps")
 
 
 def run_accuracy_trial(station: Station, config: AccuracyTrialConfig, progress: Any,
@@ -499,10 +566,12 @@ def run_accuracy_trial(station: Station, config: AccuracyTrialConfig, progress: 
     wall0 = time.monotonic()
     write = sink_writer(raw_sink)
     runs = []
-    labels = [(p, f) for p in config.paths for f in config.camera_rates_fps]
-    for i, (path, fps) in enumerate(labels):
+    motions = [(path, base, rates) for path in config.paths for base, rates in acquisition_groups(
+        config.camera_rates_fps)]
+    for i, (path, base, rates) in enumerate(motions):
         def sub(fraction: float, message: str, i: int = i) -> None:
-            progress((i + fraction) / len(labels), message)
+            progress((i + fraction) / len(motions), message)
 
-        runs.append(_run_one(station, config, path, fps, sub, write, first=i == 0))
+        acquisition = _acquire(station, config, path, base, rates, sub, write, first=i == 0)
+        runs.extend(_score_run(station, config, acquisition, fps, write) for fps in rates)
     return AccuracyTrialResult(runs, config, time.monotonic() - wall0)
