@@ -130,8 +130,8 @@ def test_a_resumed_run_keeps_its_part_and_its_limits_file(tmp_path: Path) -> Non
     with pytest.raises(InputError, match=r"--batch: the run was started with --batch 'LOT-1'"):
         _run(tmp_path, resume=True, product=Product(batch="LOT-2"))
     other = tmp_path / "limits.yaml"
-    other.write_text(load_limits().path.read_text().replace('version: "1.0"', 'version: "1.0-other"'))
-    with pytest.raises(InputError, match=r"--limits: the run was judged by the limits file .*\(version 1\.0, sha256"):
+    other.write_text(load_limits().path.read_text().replace('version: "1.1"', 'version: "1.1-other"'))
+    with pytest.raises(InputError, match=r"--limits: the run was judged by the limits file .*\(version 1\.1, sha256"):
         _run(tmp_path, resume=True, limits=other)
     resumed = _run(tmp_path, resume=True)
     assert resumed["outcome"] == "PASS" and resumed["traceability"]["batch"] == "LOT-1"

@@ -9,7 +9,7 @@
 # Change a limit here, raise the version, and every record names the version and this file's SHA-256.
 # `tiptrack limits` lists the file; `tiptrack run --limits FILE` runs with another one. The file is refused if a
 # measurement is missing or unknown, a unit is wrong, or low is above high (docs/production-run.md, "Limits").
-version: "1.0"
+version: "1.1"  # 1.1: registration.centre_tip_sigma high 0.03 -> 0.04 mm (the reference U budget)
 description: TipTrack tool with a 3DM-GX1-class IMU, on the two-axis table, chamber, reference stage and cameras
 
 phases:
@@ -180,8 +180,8 @@ phases:
       description: the inlier poses' tip residual RMS (the tracker's static error)
     registration.centre_tip_sigma:
       unit: mm
-      high: 0.03
-      marginal: 0.006
+      high: 0.04
+      marginal: 0.008
       description: the registration's part of the reference's tip uncertainty at the workspace centre (k = 1)
     registration.poses:
       unit: ""
