@@ -25,7 +25,7 @@ from tiptrack.procedures.static_accuracy import StaticAccuracyConfig, run_static
 from tiptrack.station import open_station
 from tiptrack_testing.reference_truth import ReferenceCheck, StaticCheck
 
-pytestmark = pytest.mark.timeout(1800)
+pytestmark = [pytest.mark.timeout(1800), pytest.mark.module_cost(300)]
 SEED = 4
 
 

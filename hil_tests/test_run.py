@@ -31,7 +31,7 @@ from tiptrack.records.results_db import runs_of
 from tiptrack.station.config import STATIONS_DIR
 from tiptrack_testing.served_emulator import ServedEmulator, assert_safe, served_emulator
 
-pytestmark = pytest.mark.timeout(900)
+pytestmark = [pytest.mark.timeout(900), pytest.mark.module_cost(250)]
 
 SERIAL = "TT-000042"
 

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from scipy.stats import binom, norm
 
 from tiptrack.records.calibration_file import build_document, load_calibration, write_calibration
 from tiptrack.records.raw import list_streams, read_stream
@@ -30,7 +31,7 @@ from tiptrack.run.registry import default_registry
 
 # The whole production sequence runs once (about 8 minutes on 2 cores) and its outputs are checked by the tests
 # that share it; the corrupted-calibration trial (4 more minutes) and the interrupted soaks are slow.
-pytestmark = [pytest.mark.timeout(1500)]
+pytestmark = [pytest.mark.timeout(1500), pytest.mark.module_cost(1200)]
 
 SERIAL = "TT-000100"
 ROOT = Path(__file__).resolve().parent.parent
@@ -118,7 +119,7 @@ def _failed(record: dict[str, Any]) -> list[str]:
     return [m["name"] for m in record["measurements"] if m["phase"] == "accuracy_trial" and m["outcome"] == "FAIL"]
 
 
-@pytest.mark.slow  # the registration and a second full accuracy trial (4 x 62 s)
+@pytest.mark.slow  # the registration and a second full accuracy trial (a 68 s motion per path)
 def test_a_tool_whose_gyro_scale_factors_are_1_percent_off_fails_through_the_reference(
         production: dict[str, Any], tmp_path: Path) -> None:
     def corrupt(sections: dict[str, Any]) -> None:
@@ -129,7 +130,7 @@ def test_a_tool_whose_gyro_scale_factors_are_1_percent_off_fails_through_the_ref
     assert any(name.startswith("trial.gyro_scale_") for name in _failed(record)), _failed(record)
 
 
-@pytest.mark.slow  # the registration and a second full accuracy trial (4 x 62 s)
+@pytest.mark.slow  # the registration and a second full accuracy trial (a 68 s motion per path)
 def test_a_tool_whose_tip_offset_is_1_5_mm_off_fails_through_the_reference(production: dict[str, Any],
                                                                            tmp_path: Path) -> None:
     def corrupt(sections: dict[str, Any]) -> None:
@@ -239,7 +240,8 @@ def test_the_same_phases_from_another_process_with_the_truth_blocked_agree_with_
         production: dict[str, Any], tmp_path: Path) -> None:
     """The IMU and tip calibrations through a station file against an emulator in another process, its truth
     unreachable: PASS, with every prompt answered in the record, no limited measurement computed from truth,
-    and every estimate within 2 sigma of the in-process production run of the same unit (seed 1)."""
+    and the estimates within 2 sigma of the in-process production run of the same unit (seed 1) as a family:
+    no more outside than chance puts there, none outside 3.5 sigma."""
     result, remote = run_from_another_process(tmp_path, 1, SERIAL, BENCH_PATH_PHASES, block_truth=True)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     assert remote["outcome"] == "PASS" and remote["station"]["name"] == "emulated-remote"
@@ -251,8 +253,16 @@ def test_the_same_phases_from_another_process_with_the_truth_blocked_agree_with_
     ratios = agreement_in_sigma(local, remote)
     assert len(ratios) >= 3 * 2 * 3 + 3, sorted(ratios)  # scale factors, biases and misalignments, and the tip
     worst = max(ratios, key=ratios.get)
-    print(f"worst agreement: {worst} at {ratios[worst]:.2f} sigma over {len(ratios)} estimates")
-    assert ratios[worst] <= 2.0, sorted(ratios.items(), key=lambda kv: -kv[1])[:5]
+    outside = sorted(name for name, ratio in ratios.items() if ratio > 2.0)
+    print(f"worst agreement: {worst} at {ratios[worst]:.2f} sigma over {len(ratios)} estimates; outside 2 sigma: "
+          f"{outside}")
+    # Each estimate within 2 of its combined sigmas, as a family: of n estimates agreeing in distribution, about
+    # 4.6 % each fall outside 2 sigma by chance (the largest of 21 is 2.2 sigma on average), so the test allows
+    # as many outside 2 sigma as a binomial(n, 0.046) reaches 99 % of the time (4 of 21), and none outside 3.5
+    # sigma (the whole family's 1 % point)
+    allowed = int(binom.ppf(0.99, len(ratios), 2 * norm.sf(2.0)))
+    assert len(outside) <= allowed, (allowed, sorted(ratios.items(), key=lambda kv: -kv[1])[:5])
+    assert ratios[worst] <= 3.5, sorted(ratios.items(), key=lambda kv: -kv[1])[:5]
 
 
 @pytest.mark.slow  # the whole sequence twice, in process and through a station file (about 30 minutes each)

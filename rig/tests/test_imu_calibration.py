@@ -29,6 +29,8 @@ from tiptrack.procedures.imu_calibration_sequence import (MOUNT_X, MOUNT_Y, MOUN
 from tiptrack_testing.imu_calibration_truth import TruthRecorder, compare
 from tiptrack.procedures.static_detection import StaticDetectionError, require_steady
 
+pytestmark = pytest.mark.module_cost(70)  # seconds, roughly: the longest modules start first
+
 G = 9.80665
 LIMITS = {"accel_scale_ppm": 100.0, "gyro_scale_ppm": 100.0, "accel_misalignment_deg": 0.01,
           "gyro_misalignment_deg": 0.01, "accel_bias_mg": 0.1, "gyro_bias_dps": 0.01}

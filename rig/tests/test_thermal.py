@@ -18,6 +18,8 @@ from tiptrack_testing.imu_calibration_truth import thermal_bias_check, true_cali
 from tiptrack.procedures.thermal import RampConfig, SoakConfig, StepResult, run_ramp, run_soak
 from tiptrack.procedures.thermal_model import ThermalModelConfig, ThermalModelError, fit_axis
 
+pytestmark = pytest.mark.module_cost(140)  # seconds, roughly: the longest modules start first
+
 
 def test_cross_validation_picks_the_order_and_the_hysteresis_term() -> None:
     rng = np.random.default_rng(4)
