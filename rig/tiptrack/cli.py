@@ -11,6 +11,7 @@ from tiptrack.commands import allan, calibrate_cameras, emulate, imu_sim, nav_si
 from tiptrack.commands import export_raw
 from tiptrack.commands import results as results_command
 from tiptrack.commands import limits as limits_command
+from tiptrack.commands import msa as msa_command
 from tiptrack.commands import run as run_command
 from tiptrack.errors import TipTrackError
 from tiptrack.logs import console_logging
@@ -24,7 +25,7 @@ app = typer.Typer(
 )
 
 for command_module in (imu_sim, allan, nav_sim, calibrate_cameras, sim_trial, run_command, limits_command, emulate,
-                       export_raw, results_command):
+                       export_raw, results_command, msa_command):
     command_module.register(app)
 
 
