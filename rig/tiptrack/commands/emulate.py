@@ -18,12 +18,14 @@ from tiptrack.errors import InputError
 
 def serve(station: str, seed: int, speed: Optional[float], backdoor: Optional[Path],
           ready: Any = None, stop: threading.Event | None = None, write_station: Optional[Path] = None,
-          tool_serial: str = "") -> int:
+          tool_serial: str = "", unit: Optional[str] = None) -> int:
     """Start the emulated world of ``station``, print its endpoints as one JSON line on stdout (and, with
     ``write_station``, write a hardware-style station file for it), serve until ``stop`` is set (SIGINT/SIGTERM
-    from the command), then stop everything. Returns the exit code."""
+    from the command), then stop everything. ``unit``: the emulated unit's profile (a shipped name or a file;
+    None: as drawn). Returns the exit code."""
     from tiptrack.station.config import load_station
     from tiptrack.station.factory import remote_station_document, start_emulator
+    from tiptrack.station.unit_profile import load_unit_profile
 
     config = load_station(station)
     if not config.emulated:
@@ -31,17 +33,19 @@ def serve(station: str, seed: int, speed: Optional[float], backdoor: Optional[Pa
                          where=str(config.source), value=config.name)
     if speed is not None and not speed > 0:
         raise InputError("must be positive (omit it, or 0, for as fast as possible)", where="--speed", value=speed)
+    profile = load_unit_profile(unit) if unit is not None else None
     stop = stop or threading.Event()
     own_dir = None
     if backdoor is None:
         own_dir = tempfile.mkdtemp(prefix="tiptrack-emulate-")
         backdoor = Path(own_dir) / "backdoor.sock"
     emulator = start_emulator(config, seed=seed, speed=speed, tool_serial=tool_serial,
-                              await_host=write_station is not None)
+                              await_host=write_station is not None, unit=profile)
     try:
         emulator.serve_backdoor(str(backdoor))
         if write_station is not None:
-            _write_station(write_station, remote_station_document(config, emulator, str(backdoor)), seed)
+            _write_station(write_station, remote_station_document(config, emulator, str(backdoor)), seed,
+                           profile.name if profile is not None else None)
         print(json.dumps(emulator.endpoints()), flush=True)
         if ready is not None:
             ready(emulator)
@@ -59,13 +63,15 @@ def serve(station: str, seed: int, speed: Optional[float], backdoor: Optional[Pa
                 pass
 
 
-def _write_station(path: Path, document: dict[str, Any], seed: int) -> None:
+def _write_station(path: Path, document: dict[str, Any], seed: int, unit: str | None = None) -> None:
     import yaml
 
     header = ("# A station file for an emulated world served by `tiptrack emulate` (seed %d): every device on the\n"
               "# emulator's real transport, the cameras in its network namespace, and the station's clock from\n"
               "# the emulator (its backdoor socket). Valid while that emulator runs; point any station tool at it\n"
               "# (`tiptrack run --station FILE`, `pytest hil_tests --station FILE`).\n" % seed)
+    if unit is not None:
+        header += f"# The emulated unit: unit profile {unit}.\n"
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(header + yaml.safe_dump(document, sort_keys=False))
@@ -92,6 +98,9 @@ def register(app: typer.Typer) -> None:
                                           "cameras' network namespace, its clock) for `tiptrack run --station FILE`"),
         tool_serial: str = typer.Option("", "--tool-serial", help="the label on the emulated tool, what its operator "
                                                                  "scans (default TT- and the seed in six digits)"),
+        unit: Optional[str] = typer.Option(None, "--unit", help="the emulated unit's profile, a limit sample with "
+                                                                "known faults (a shipped name, e.g. golden or "
+                                                                "noisy-gyro-x, or a YAML file; default: as drawn)"),
     ) -> None:
         """Serve the emulated station on its real transports until stopped.
 
@@ -126,5 +135,5 @@ def register(app: typer.Typer) -> None:
         if speed is None:
             speed = 0.0 if write_station is not None else 1.0
         code = serve(station, seed, None if speed == 0 else speed, backdoor, stop=stop, write_station=write_station,
-                     tool_serial=tool_serial)
+                     tool_serial=tool_serial, unit=unit)
         raise typer.Exit(code)

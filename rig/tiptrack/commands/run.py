@@ -155,6 +155,11 @@ def register(app: typer.Typer) -> None:
                                                                         "file's product.revision)"),
         batch: Optional[str] = typer.Option(None, "--batch", help="the tool's production batch (default: none)"),
         slot: Optional[str] = typer.Option(None, "--slot", help="the fixture slot the tool is in (default: none)"),
+        unit: Optional[str] = typer.Option(None, "--unit", help="emulated station: the unit's profile, a limit sample "
+                                                                "with known faults (a shipped name: golden, "
+                                                                "noisy-gyro-x, gyro-scale-z-out, dead-gyro-y, "
+                                                                "cracked-tip; or a YAML file); recorded in "
+                                                                "record.json station.unit_profile"),
     ) -> None:
         """The production run of one tool: self-check, IMU noise, IMU calibration, thermal soak and ramp, tip
         calibration and the accuracy trial, on the station. Writes DIR/SERIAL/{record.json, calibration.yaml, raw/, report.html} and the
@@ -177,7 +182,7 @@ def register(app: typer.Typer) -> None:
             skip=tuple(p.strip() for p in skip.split(",") if p.strip()) if skip else (),
             resume=resume, operator=operator, operator_name=operator_name, db_url=db, calibration_in=calibration,
             state_dir=state_dir, backdoor=backdoor, limits=limits,
-            product=Product(part_number=part_number, revision=revision, batch=batch, slot=slot),
+            product=Product(part_number=part_number, revision=revision, batch=batch, slot=slot), unit=unit,
         )
         console = Console(stderr=True)
         terminal = operator == "terminal" or (operator is None and station != "emulated")

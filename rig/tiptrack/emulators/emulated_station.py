@@ -14,7 +14,7 @@ The station factory (rig/tiptrack/station/factory.py) and ``tiptrack emulate`` b
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,8 @@ class EmulatedStationSpec:
     tool_serial: str = ""  # the label on the tool in the world (what the operator scans); "" = TT-<seed>
     placement: StagePlacement = field(default_factory=StagePlacement)  # the stage in the navigation frame
     divot_offset_stage_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # the divot block on the carriage
+    # a unit profile's cracked tip: the tool's true lever arm IMU -> tip (body axes) moved by this from as drawn
+    tip_offset_change_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def seed(self) -> int:
@@ -88,8 +90,12 @@ class EmulatedStation:
     def _tool(self) -> ToolMotion:
         """The tool in the world, built as drawn plus its own offsets (seeded), its IMU the bench's, on the table."""
         mount = self.bench.imu.config.mount
+        geometry = ToolGeometry.drawn(self.spec.seed)
+        if any(self.spec.tip_offset_change_m):
+            moved = np.add(geometry.tip_offset_b, self.spec.tip_offset_change_m)
+            geometry = replace(geometry, tip_offset_b=tuple(float(v) for v in moved))  # type: ignore[arg-type]
         tool = ToolMotion(
-            ToolMotionConfig(geometry=ToolGeometry.drawn(self.spec.seed), placement=self.spec.placement,
+            ToolMotionConfig(geometry=geometry, placement=self.spec.placement,
                              divot_offset_stage_m=self.spec.divot_offset_stage_m),
             table=self.bench.table, stage=self.stage.physics if self.stage is not None else None,
             platform_from_imu=np.asarray(mount.platform_from_imu, dtype=float),

@@ -34,6 +34,13 @@ Off the table the case sits at ``ambient_c`` (the chamber is not around it).
 
 The case temperature comes from the chamber (its IMU-case lag), else ``ambient_c``; the model adds the
 sensor's own lag and every error the switches enable.
+
+**A unit's own faults** (``ImuUnitOverrides``, a unit profile's IMU part; the default changes nothing, bit for
+bit): a triad axis' true scale-factor error set to a value (in the drawn parameters, before the model is built,
+so the noise streams are untouched); an axis' white noise raised to ``k`` times the spec's density (independent
+white noise of density ``sqrt(k^2 - 1) N``, from a stream of its own, through the triad's bandwidth filter, added
+to the model's output, which is then clamped and rounded to the LSB again); a dead axis, whose increments read
+exactly 0 (the model still runs for it: its other axes are as drawn).
 """
 
 from __future__ import annotations
@@ -68,6 +75,117 @@ class ImuErrorConfig:
         return core.ErrorSwitches(**self.__dict__)
 
 
+AXES = ("x", "y", "z")
+
+
+@dataclass(frozen=True)
+class TriadOverrides:
+    """One triad's overrides: ``scale_factor`` per axis index (the true error, a fraction: 3e-3 = 3000 ppm),
+    ``noise_scale`` per axis index (white-noise density as a multiple, at least 1, of the spec's) and the
+    ``dead_axes`` (indices) whose increments read 0."""
+
+    scale_factor: tuple[tuple[int, float], ...] = ()
+    noise_scale: tuple[tuple[int, float], ...] = ()
+    dead_axes: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        for index, k in self.noise_scale:
+            if not k >= 1.0:
+                raise ValueError(f"noise scale of axis {index} must be at least 1, got {k!r}")
+        for index in (*(i for i, _ in self.scale_factor), *(i for i, _ in self.noise_scale), *self.dead_axes):
+            if index not in (0, 1, 2):
+                raise ValueError(f"axis index must be 0, 1 or 2, got {index!r}")
+
+    @property
+    def changes_noise(self) -> bool:
+        return any(k != 1.0 for _, k in self.noise_scale) or bool(self.dead_axes)
+
+    def noise_scales(self) -> np.ndarray:
+        """The white-noise density multiple of each axis (0 for a dead one)."""
+        scales = np.ones(3)
+        for index, k in self.noise_scale:
+            scales[index] = k
+        scales[list(self.dead_axes)] = 0.0
+        return scales
+
+
+@dataclass(frozen=True)
+class ImuUnitOverrides:
+    """A unit's own IMU faults on top of its drawn parameters (the default: none). ``noise_seed`` seeds the added
+    noise's stream (the unit's seed)."""
+
+    gyro: TriadOverrides = field(default_factory=TriadOverrides)
+    accel: TriadOverrides = field(default_factory=TriadOverrides)
+    noise_seed: int = 1
+
+    @property
+    def empty(self) -> bool:
+        return self.gyro == TriadOverrides() and self.accel == TriadOverrides()
+
+    def apply(self, parameters: Any, core: Any) -> Any:
+        """The drawn ``parameters`` with the scale-factor overrides (the same object when there are none)."""
+        if not (self.gyro.scale_factor or self.accel.scale_factor):
+            return parameters
+        values = parameters.to_dict()
+        for name, triad in (("gyro", self.gyro), ("accel", self.accel)):
+            scale = np.array(values[name]["scale_factor"], dtype=float)
+            for index, value in triad.scale_factor:
+                scale[index] = value
+            values[name]["scale_factor"] = scale
+        return core.ImuParameters.from_dict(values)
+
+
+class _UnitNoise:
+    """What a unit's overrides do to the measured increments: on a noisy axis, white rate noise of density
+    ``sqrt(k^2 - 1) N`` through the triad's own bandwidth (the model's 2nd-order Butterworth, when on), then the
+    sum clamped to the range and rounded to the LSB as the model does; a dead axis reads 0."""
+
+    def __init__(self, overrides: ImuUnitOverrides, spec: Any, errors: ImuErrorConfig,
+                 densities: dict[str, Any]) -> None:
+        from scipy.signal import butter
+
+        self.overrides = overrides
+        self._rng = np.random.default_rng(np.random.SeedSequence([overrides.noise_seed, 0x7101]))
+        self._triads: dict[str, dict[str, Any]] = {}
+        for name in ("gyro", "accel"):
+            triad = getattr(overrides, name)
+            spec_triad = getattr(spec, name)
+            cutoff = float(spec_triad.bandwidth_hz)
+            cutoff = min(cutoff, 0.45 * float(spec.sample_rate_hz))  # the core's effective_bandwidth_hz
+            bits = int(spec_triad.resolution_bits)
+            self._triads[name] = {
+                "noisy": [index for index, k in triad.noise_scale if k != 1.0],
+                "extra": np.sqrt(np.maximum(triad.noise_scales() ** 2 - 1.0, 0.0))
+                * float(densities[name]["white_noise_density"]),
+                "filter": butter(2, cutoff, fs=float(spec.sample_rate_hz)) if errors.bandwidth and cutoff > 0 else None,
+                "state": np.zeros((2, 3)),
+                "range": float(spec_triad.range) if errors.saturation else math.inf,
+                "lsb": 2.0 * float(spec_triad.range) / 2.0 ** bits if errors.quantization and bits > 0 else 0.0,
+                "dead": list(triad.dead_axes)}
+
+    def apply(self, dtheta: np.ndarray, dvel: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+        from scipy.signal import lfilter
+
+        out = []
+        for name, values in (("gyro", dtheta), ("accel", dvel)):
+            t = self._triads[name]
+            values = np.array(values, dtype=float)
+            if t["noisy"]:  # one (n, 3) draw per triad and batch: the stream does not depend on the batching
+                rate = self._rng.standard_normal(values.shape) * (t["extra"] / math.sqrt(h))  # sigma N / sqrt(dt)
+                if t["filter"] is not None:
+                    b, a = t["filter"]
+                    rate, t["state"] = lfilter(b, a, rate, axis=0, zi=t["state"])
+                cols = t["noisy"]
+                y = np.clip(values[:, cols] / h + rate[:, cols], -t["range"], t["range"])
+                if t["lsb"] > 0:
+                    y = np.round(y / t["lsb"]) * t["lsb"]
+                values[:, cols] = y * h
+            if t["dead"]:
+                values[:, t["dead"]] = 0.0
+            out.append(values)
+        return out[0], out[1]
+
+
 @dataclass(frozen=True)
 class ImuMount:
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  # in inner-platform axes
@@ -86,6 +204,7 @@ class ImuPhysicsConfig:
     ambient_c: float = 25.0
     mag_field_n_gauss: tuple[float, float, float] = (0.21, 0.0, 0.43)
     mount: ImuMount = field(default_factory=ImuMount)
+    unit: ImuUnitOverrides = field(default_factory=ImuUnitOverrides)  # a unit profile's IMU faults (none)
 
 
 @dataclass(frozen=True)
@@ -164,8 +283,11 @@ class ImuPhysics:
         self.chamber = chamber
         self.spec = load_spec(config.spec)
         seeds = SubSeeds.from_seed(config.seed)
-        self.parameters = _core.draw_imu_parameters(self.spec, seeds.parameters)
+        self.parameters = config.unit.apply(_core.draw_imu_parameters(self.spec, seeds.parameters), _core)
         self.model = _core.ImuErrorModel(self.spec, self.parameters, config.errors.switches(_core), seeds.noise)
+        self.unit = config.unit
+        self._unit_noise = (None if config.unit.empty else
+                            _UnitNoise(config.unit, self.spec, config.errors, self.model.noise_densities()))
         rate = config.rate_hz if config.rate_hz is not None else float(self.spec.sample_rate_hz)
         if not rate > 0:
             raise ValueError(f"IMU sample rate must be positive, got {rate!r}")
@@ -214,6 +336,12 @@ class ImuPhysics:
     @property
     def noise_densities(self) -> dict[str, Any]:
         return dict(self.model.noise_densities())
+
+    def white_noise_densities(self) -> dict[str, np.ndarray]:
+        """The true white-noise density of each axis (the spec's times a unit's scale; 0 on a dead axis)."""
+        densities = self.model.noise_densities()
+        return {name: float(densities[name]["white_noise_density"]) * getattr(self.unit, name).noise_scales()
+                for name in ("gyro", "accel")}
 
     # ------------------------------------------------------------------------------------------- kinematics
     def kinematics(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -315,11 +443,14 @@ class ImuPhysics:
         else:
             case = np.full(n, self.config.ambient_c)
         measured = self.model.measure(true_dtheta, true_dvel, np.full(n, h), np.ascontiguousarray(case, dtype=float))
+        dtheta, dvel = np.asarray(measured["dtheta"]), np.asarray(measured["dvel"])
+        if self._unit_noise is not None:
+            dtheta, dvel = self._unit_noise.apply(dtheta, dvel, h)
         batch = ImuSampleBatch(
             t_ns=stamps,
             dt_s=h,
-            dtheta=np.asarray(measured["dtheta"]),
-            dvel=np.asarray(measured["dvel"]),
+            dtheta=dtheta,
+            dvel=dvel,
             temperature_c=np.asarray(measured["temperature_c"]),
             mag_b=mag.reshape(n, points, 3)[:, -1],  # at (or, off the table, next to) the sample's stamp
             true_dtheta=true_dtheta,

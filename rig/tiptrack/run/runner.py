@@ -58,6 +58,7 @@ from tiptrack.run.software import software_info
 from tiptrack.run.traceability import Product, check_calibration, check_resumed, traceability, utc_today
 from tiptrack.station.config import StationConfig, load_station
 from tiptrack.station.protocol import Station, StationOpener
+from tiptrack.station.unit_profile import UnitProfile, load_unit_profile, refuse_on_hardware
 
 logger = logging.getLogger(__name__)
 TOOL_SERIAL_PATTERN = re.compile(r"^TT-[0-9]{6}$")
@@ -106,6 +107,7 @@ class RunSettings:
     backdoor: Path | None = None  # emulated station: serve the backdoor (truth, faults) on this Unix socket
     limits: Path | None = None  # the limits file (None: the shipped one)
     product: Product = field(default_factory=Product)  # part number, revision, batch, slot (None: not given)
+    unit: str | None = None  # emulated station: a unit profile, shipped name or file (None: the unit as drawn)
 
 
 @dataclass
@@ -146,9 +148,21 @@ def select_phases(registry: list[Phase], phases: tuple[str, ...] | None, skip: t
     return [n for n in names if n in wanted and n not in skip]
 
 
-def _station_record(config: StationConfig) -> dict[str, Any]:
-    """The validated station file, and its ``id`` for records (``station_id``, or its name)."""
-    return to_jsonable({**config.model_dump(mode="json"), "id": config.identity})
+def _station_record(config: StationConfig, unit: UnitProfile | None = None) -> dict[str, Any]:
+    """The validated station file, and its ``id`` for records (``station_id``, or its name); with a unit profile
+    (emulated), ``unit_profile``: its name, description, file and SHA-256 (what limit sample the result is of)."""
+    record = {**config.model_dump(mode="json"), "id": config.identity}
+    if unit is not None:
+        record["unit_profile"] = unit.record()
+    return to_jsonable(record)
+
+
+def _recorded_unit(record: RunRecord) -> UnitProfile | None:
+    """A resumed run's unit profile: the one its record names (None: none)."""
+    recorded = (record.station or {}).get("unit_profile")
+    if not recorded:
+        return None
+    return load_unit_profile(Path(recorded["source"]) if recorded.get("source") else str(recorded["name"]))
 
 
 def check_declared(limits: PhaseLimits, measurements: list[dict[str, Any]]) -> None:
@@ -171,6 +185,7 @@ class Runner:
         self.open_station = open_station
         self.ui = ui or SilentUi()
         self.folder = settings.out / settings.tool_serial
+        self.unit: UnitProfile | None = None  # the emulated unit's profile (set by _prepare)
         self.record_path = self.folder / "record.json"
         self.phase_dir = self.folder / "phases"
         self.state_dir = self.folder / "state"
@@ -189,6 +204,9 @@ class Runner:
         if not config.emulated and (s.seed is not None or s.speed is not None or s.backdoor is not None):
             raise InputError("--seed, --speed and --backdoor apply to the emulated station only", where="--station",
                              value=s.station)
+        if s.unit is not None and not config.emulated:
+            refuse_on_hardware(config.name, s.unit)
+        self.unit = load_unit_profile(s.unit) if s.unit is not None else None
         limits = load_limits(s.limits)
         calibration = load_calibration(s.calibration_in) if s.calibration_in is not None else None
         if calibration is not None and calibration.tool_serial != s.tool_serial:
@@ -209,7 +227,7 @@ class Runner:
                 raise InputError("a run of this tool is already here; use --resume to continue it, or another --out",
                                  where="--out", value=str(self.folder))
             record = RunRecord(
-                tool_serial=s.tool_serial, operator=s.operator_name, station=_station_record(config),
+                tool_serial=s.tool_serial, operator=s.operator_name, station=_station_record(config, self.unit),
                 software=software, selection=selection, seed=s.seed,
                 phases=[PhaseEntry(p.name, "NOT_RUN" if p.name in selection else "SKIPPED", resumable=p.resumable)
                         for p in self.registry],
@@ -255,6 +273,10 @@ class Runner:
                              "leave out --phases/--skip", where="--resume", value=selection)
         if s.seed is not None and record.seed is not None and s.seed != record.seed:
             raise InputError(f"the run was started with --seed {record.seed}", where="--seed", value=s.seed)
+        recorded_unit = (record.station or {}).get("unit_profile")
+        if self.unit is not None and (recorded_unit or {}).get("name") != self.unit.name:
+            raise InputError(f"the run was started with unit profile "
+                             f"{(recorded_unit or {}).get('name') or '(none)'}", where="--unit", value=s.unit)
         started = record.limits
         if started and started.get("sha256") != limits.sha256:
             raise InputError(f"the run was judged by the limits file {started.get('path')} (version "
@@ -386,6 +408,9 @@ class Runner:
                                   "prompt_log": log_prompt}
         if config.emulated:
             kwargs.update(seed=s.seed if s.seed is not None else 1, speed=s.speed)
+            unit = self.unit if self.unit is not None else _recorded_unit(record)
+            if unit is not None:
+                kwargs["unit"] = unit
         return self.open_station(config, **kwargs)
 
     def _run_phases(self, record: RunRecord, station: Station, context: PhaseContext, raw: RawStore,

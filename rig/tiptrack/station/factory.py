@@ -32,7 +32,7 @@ from tiptrack.emulators.emulated_stage import StageEmulatorConfig
 from tiptrack.emulators.emulated_station import EmulatedStation, EmulatedStationSpec, camera_support
 from tiptrack.emulators.faults import Fault
 from tiptrack.emulators.imu_mip_server import MipDeviceConfig
-from tiptrack.emulators.imu_physics import ImuPhysicsConfig
+from tiptrack.emulators.imu_physics import AXES, ImuPhysicsConfig, ImuUnitOverrides, TriadOverrides
 from tiptrack.emulators.serial_bench import SerialBenchConfig
 from tiptrack.emulators.stage_geometry import StageGeometrySpec
 from tiptrack.emulators.stage_physics import AxisSpec, RotaryAxisSpec, StageSpec
@@ -56,6 +56,7 @@ from tiptrack.station.config import (
 )
 from tiptrack.station.remote_clock import RemoteClock
 from tiptrack.station.report import DeviceCheck, SafeReport, SafeResult, SelfCheckReport
+from tiptrack.station.unit_profile import TriadProfile, UnitProfile, load_unit_profile, refuse_on_hardware
 
 
 class EmulatedOnly(TipTrackError):
@@ -84,6 +85,18 @@ class EmulatorOverrides:
 
 
 # ---------------------------------------------------------------------------------- emulated world from config
+def _triad_overrides(triad: TriadProfile) -> TriadOverrides:
+    return TriadOverrides(
+        scale_factor=tuple((AXES.index(axis), ppm * 1e-6) for axis, ppm in sorted(triad.scale_factor_ppm.items())),
+        noise_scale=tuple((AXES.index(axis), k) for axis, k in sorted(triad.noise_density_scale.items())),
+        dead_axes=() if triad.dead_axis is None else (AXES.index(triad.dead_axis),))
+
+
+def unit_overrides(unit: UnitProfile, seed: int) -> ImuUnitOverrides:
+    """A unit profile's IMU faults for the emulated IMU (its added noise seeded by the unit's ``seed``)."""
+    return ImuUnitOverrides(gyro=_triad_overrides(unit.gyro), accel=_triad_overrides(unit.accel), noise_seed=seed)
+
+
 def _quiet_step_ns(config: StationConfig, overrides: EmulatorOverrides) -> int | None:
     """The world's long step (ns), or None; an override of the fine step turns it off unless it is a divisor."""
     step_ns = overrides.step_ns or int(round(config.emulator.step_ms * 1e6))
@@ -175,11 +188,15 @@ def _stage_emulator(section: CanopenStageSection, seed: int) -> StageEmulatorCon
 
 
 def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = None,
-                  overrides: EmulatorOverrides | None = None, tool_serial: str = "") -> EmulatedStationSpec:
+                  overrides: EmulatorOverrides | None = None, tool_serial: str = "",
+                  unit: UnitProfile | None = None) -> EmulatedStationSpec:
     """The emulated world a station file describes (its devices' addresses, node ids, the rig, where the stage
-    and the divot are; the tool's label ``tool_serial``, default TT-<seed>)."""
+    and the divot are; the tool's label ``tool_serial``, default TT-<seed>), the unit as ``unit`` (a profile)
+    says (None: as drawn)."""
     o = overrides or EmulatorOverrides()
     imu = replace(o.imu or ImuPhysicsConfig(), seed=seed)
+    if unit is not None and not unit.golden:
+        imu = replace(imu, unit=unit_overrides(unit, seed))
     bench = SerialBenchConfig(
         speed=speed,
         step_ns=o.step_ns or int(round(config.emulator.step_ms * 1e6)),
@@ -204,7 +221,9 @@ def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = No
                                camera_interface=config.emulator.camera_interface,
                                camera_pacing=config.emulator.camera_pacing, tool_serial=tool_serial,
                                placement=drawn_stage_placement(config, seed),
-                               divot_offset_stage_m=tuple(config.geometry.divot.offset_stage_m))
+                               divot_offset_stage_m=tuple(config.geometry.divot.offset_stage_m),
+                               **({"tip_offset_change_m": tuple(unit.tip.offset_change_m)}
+                                  if unit is not None and any(unit.tip.offset_change_m) else {}))
 
 
 # -------------------------------------------------------------------------------------------- drivers
@@ -518,14 +537,16 @@ class Station:
 
 # ------------------------------------------------------------------------------- an emulator for other processes
 def start_emulator(config: StationConfig, seed: int = 1, speed: float | None = 1.0, tool_serial: str = "",
-                   await_host: bool = False) -> EmulatedStation:
+                   await_host: bool = False, unit: UnitProfile | str | Path | None = None) -> EmulatedStation:
     """Start the emulated world of an emulated station file on its real transports, for clients in other
     processes (``tiptrack emulate``); stop it with ``stop()``. ``await_host``: the world holds at time 0 until a
-    host gates it through the backdoor's clock (a station file written for it: remote_station_document)."""
+    host gates it through the backdoor's clock (a station file written for it: remote_station_document).
+    ``unit``: a unit profile (a shipped name, a file or a UnitProfile; None: the unit as drawn)."""
     if not config.emulated:
         raise InputError("is a hardware station; only an emulated station is served", where=str(config.source),
                          value=config.name)
-    emulator = EmulatedStation(emulator_spec(config, seed=seed, speed=speed, tool_serial=tool_serial))
+    profile = load_unit_profile(unit) if unit is not None else None
+    emulator = EmulatedStation(emulator_spec(config, seed=seed, speed=speed, tool_serial=tool_serial, unit=profile))
     if await_host:
         emulator.clock.await_host()
     emulator.start()
@@ -592,13 +613,14 @@ def make_operator(choice: str | OperatorChoice | Operator | None, config: Statio
 def open_station(config: StationConfig | str | Path = "emulated", *, seed: int = 1, speed: float | None = None,
                  overrides: EmulatorOverrides | None = None, require_ok: bool = True,
                  operator: str | OperatorChoice | Operator | None = None, tool_serial: str = "",
-                 prompt_log: PromptLog | None = None) -> Station:
+                 prompt_log: PromptLog | None = None, unit: UnitProfile | str | Path | None = None) -> Station:
     """Open a station (a StationConfig, a built-in name or a file). Emulated: start the world (``seed`` seeds
     the IMU's true errors and the tool's build, ``speed`` is simulated seconds per wall second, None = as fast
     as possible, ``tool_serial`` is the label on the tool, default TT-<seed>), open the drivers on its
     endpoints. A station file whose clock is an emulator's (``tiptrack emulate --write-station``) runs on that
     world's time, gated like the in-process one. ``operator``: see ``make_operator``; ``prompt_log`` receives
-    every prompt and its answer (tiptrack.operators.recording). Then run the self-check;
+    every prompt and its answer (tiptrack.operators.recording). ``unit``: the emulated unit's profile (a shipped
+    name, a file or a UnitProfile; None: the unit as drawn; refused on a hardware station). Then run the self-check;
     StationCheckFailed (with the report) if a device fails it and ``require_ok``. The station is closed again if
     anything fails while opening."""
     if not isinstance(config, StationConfig):
@@ -607,9 +629,12 @@ def open_station(config: StationConfig | str | Path = "emulated", *, seed: int =
         raise InputError("must be positive or None (as fast as possible)", where="speed", value=speed)
     emulator: EmulatedStation | None = None
     if config.emulated:
-        emulator = EmulatedStation(emulator_spec(config, seed, speed, overrides, tool_serial))
+        profile = load_unit_profile(unit) if unit is not None else None
+        emulator = EmulatedStation(emulator_spec(config, seed, speed, overrides, tool_serial, profile))
         clock: Clock = emulator.clock
     else:
+        if unit is not None:
+            refuse_on_hardware(config.name, unit)
         if speed is not None or overrides is not None:
             raise InputError("speed and emulator overrides apply to an emulated station only",
                              where=str(config.source or config.name), value=speed)
