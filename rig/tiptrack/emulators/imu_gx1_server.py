@@ -88,7 +88,10 @@ class Gx1ImuServer:
         if command == gx1.CMD_INSTANT_VECTORS:
             return self._vectors() if self._latest is not None else b""
         if command == gx1.CMD_TEMPERATURE:
-            temperature = self._latest[4] if self._latest is not None else self.physics.config.ambient_c
+            # before the unit's first sample: the model's sensor temperature as it stands (what the MIP unit
+            # reports too, and what the truth says), not the ambient the first sample will bring it to
+            temperature = (self._latest[4] if self._latest is not None
+                           else float(self.physics.model.sensor_temperature_c))
             return gx1.encode_reply(command, [gx1.temperature_raw_from_c(temperature), ticks])
         if command == gx1.CMD_CONTINUOUS:
             if argument[0] != 0x00:
