@@ -50,7 +50,11 @@ class CameraSettings:
     exposure_us: float = 5000.0
     max_skew_s: float = 0.001
     trigger_line: str = "Line0"
-    buffer_count: int = 8
+    # receive buffers per camera: the frames a camera holds while the host does something else (the tip
+    # calibration reads the cameras only between its 0.5 s IMU chunks). 24 is a second of frames at 20 fps, the
+    # highest rate the procedures acquire at, with a fifth to spare; 8 lost 61 to 122 of the tip calibration's
+    # 1241 frame sets, and which ones depended on the host's timing
+    buffer_count: int = 24
     timeout_s: float = 1.0  # default deadline of a call, run time
     start_timeout_s: float = 5.0  # configuring N cameras: ~0.25 s each on loopback (stream set-up)
 

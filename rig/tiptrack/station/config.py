@@ -354,6 +354,9 @@ class AravisCamerasSection(_Section):
     netns: str | None = None  # a network namespace the cameras are reached in (`nsenter --net=` path)
     trigger: Literal["software", "hardware"] = "software"
     max_skew_s: float = Field(0.002, gt=0)
+    # receive buffers per camera (each a full image: 76.8 kB at 320 x 240, 1.3 MB at 1280 x 1024); the default
+    # holds a second of frames at 20 fps with a fifth to spare (devices/cameras_aravis.py, CameraSettings)
+    buffer_count: int = Field(24, ge=2)
 
 
 # ------------------------------------------------------------------------------------------------ geometry

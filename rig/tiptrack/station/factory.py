@@ -288,7 +288,8 @@ def _open_cameras(config: StationConfig, endpoint: dict[str, Any] | None, clock:
         return None
     from tiptrack.devices.cameras_aravis import AravisCameraSet, CameraSettings
 
-    cameras = AravisCameraSet(ids, netns=netns, settings=CameraSettings(max_skew_s=section.max_skew_s), clock=clock)
+    settings = CameraSettings(max_skew_s=section.max_skew_s, buffer_count=section.buffer_count)
+    cameras = AravisCameraSet(ids, netns=netns, settings=settings, clock=clock)
     return cameras.open()
 
 
