@@ -283,17 +283,8 @@ class AccuracyTrialResult:
     def gyro_scale_pooled(self) -> list[tuple[float, float]]:
         """The gyro scale check over all motions, per body axis: the inverse-variance mean of their estimates (%)
         and its sigma (NaN for an axis no run excited)."""
-        out = []
-        for i in range(3):
-            est = np.array([r.gyro_scale.error_pct[i] if r.gyro_scale is not None else np.nan for r in self._motions])
-            sig = np.array([r.gyro_scale.sigma_pct[i] if r.gyro_scale is not None else np.nan for r in self._motions])
-            good = np.isfinite(est) & np.isfinite(sig) & (sig > 0)
-            if not good.any():
-                out.append((float("nan"), float("nan")))
-                continue
-            w = 1.0 / sig[good] ** 2
-            out.append((float(np.sum(w * est[good]) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))))
-        return out
+        checks = [r.gyro_scale for r in self._motions]
+        return _pooled_per_axis([(c.error_pct, c.sigma_pct) if c is not None else None for c in checks])
 
     def gyro_scale_limit(self, axis: int) -> Limit:
         """The gyro check's limit on one axis (%): the limits file's, widened to 3 sigma of the pooled estimate (a
@@ -303,18 +294,9 @@ class AccuracyTrialResult:
         return limit.widened_to(3.0 * sigma if math.isfinite(sigma) else math.inf)
 
     def lever_arm_pooled(self) -> list[tuple[float, float]]:
-        """The lever-arm check over all runs, per body axis: inverse-variance mean (m) and its sigma."""
-        out = []
-        for i in range(3):
-            est = np.array([r.lever_arm.error_b[i] if r.lever_arm is not None else np.nan for r in self._motions])
-            sig = np.array([r.lever_arm.sigma_b[i] if r.lever_arm is not None else np.nan for r in self._motions])
-            good = np.isfinite(est) & np.isfinite(sig) & (sig > 0)
-            if not good.any():
-                out.append((float("nan"), float("nan")))
-                continue
-            w = 1.0 / sig[good] ** 2
-            out.append((float(np.sum(w * est[good]) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))))
-        return out
+        """The lever-arm check over all motions, per body axis: inverse-variance mean (m) and its sigma."""
+        checks = [r.lever_arm for r in self._motions]
+        return _pooled_per_axis([(c.error_b, c.sigma_b) if c is not None else None for c in checks])
 
     def lever_arm_limit(self, axis: int) -> Limit:
         """The lever-arm check's limit on one axis (mm): the limits file's, widened to 3 sigma of the pooled
@@ -342,6 +324,22 @@ class AccuracyTrialResult:
             r.tip_rms_m + r.tip_uncertainty_m <= c.tip_limit_m
             and r.attitude_rms_deg + r.attitude_uncertainty_deg <= c.attitude_limit_deg and r.coast_ok
             and r.calibration_consistent(c) for r in self.runs)
+
+
+def _pooled_per_axis(estimates: list[tuple[Any, Any] | None]) -> list[tuple[float, float]]:
+    """Per body axis, the inverse-variance mean of the (estimate, sigma) pairs given per motion (None: no check)
+    and its sigma; NaN for an axis with no finite estimate of positive sigma."""
+    out = []
+    for i in range(3):
+        est = np.array([e[0][i] if e is not None else np.nan for e in estimates], dtype=float)
+        sig = np.array([e[1][i] if e is not None else np.nan for e in estimates], dtype=float)
+        good = np.isfinite(est) & np.isfinite(sig) & (sig > 0)
+        if not good.any():
+            out.append((float("nan"), float("nan")))
+            continue
+        w = 1.0 / sig[good] ** 2
+        out.append((float(np.sum(w * est[good]) / np.sum(w)), float(1.0 / math.sqrt(np.sum(w)))))
+    return out
 
 
 def static_gravity_error_mg(dvel: np.ndarray, dt: float, static: int, gravity_m_s2: float) -> float:
