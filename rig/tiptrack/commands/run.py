@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from tiptrack.run.runner import RunOutcome
     from tiptrack.station.protocol import StationOpener
 
-_STYLE = {"PASS": "green", "FAIL": "red", "ERROR": "red", "ABORTED": "red", "SKIPPED": "dim", "NOT_RUN": "dim",
+_STYLE = {"PASS": "green", "DONE": "cyan", "FAIL": "red", "ERROR": "red", "ABORTED": "red", "SKIPPED": "dim", "NOT_RUN": "dim",
           "RUNNING": "blue", "MARGINAL": "yellow", "INCONCLUSIVE": "yellow"}
 
 
@@ -91,6 +91,27 @@ def print_summary(outcome: RunOutcome, console: Console) -> None:
         console.print(f"  {name}: {path}")
 
 
+def is_batch(value: str) -> bool:
+    """``--batch`` names a batch (a file, or a serial range) rather than one tool's batch id."""
+    from tiptrack.run.batch import RANGE
+
+    return Path(value).is_file() or RANGE.match(value.strip()) is not None
+
+
+def print_batch_summary(document: dict[str, Any], console: Console) -> None:
+    table = Table(title=f"tiptrack run --batch {document['batch']}: {document['outcome']}")
+    for column in ("slot", "serial", "outcome", "station time [s]", "reason"):
+        table.add_column(column)
+    for unit in document["units"]:
+        style = _STYLE.get(unit["outcome"], "")
+        table.add_row(unit["slot"], unit["serial"], f"[{style}]{unit['outcome']}[/{style}]",
+                      f"{unit.get('station_time_s', 0.0):.0f}", (unit.get("reason") or "")[:70])
+    console.print(table)
+    times = document["station_time_s"]
+    console.print(f"  station time: shared {times['shared']:.0f} s, tools {times['tools']:.0f} s, "
+                  f"{times['per_unit_mean']:.0f} s per unit; wall {document['wall_s']:.0f} s")
+
+
 def station_opener(backdoor: Path | None = None) -> StationOpener:
     """The station factory's ``open_station``; an emulated station also serves its backdoor on ``backdoor``."""
     from tiptrack.station.factory import open_station
@@ -114,7 +135,9 @@ def register(app: typer.Typer) -> None:
 
     @app.command("run")
     def run(
-        tool_serial: str = typer.Option(..., "--tool-serial", help="the tool's serial number: TT- and six digits"),
+        tool_serial: Optional[str] = typer.Option(None, "--tool-serial",
+                                                  help="the tool's serial number: TT- and six digits (not with a "
+                                                       "batch file or range)"),
         out: Path = typer.Option(..., "--out", help="output folder; the run writes DIR/SERIAL/"),
         station: str = typer.Option("emulated", "--station", help="station: 'emulated' (built in) or a station YAML file"),
         seed: Optional[int] = typer.Option(None, "--seed", help="emulated station: seed of the unit's true errors (default 1)"),
@@ -153,7 +176,10 @@ def register(app: typer.Typer) -> None:
                                                        "product.part_number)"),
         revision: Optional[str] = typer.Option(None, "--revision", help="the tool's revision (default: the station "
                                                                         "file's product.revision)"),
-        batch: Optional[str] = typer.Option(None, "--batch", help="the tool's production batch (default: none)"),
+        batch: Optional[str] = typer.Option(None, "--batch", help="a batch on the station's multi-slot fixture: a batch "
+                                                                  "YAML file or a serial range TT-000101..TT-000108 "
+                                                                  "(--station default emulated-fixture); otherwise "
+                                                                  "the one tool's production batch id (default: none)"),
         slot: Optional[str] = typer.Option(None, "--slot", help="the fixture slot the tool is in (default: none)"),
         unit: Optional[str] = typer.Option(None, "--unit", help="emulated station: the unit's profile, a limit sample "
                                                                 "with known faults (a shipped name: golden, "
@@ -176,6 +202,25 @@ def register(app: typer.Typer) -> None:
         from tiptrack.run.runner import RunSettings, run_production
         from tiptrack.run.traceability import Product
 
+        if batch is not None and is_batch(batch):
+            if tool_serial is not None or resume or calibration is not None or slot is not None or unit is not None:
+                raise typer.BadParameter("a batch takes its serials, slots and unit profiles from the batch file; "
+                                         "leave out --tool-serial, --slot, --unit, --calibration and --resume",
+                                         param_hint="--batch")
+            from tiptrack.run.batch import BatchSettings, run_batch
+
+            outcome_b = run_batch(BatchSettings(
+                batch=batch, out=out.expanduser(), station=station if station != "emulated" else "emulated-fixture",
+                seed=seed, speed=speed,
+                phases=tuple(p.strip() for p in phases.split(",") if p.strip()) if phases else None,
+                skip=tuple(p.strip() for p in skip.split(",") if p.strip()) if skip else (),
+                operator=operator, operator_name=operator_name, db_url=db, state_dir=state_dir, limits=limits,
+                product=Product(part_number=part_number, revision=revision)), default_registry(),
+                station_opener(backdoor), RichUi(Console(stderr=True)))
+            print_batch_summary(outcome_b.document, Console())
+            raise typer.Exit(outcome_b.exit_code)
+        if tool_serial is None:
+            raise typer.BadParameter("give the tool's serial (or --batch FILE for a batch)", param_hint="--tool-serial")
         settings = RunSettings(
             tool_serial=tool_serial, out=out.expanduser(), station=station, seed=seed, speed=speed,
             phases=tuple(p.strip() for p in phases.split(",") if p.strip()) if phases else None,

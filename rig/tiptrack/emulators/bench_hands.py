@@ -12,7 +12,8 @@ the emulated operator gives: ``done``, the scanned label, or what a test asked f
 the operator aborts; ``ignore``: no answer, the prompt times out). The actions:
 
 * ``mount_imu``: the IMU turned on its fixture on the table's inner platform (``ImuPhysics.remount``) and the
-  tool's table pose with it (``ToolMotion.remount_on_table``).
+  tool's table pose with it (``ToolMotion.remount_on_table``); on a multi-slot fixture every slot's unit turns
+  with it (``fixture_imus``).
 * ``move_tool`` to ``table`` (in the IMU fixture, out of the cameras' view), ``pivot`` (the tip in the divot,
   the tool upright and still) or ``stage`` (clamped in the stage's wrist: from then on it moves only as the
   stage's drives move it, tool_motion.py "Kinematics on the stage").
@@ -48,6 +49,8 @@ class BenchHands:
         self.cameras = cameras
         self.tool_serial = tool_serial
         self.seed = seed
+        # the other slots' units of a multi-slot fixture: the fixture turns as one, every unit with it
+        self.fixture_imus: list[Any] = []
         self.log: list[dict[str, Any]] = []  # every action carried out: {t_ns, action, parameters, answer}
         self._behaviours: dict[str, deque[str]] = {}
 
@@ -90,6 +93,8 @@ class BenchHands:
             self.tool.mount("table", self.world.clock.now_s())
             self._show(False)
         self.imu.remount(matrix)
+        for unit in self.fixture_imus:
+            unit.remount(matrix)
         self.tool.remount_on_table(matrix)
         return "done"
 

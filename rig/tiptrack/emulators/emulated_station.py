@@ -80,6 +80,7 @@ class EmulatedStation:
         self.backdoor.stage = self.stage
         self.backdoor.tool = self.tool
         self.hands = BenchHands(self.world, self.bench.imu, self.tool, tool_serial=self.spec.label, seed=self.spec.seed)
+        self.hands.fixture_imus = [u for u in self.bench.slot_imus.values() if u is not self.bench.imu]
         self.backdoor.hands = self.hands
         self.cameras: Any = None  # the emulated camera set, once the camera hook starts one
         self._camera_endpoint: dict[str, Any] = _no_cameras()

@@ -57,6 +57,19 @@ def _default_axes() -> tuple[TableAxisSpec, ...]:
 
 
 @dataclass(frozen=True)
+class BenchSlot:
+    """One slot of a multi-slot IMU fixture on the table: its name and its unit (seed, lever arm, profile)."""
+
+    name: str
+    imu: ImuPhysicsConfig
+
+
+def slot_endpoint(name: str) -> str:
+    """The endpoint name of a slot's IMU (its pty; the backdoor's ``inject`` target), e.g. ``imu@2``."""
+    return f"imu@{name}"
+
+
+@dataclass(frozen=True)
 class SerialBenchConfig:
     speed: float | None = 20.0  # simulated seconds per wall second; None = as fast as the machine goes
     step_ns: int = DEFAULT_STEP_NS
@@ -73,6 +86,9 @@ class SerialBenchConfig:
     # when the MIP unit's data packets leave (the module text): "sample", each at its own instant; "step", a
     # world step's packets together at its end; "auto", "sample" on a clock paced slowly enough, else "step"
     mip_release: str = "auto"
+    # a multi-slot fixture: every slot's unit on the table, each its own MIP unit on its own pty (``imu@NAME``);
+    # the first slot's unit is the bench's IMU (``imu``, and ``imu`` is ignored); () = the one ``imu``
+    slots: tuple[BenchSlot, ...] = ()
 
     def __post_init__(self) -> None:
         if self.mip_release not in MIP_RELEASES:
@@ -87,8 +103,16 @@ class SerialBench:
         self.table = TurntablePhysics(axes=config.table_axes)
         self.chamber = ChamberPhysics(config.chamber)
         self.controller = F4Controller(self.chamber)
-        self.imu = ImuPhysics(config.imu, self.table, self.chamber)
-        for component in (self.table, self.chamber, self.controller, self.imu):
+        self.imu = ImuPhysics(config.slots[0].imu if config.slots else config.imu, self.table, self.chamber)
+        # every slot's unit (the first is ``imu``), each a component of its own after the table and chamber
+        self.slot_imus: dict[str, ImuPhysics] = {}
+        for index, slot in enumerate(config.slots):
+            unit = self.imu if index == 0 else ImuPhysics(slot.imu, self.table, self.chamber)
+            if index:
+                unit.name = slot_endpoint(slot.name)
+            self.slot_imus[slot.name] = unit
+        for component in (self.table, self.chamber, self.controller, self.imu,
+                          *[u for u in self.slot_imus.values() if u is not self.imu]):
             self.world.add(component)
         self.servers: dict[str, object] = {
             "imu": MipImuServer(self.imu, config.mip),
@@ -97,13 +121,15 @@ class SerialBench:
         }
         if config.serve_gx1:
             self.servers["imu_gx1"] = Gx1ImuServer(self.imu, config.gx1)
+        for slot in config.slots[1:]:
+            self.servers[slot_endpoint(slot.name)] = MipImuServer(self.slot_imus[slot.name], config.mip)
         self.ports: dict[str, PtyEndpoint] = {
             name: PtyEndpoint(name, self.clock, server, max_pending=config.max_pending_bytes)  # type: ignore[arg-type]
             for name, server in self.servers.items()
         }
-        for name in ("imu", "imu_gx1"):
-            if name in self.ports:
-                self.world.add_listener(lambda _now, port=self.ports[name]: port.wake())
+        for name, port in self.ports.items():
+            if name in ("imu", "imu_gx1") or name.startswith("imu@"):
+                self.world.add_listener(lambda _now, port=port: port.wake())
         for port in self.ports.values():
             self.hold_while_busy(port)
         for server in self.servers.values():
@@ -112,7 +138,12 @@ class SerialBench:
                 self.world.add_activity(lambda server=server: self._until_packet_ns(server))
             elif hasattr(server, "streaming"):  # a stream limits the step (World, "Longer steps")
                 self.world.add_activity(lambda server=server: STREAM_STEP_NS if server.streaming else None)
-        self.backdoor = Backdoor(self.world, self.ports, self.servers, self.imu, self.table, self.chamber)
+        # the first slot's endpoint is the bench's ``imu`` under its slot name too (faults by slot)
+        aliases = {slot_endpoint(config.slots[0].name): "imu"} if config.slots else {}
+        self.backdoor = Backdoor(self.world, {**self.ports, **{a: self.ports[n] for a, n in aliases.items()}},
+                                 {**self.servers, **{a: self.servers[n] for a, n in aliases.items()}},
+                                 self.imu, self.table, self.chamber)
+        self._aliases = aliases
         self._started = False
 
     @property
@@ -139,7 +170,9 @@ class SerialBench:
         self.world.add_hold(line_busy(endpoint, count_output))
 
     def endpoints(self) -> dict[str, str]:
-        return {name: port.path for name, port in self.ports.items()}
+        out = {name: port.path for name, port in self.ports.items()}
+        out.update({alias: self.ports[name].path for alias, name in self._aliases.items()})
+        return out
 
     def start(self) -> SerialBench:
         if not self._started:
@@ -153,10 +186,10 @@ class SerialBench:
         self.world.stop()
         for port in self.ports.values():
             port.stop()
-        for name in ("imu", "imu_gx1"):
-            server = self.servers.get(name)
-            if server is not None:
-                self.imu.unsubscribe(server._queue)  # noqa: SLF001 - the bench owns both ends
+        for name, server in self.servers.items():
+            if name in ("imu", "imu_gx1") or name.startswith("imu@"):
+                unit = self.imu if not name.startswith("imu@") else self.slot_imus[name[len("imu@"):]]
+                unit.unsubscribe(server._queue)  # type: ignore[attr-defined]  # noqa: SLF001 - the bench owns both ends
         self._started = False
 
     def __enter__(self) -> SerialBench:

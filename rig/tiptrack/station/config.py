@@ -38,7 +38,7 @@ from pydantic import (
 from tiptrack.errors import InputError
 
 STATIONS_DIR = Path(__file__).resolve().parent.parent / "data" / "stations"
-BUILT_IN = ("emulated",)
+BUILT_IN = ("emulated", "emulated-fixture")
 
 
 class _Section(BaseModel):
@@ -451,6 +451,21 @@ class EmulatorSection(_Section):
     camera_pacing: Literal["world", "wall"] = "world"
 
 
+# ------------------------------------------------------------------------------------------ fixture slots
+class SlotSection(_Section):
+    """One slot of a multi-slot IMU fixture on the rate table's inner platform (``tiptrack run --batch``): its
+    ``name``, where it holds its unit (``lever_arm_m``, from the table axes' intersection in inner-platform axes;
+    the centripetal and tangential accelerations there are the table's motion at that lever arm) and, on a
+    hardware station, the port of the unit's IMU (the first slot's IMU is the ``imu`` section's port; every other
+    slot names its own, with the ``imu`` section's driver and settings). ``unit``: on the emulated station, the
+    unit profile served in the slot (a batch file's per-slot ``unit`` sets it; refused on hardware)."""
+
+    name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_-]+$")
+    lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    port: str | None = None
+    unit: str | None = None
+
+
 # --------------------------------------------------------------------------------------------- traceability
 class ProductSection(_Section):
     """The product the station tests: a run's part number and revision unless its options say otherwise."""
@@ -495,7 +510,24 @@ class StationConfig(_Section):
     clock: ClockSection = Field(default_factory=ClockSection)
     operator: OperatorSection = Field(default_factory=OperatorSection)
     emulator: EmulatorSection = Field(default_factory=EmulatorSection)
+    # a multi-slot IMU fixture on the rate table (None: one unit, the ``imu`` section's; see SlotSection)
+    slots: tuple[SlotSection, ...] = ()
     source: Path | None = None  # the file it was read from (set by load_station)
+
+    @model_validator(mode="after")
+    def _slots(self) -> StationConfig:
+        names = [slot.name for slot in self.slots]
+        if len(set(names)) != len(names):
+            raise ValueError(f"slot names must be distinct, got {names}")
+        if self.slots and self.imu is None:
+            raise ValueError("a fixture with slots needs the imu section (the slots' driver and settings)")
+        return self
+
+    def slot(self, name: str) -> SlotSection:
+        for slot in self.slots:
+            if slot.name == name:
+                return slot
+        raise KeyError(name)
 
     def devices(self) -> dict[str, BaseModel]:
         """The device sections present, in set-up order."""
@@ -578,6 +610,14 @@ def parse_station(document: object, where: str, source: Path | None = None) -> S
             if getattr(section, "port", None) in (None, ""):
                 raise InputError("a hardware station needs a port for every device it has (or set emulated: true)",
                                  where=f"{where}: {name}.port", value=getattr(section, "port", None))
+    if not config.emulated:
+        for index, slot in enumerate(config.slots):
+            if slot.unit is not None:
+                raise InputError("a unit profile is served by the emulated station only", where=f"{where}: "
+                                 f"slots.{index}.unit", value=slot.unit)
+            if index and slot.port in (None, ""):
+                raise InputError("on a hardware station every slot after the first names its IMU's port",
+                                 where=f"{where}: slots.{index}.port", value=slot.port)
     if config.emulated and config.clock.source != "wall":
         raise InputError("an emulated station runs on its own world's clock; leave clock out", where=f"{where}: clock",
                          value=config.clock.source)

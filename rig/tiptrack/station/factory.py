@@ -32,8 +32,8 @@ from tiptrack.emulators.emulated_stage import StageEmulatorConfig
 from tiptrack.emulators.emulated_station import EmulatedStation, EmulatedStationSpec, camera_support
 from tiptrack.emulators.faults import Fault
 from tiptrack.emulators.imu_mip_server import MipDeviceConfig
-from tiptrack.emulators.imu_physics import AXES, ImuPhysicsConfig, ImuUnitOverrides, TriadOverrides
-from tiptrack.emulators.serial_bench import SerialBenchConfig
+from tiptrack.emulators.imu_physics import AXES, ImuMount, ImuPhysicsConfig, ImuUnitOverrides, TriadOverrides
+from tiptrack.emulators.serial_bench import BenchSlot, SerialBenchConfig, slot_endpoint
 from tiptrack.emulators.stage_geometry import StageGeometrySpec
 from tiptrack.emulators.stage_physics import AxisSpec, RotaryAxisSpec, StageSpec
 from tiptrack.emulators.turntable_physics import TableAxisSpec
@@ -187,6 +187,29 @@ def _stage_emulator(section: CanopenStageSection, seed: int) -> StageEmulatorCon
     )
 
 
+def slot_seeds(seed: int, count: int) -> list[int]:
+    """The units' seeds of a multi-slot fixture: spawned from the station's ``seed`` (numpy's SeedSequence),
+    one per slot in the station file's order."""
+    return [int(child.generate_state(1)[0]) for child in np.random.SeedSequence(seed).spawn(count)]
+
+
+def _bench_slots(config: StationConfig, imu: ImuPhysicsConfig, seed: int,
+                 unit: UnitProfile | None) -> tuple[BenchSlot, ...]:
+    """Every slot's unit: its own seed (slot_seeds), the slot's lever arm, the slot's unit profile (else the
+    station's ``unit``)."""
+    if config.slots and isinstance(config.imu, Gx1ImuSection):
+        raise InputError("the emulated multi-slot fixture serves MIP units only", where=f"{config.source}: imu.driver",
+                         value="gx1")
+    out = []
+    for slot, unit_seed in zip(config.slots, slot_seeds(seed, len(config.slots))):
+        profile = load_unit_profile(slot.unit) if slot.unit is not None else unit
+        physics = replace(imu, seed=unit_seed, mount=replace(imu.mount, lever_arm_m=tuple(slot.lever_arm_m)),
+                          unit=(unit_overrides(profile, unit_seed) if profile is not None and not profile.golden
+                                else ImuUnitOverrides()))
+        out.append(BenchSlot(slot.name, physics))
+    return tuple(out)
+
+
 def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = None,
                   overrides: EmulatorOverrides | None = None, tool_serial: str = "",
                   unit: UnitProfile | None = None) -> EmulatedStationSpec:
@@ -206,6 +229,7 @@ def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = No
         serve_gx1=config.emulator.serve_gx1 or isinstance(config.imu, Gx1ImuSection),
         chamber=o.chamber or ChamberSpec(),
         modbus_address=config.chamber.address if config.chamber is not None else 1,
+        slots=_bench_slots(config, imu, seed, unit),
         **({"table_axes": o.table_axes} if o.table_axes is not None else {}),
     )
     stage: StageEmulatorConfig | None = o.stage
@@ -305,6 +329,8 @@ class Station:
         self.clock = clock
         self.emulator = emulator
         self.imu: MipImu | Gx1Imu | None = None
+        # a multi-slot fixture: each slot's IMU driver by slot name (the first slot's is ``imu``); {} without slots
+        self.slot_imus: dict[str, MipImu | Gx1Imu] = {}
         self.table: Esp300Table | None = None
         self.chamber: WatlowF4Chamber | None = None
         self.stage: CanopenStage | None = None
@@ -365,6 +391,8 @@ class Station:
         return {name: getattr(section, "port", None) for name, section in self.config.devices().items()}
 
     def device(self, name: str) -> Any:
+        if name.startswith("imu@"):
+            return self.slot_imus[name[len("imu@"):]]
         return {"imu": self.imu, "turntable": self.table, "chamber": self.chamber, "stage": self.stage,
                 "cameras": self.cameras}[name]
 
@@ -408,6 +436,18 @@ class Station:
             self._opened.append(name)
             if hasattr(driver, "open"):
                 driver.open()
+        for index, slot in enumerate(c.slots):  # a multi-slot fixture: the first slot's unit is ``imu``
+            if index == 0:
+                assert self.imu is not None
+                self.slot_imus[slot.name] = self.imu
+                continue
+            assert c.imu is not None
+            served = slot_endpoint(slot.name)
+            where = port(served, c.imu.model_copy(update={"port": slot.port}), served)
+            driver = _imu_driver(c.imu, where, self.clock)
+            self.slot_imus[slot.name] = driver
+            self._opened.append(served)
+            driver.open()
         if c.cameras is not None:
             self.cameras = _open_cameras(c, endpoints.get("cameras"), self.clock)
             if self.cameras is not None:
@@ -428,10 +468,11 @@ class Station:
         problems: list[str] = []
         details: dict[str, object] = {}
         try:
-            if name == "imu":
-                assert self.imu is not None
-                identity = self.imu.identity()
-                stats = self.imu.statistics
+            if name == "imu" or name.startswith("imu@"):
+                imu = self.device(name)
+                assert imu is not None
+                identity = imu.identity()
+                stats = imu.statistics
                 if stats.rejected_frames:
                     problems.append(f"{stats.rejected_frames} corrupt frames while opening")
             elif name == "turntable":
