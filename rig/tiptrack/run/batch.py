@@ -250,6 +250,7 @@ class BatchRunner:
             kwargs.update(seed=s.seed if s.seed is not None else 1, speed=s.speed)
         station = self.open_station(used, **kwargs)
         units_out: list[dict[str, Any]] = []
+        recorder: Recorder | None = None
         try:
             if self.on_open is not None:
                 self.on_open(station)
@@ -270,8 +271,17 @@ class BatchRunner:
                                             recorder.dead.get(unit.slot), latch))
         finally:
             result = teardown(station, s.teardown_timeout_s)
+            # a faulted unit's IMU does not answer its stop either: recorded, but it leaves nothing unsafe
+            faulted = {("imu" if used.slots[0].name == slot else f"imu@{slot}"): why
+                       for slot, why in (recorder.dead.items() if recorder is not None else ())}
+            for r in result.results:
+                if not r["ok"] and r["device"] in faulted:
+                    r["faulted_unit"] = faulted[r["device"]]
+            station_ok = not result.timed_out and bool(result.results) and all(
+                r["ok"] or "faulted_unit" in r for r in result.results)
             document["teardown"] = result.results
-            if not result.ok:
+            document["station_safe"] = station_ok
+            if not station_ok:
                 set_latch(latch, station=config.name, tool_serial=plan.batch_id, reason=result.summary(),
                           results=result.results)
         tool_s = [u.get("tool_station_time_s") or 0.0 for u in units_out]
@@ -280,7 +290,7 @@ class BatchRunner:
             u["station_time_s"] = shared_s / len(plan.units) + own
         document["units"] = units_out
         outcome = max((u["outcome"] for u in units_out), key=WORST.index, default="ERROR")
-        if not result.ok:
+        if not station_ok:
             outcome = "ERROR"
         document.update(outcome=outcome, ended=utc_now(), wall_s=time.monotonic() - wall0,
                         station_time_s={"shared": shared_s, "tools": sum(tool_s), "total": shared_s + sum(tool_s),

@@ -1,0 +1,213 @@
+"""Batches on the multi-slot fixture (tiptrack.run.batch): the batch file, the slots' physics, and one batch of
+three units on the emulated station with a short IMU noise phase, the third unit's IMU cut mid-phase.
+
+The batch (one module fixture, about 15 s): slots 1-3 of the built-in ``emulated-fixture`` station, slot 2
+served as the ``noisy-gyro-x`` unit profile, slot 3's IMU losing every byte to the host from about 10 s into the
+noise recording (DropBytes: it stops answering). The noise phase is cut to 60 s so that the module stays fast.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from tiptrack.emulators.faults import Direction, DropBytes
+from tiptrack.errors import InputError
+from tiptrack.run import builtin_phases as builtin
+from tiptrack.run.batch import BatchSettings, load_batch, run_batch
+from tiptrack.run.registry import default_registry
+from tiptrack.station.config import load_station, parse_station
+from tiptrack.station.factory import open_station
+
+pytestmark = pytest.mark.module_cost(20)
+
+NOISE_S = 60.0
+RATE_HZ = 100.0
+CUT_AFTER_BYTES = 120_000  # slot 3: about 20 s of the MIP stream after the open's traffic
+DEG = math.pi / 180.0
+
+
+# ------------------------------------------------------------------------------------------ the batch file
+def test_a_serial_range_fills_the_slots_in_the_station_files_order() -> None:
+    plan = load_batch("TT-000101..TT-000103", load_station("emulated-fixture"))
+    assert [(u.serial, u.slot) for u in plan.units] == [("TT-000101", "1"), ("TT-000102", "2"), ("TT-000103", "3")]
+    assert plan.batch_id == "TT-000101..TT-000103"
+
+
+def test_a_batch_file_assigns_slots_and_unit_profiles(tmp_path: Path) -> None:
+    path = tmp_path / "lot.yaml"
+    path.write_text("batch: LOT-7\nunits:\n  - {serial: TT-000201, slot: '5'}\n"
+                    "  - {serial: TT-000202, slot: '2', unit: noisy-gyro-x}\n  - TT-000203\n")
+    plan = load_batch(str(path), load_station("emulated-fixture"))
+    assert plan.batch_id == "LOT-7"
+    assert [(u.serial, u.slot, u.unit) for u in plan.units] == [
+        ("TT-000203", "1", None), ("TT-000202", "2", "noisy-gyro-x"), ("TT-000201", "5", None)]  # in slot order
+
+
+@pytest.mark.parametrize("text, field, value", [
+    ("units:\n  - {serial: TT-000201, slot: '9'}\n", "units.0.slot", "9"),
+    ("units:\n  - {serial: TT-000201, slot: '1'}\n  - {serial: TT-000202, slot: '1'}\n", "units.1.slot", "1"),
+    ("units:\n  - {serial: TT-1, slot: '1'}\n", "units.0.serial", "TT-1"),
+    ("units:\n  - {serial: TT-000201, unit: no-such-profile}\n", "", "no-such-profile"),
+    ("units:\n  - {serial: TT-000201, colour: red}\n", "units.0.colour", None),
+    ("range: TT-000101..TT-000109\n", "units.8", "TT-000109"),
+])
+def test_a_bad_batch_file_names_the_file_the_field_and_the_value(tmp_path: Path, text: str, field: str,
+                                                                 value: Any) -> None:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError) as raised:
+        load_batch(str(path), load_station("emulated-fixture"))
+    message = str(raised.value)
+    assert field in message and (value is None or str(value) in message)
+    if field:
+        assert str(path) in message
+
+
+def test_a_unit_profile_in_a_slot_of_a_hardware_station_is_refused() -> None:
+    with pytest.raises(InputError, match=r"slots\.0\.unit"):
+        parse_station({"name": "bench", "imu": {"driver": "mip", "port": "/dev/ttyUSB0"},
+                       "slots": [{"name": "1", "unit": "golden"}]}, "bench.yaml")
+    with pytest.raises(InputError, match=r"slots\.1\.port"):
+        parse_station({"name": "bench", "imu": {"driver": "mip", "port": "/dev/ttyUSB0"},
+                       "slots": [{"name": "1"}, {"name": "2"}]}, "bench.yaml")
+
+
+# -------------------------------------------------------------------------------------- the slots' physics
+def test_each_slot_reads_the_centripetal_force_of_the_table_at_its_own_lever_arm() -> None:
+    """At a constant azimuth rate w, a unit at lever arm r (platform axes, table level) has the true specific
+    force -w^2 r in the table's plane and -g along z: physics of the table's motion, the same for every slot."""
+    config = load_station("emulated-fixture")
+    config = config.model_copy(update={"slots": config.slots[:3]})
+    rate = math.radians(90.0)
+    with open_station(config, seed=4) as station:
+        units = station.emulator.bench.slot_imus  # truth: tests only
+        assert len({u.config.seed for u in units.values()}) == 3  # each its own seed
+        station.table.motor_on(1)
+        station.table.spin(1, 90.0)
+        station.clock.sleep(3.0)  # up to speed
+        queues = {name: unit.subscribe() for name, unit in units.items()}
+        station.clock.sleep(2.0)
+        for name, unit in units.items():
+            batches = queues[name].take_until(2**62)
+            unit.unsubscribe(queues[name])
+            force = np.concatenate([b.true_dvel for b in batches]) / batches[0].dt_s
+            lever = np.asarray(config.slot(name).lever_arm_m)
+            expected = -rate**2 * lever + np.array([0.0, 0.0, -9.80665])
+            np.testing.assert_allclose(force.mean(axis=0), expected, atol=1e-6)
+        station.table.stop(1)
+
+
+# ----------------------------------------------------------------------------------------- one batch
+def _short_registry() -> list[Any]:
+    out = []
+    for phase in default_registry():
+        if phase.name == "imu_noise":
+            phase = replace(phase, make_config=lambda c: builtin.ImuNoiseConfig(
+                duration_s=NOISE_S, imu_rate_hz=RATE_HZ, limits=c.limits.phase("imu_noise")))
+        out.append(phase)
+    return out
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    out = tmp_path_factory.mktemp("batch")
+    path = out / "lot.yaml"
+    path.write_text("batch: LOT-1\nunits:\n  - {serial: TT-000301, slot: '1'}\n"
+                    "  - {serial: TT-000302, slot: '2', unit: noisy-gyro-x}\n  - {serial: TT-000303, slot: '3'}\n")
+    seen: dict[str, Any] = {}
+
+    def on_open(station: Any) -> None:
+        seen["units"] = dict(station.emulator.bench.slot_imus)  # truth: tests only
+        seen["backdoor"] = station.emulator.backdoor
+        station.inject("imu@3", DropBytes(count=10**12, skip=CUT_AFTER_BYTES, direction=Direction.TO_HOST))
+
+    outcome = run_batch(BatchSettings(batch=str(path), out=out / "runs", seed=7, phases=("self_check", "imu_noise"),
+                                      operator_name="tester"), _short_registry(), open_station, on_open=on_open)
+    records = {u["serial"]: json.loads(Path(u["folder"], "record.json").read_text()) for u in outcome.document["units"]}
+    return {"outcome": outcome, "records": records, "out": out / "runs", **seen}
+
+
+def test_every_unit_gets_its_own_record_and_verdict(batch: dict[str, Any]) -> None:
+    units = {u["serial"]: u for u in batch["outcome"].document["units"]}
+    assert {s: (u["slot"], u["outcome"]) for s, u in units.items()} == {
+        "TT-000301": ("1", "PASS"), "TT-000302": ("2", "FAIL"), "TT-000303": ("3", "ERROR")}
+    noisy = batch["records"]["TT-000302"]
+    failed = [m["name"] for m in noisy["measurements"] if m["outcome"] == "FAIL"]
+    assert failed == ["imu_noise.gyro.white_noise_density.x"]  # its own profile's axis, nobody else's
+    assert noisy["station"]["unit_profile"]["name"] == "noisy-gyro-x"
+    for serial, record in batch["records"].items():
+        assert record["tool_serial"] == serial
+        assert record["traceability"]["batch"] == "LOT-1"
+        assert record["traceability"]["slot"] == units[serial]["slot"]
+        assert record["traceability"]["fixture_id"] == "EMU-FIXTURE-8"
+
+
+def test_the_unit_whose_imu_stops_answering_is_error_alone(batch: dict[str, Any]) -> None:
+    dead = batch["records"]["TT-000303"]
+    phases = {p["name"]: p for p in dead["phases"]}
+    assert phases["self_check"]["outcome"] == "PASS"
+    assert phases["imu_noise"]["outcome"] == "ERROR"
+    assert "imu" in phases["imu_noise"]["reason"].lower() or "samples" in phases["imu_noise"]["reason"]
+    shared = batch["outcome"].document["shared"]
+    assert list(shared["dead_slots"]) == ["3"] and shared["fault"] is None
+    for serial in ("TT-000301", "TT-000302"):  # the others recorded the whole phase
+        phase = next(p for p in batch["records"][serial]["phases"] if p["name"] == "imu_noise")
+        assert phase["outcome"] in ("PASS", "FAIL")
+        assert phase["run_time_s"] >= NOISE_S
+
+
+def test_the_station_ends_safe(batch: dict[str, Any]) -> None:
+    """Every device safe at the end (the faulted unit's IMU, which answers nothing, named with its fault), no
+    latch, the table stopped with its motors off, the chamber at its safe ambient."""
+    document = batch["outcome"].document
+    assert document["station_safe"] is True
+    failed = [r for r in document["teardown"] if not r["ok"]]
+    assert [r["device"] for r in failed] == ["imu@3"] and "slot 3" in failed[0]["faulted_unit"]
+    assert not list(batch["out"].glob(".tiptrack-state/*.broken.json"))  # not latched broken
+    truth = batch["backdoor"].truth()
+    assert all(abs(axis["rate_dps"]) < 1e-9 and not axis["motor_on"] for axis in truth["turntable"])
+    assert truth["chamber"]["setpoint_c"] == pytest.approx(23.0)
+
+
+def test_each_unit_measures_its_own_noise_not_anothers(batch: dict[str, Any]) -> None:
+    """Each unit's white-noise densities from its own stream against its own truth (the noisy unit's gyro x is
+    five times the others'). The tolerance: the overlapping Allan deviation at tau = 1 s from 60 s of data has
+    about 60 independent averages, a relative sigma of about 1/sqrt(2 x 60) = 9 % on the deviation; 4 sigma."""
+    factor = {"gyro": 60.0 / DEG, "accel": 1e3 / 9.80665}
+    for serial, slot in (("TT-000301", "1"), ("TT-000302", "2")):
+        truth = batch["units"][slot].white_noise_densities()
+        measured = {m["name"]: m["value"] for m in batch["records"][serial]["measurements"]}
+        for sensor in ("gyro", "accel"):
+            for index, axis in enumerate("xyz"):
+                value = measured[f"imu_noise.{sensor}.white_noise_density.{axis}"] / factor[sensor]
+                assert value / truth[sensor][index] == pytest.approx(1.0, abs=0.36), (serial, sensor, axis)
+    one = {m["name"]: m["value"] for m in batch["records"]["TT-000301"]["measurements"]}
+    two = {m["name"]: m["value"] for m in batch["records"]["TT-000302"]["measurements"]}
+    assert two["imu_noise.gyro.white_noise_density.x"] > 3.0 * one["imu_noise.gyro.white_noise_density.x"]
+
+
+def test_the_batch_record_lists_units_slots_verdicts_and_station_time(batch: dict[str, Any]) -> None:
+    document = json.loads((batch["outcome"].folder / "batch.json").read_text())
+    assert document["batch"] == "LOT-1" and document["outcome"] == "ERROR"
+    assert document["shared_phases"] == ["self_check", "imu_noise"] and document["tool_phases"] == []
+    assert [u["slot"] for u in document["units"]] == ["1", "2", "3"]
+    shared = document["station_time_s"]["shared"]
+    assert shared >= NOISE_S
+    for unit in document["units"]:  # no tool phases: each unit's share is a third of the shared time
+        assert unit["station_time_s"] == pytest.approx(shared / 3)
+
+
+def test_the_results_database_has_every_unit_with_its_batch_and_slot(batch: dict[str, Any]) -> None:
+    with sqlite3.connect(batch["out"] / "results.sqlite") as db:
+        rows = db.execute("SELECT unit.serial, unit.batch, run.slot, run.outcome FROM run JOIN unit "
+                          "ON unit.serial = run.unit_serial ORDER BY unit.serial").fetchall()
+    assert rows == [("TT-000301", "LOT-1", "1", "PASS"), ("TT-000302", "LOT-1", "2", "FAIL"),
+                    ("TT-000303", "LOT-1", "3", "ERROR")]
