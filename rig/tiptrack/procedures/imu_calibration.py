@@ -66,6 +66,10 @@ class ImuCalibrationConfig:
     bias_model_spec: str | None = DEFAULT_SPEC
     accel_bias_walk_mg_per_sqrt_s: float = 0.025
     gyro_bias_walk_dps_per_sqrt_s: float = 0.0012
+    # the accelerometer from the spins too (True; valid with the IMU on the spin axis), or from the statics only:
+    # a unit off the axis (a multi-slot fixture's lever arm r) reads w^2 r of centripetal force in the spins, which
+    # the model does not carry
+    accel_from_spins: bool = True
     # the plausibility of the estimates (a unit outside them is faulty, not calibrated), the RLS-batch agreement
     # and the hold-out limits: the limits file's (tiptrack.limits)
     limits: PhaseLimits = field(default_factory=_phase_limits)
@@ -183,7 +187,8 @@ def calibrate_windows(windows: list[Window], holdout: list[Window], config: ImuC
     fit = fit_imu(windows, reference_c=config.reference_temperature_c, g_sensitivity=config.g_sensitivity,
                   gyro_bias_walk=(config.gyro_bias_walk_dps_per_sqrt_s * DPS) ** 2,
                   accel_bias_walk=(config.accel_bias_walk_mg_per_sqrt_s * MG) ** 2,
-                  gyro_process=gyro_process, accel_process=accel_process)
+                  gyro_process=gyro_process, accel_process=accel_process,
+                  accel_from_spins=config.accel_from_spins)
     return fit, validate(fit.calibration, holdout)
 
 

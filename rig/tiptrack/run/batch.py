@@ -221,6 +221,7 @@ class BatchRunner:
         config = load_station(s.station)
         plan = load_batch(s.batch, config)
         used = _unit_config(config, plan)
+        self._used = used
         selection = select_phases(self.registry, s.phases, s.skip)
         shared = [name for name in selection if name in SHARED_PHASES]
         folder = s.out / f"batch-{re.sub(r'[^A-Za-z0-9_.-]', '_', plan.batch_id)}"
@@ -345,7 +346,7 @@ class BatchRunner:
         def opener(config: Any, **kwargs: Any) -> Any:
             log = kwargs.get("prompt_log")
             operator = RecordingOperator(station.operator, station.clock, log) if log is not None else station.operator
-            view = ReplayStation(station, unit.slot, tape, operator=operator,
+            view = ReplayStation(station, unit.slot, tape, first_slot=self._used.slots[0].name, operator=operator,
                                  fixture=OperatorFixture(operator, timeout_s=station.prompt_timeout_s), dead=dead)
             view.prompt_log = log
             return view
@@ -353,7 +354,8 @@ class BatchRunner:
         entry: dict[str, Any] = {"serial": unit.serial, "slot": unit.slot, "unit_profile": unit.unit,
                                  "folder": str(s.out / unit.serial), "fault": dead}
         try:
-            outcome = Runner(settings, self._registry(), opener, self.ui).run()
+            off_axis = any(self._used.slot(unit.slot).lever_arm_m)
+            outcome = Runner(settings, self._registry(off_axis), opener, self.ui).run()
         except TipTrackError as error:  # refused before it started (e.g. the station latched broken meanwhile)
             entry.update(outcome="ERROR", reason=f"{type(error).__name__}: {error}", tool_station_time_s=0.0)
             return entry
@@ -365,18 +367,30 @@ class BatchRunner:
                                              if p.name in selection and p.name not in SHARED_PHASES))
         return entry
 
-    def _registry(self) -> list[Phase]:
+    def _registry(self, off_axis: bool) -> list[Phase]:
         """The runner's phases for one unit of the batch: a shared phase is replayed from the unit's tape (the
-        self-check without the label scan: the lead pass made none), a tool's phase runs live."""
+        self-check without the label scan: the lead pass made none; the IMU calibration's accelerometer from the
+        statics only for a unit off the table's axis), a tool's phase runs live."""
         out = []
         for phase in self.registry:
             if phase.name in SHARED_PHASES:
-                out.append(replace(phase, entry=_replayed(phase), load=None,
-                                   make_config=(lambda c: SelfCheckConfig(tool_serial="")) if phase.name == "self_check"
-                                   else phase.make_config))
+                make = (lambda c: SelfCheckConfig(tool_serial="")) if phase.name == "self_check" else phase.make_config
+                out.append(replace(phase, entry=_replayed(phase), load=None, make_config=_statics_only(make, off_axis)))
             else:
                 out.append(replace(phase, entry=_live(phase), load=None))
         return out
+
+
+def _statics_only(make: Any, off_axis: bool) -> Any:
+    """A configuration factory whose IMU calibration (a configuration with ``accel_from_spins``) fits the
+    accelerometer from the statics only when the unit is off the table's axis: its spins carry the centripetal
+    force w^2 r of its lever arm, which the calibration model does not."""
+    def config(context: PhaseContext) -> Any:
+        made = make(context)
+        if off_axis and hasattr(made, "accel_from_spins"):
+            return replace(made, accel_from_spins=False)
+        return made
+    return config
 
 
 def _replayed(phase: Phase) -> Any:

@@ -296,10 +296,10 @@ class _ReplayDevice:
             return (lambda: t) if name == "now_ns" else (lambda: t * 1e-9)
         if mode != "replay":
             return getattr(self._live(), name)
-        live_attribute = getattr(self._live(), name, None)
-        if live_attribute is not None and not callable(live_attribute):
-            kind = "imu" if self._device == "imu" else "value"
-            return self._player.answer(kind, self._device, name, "")
+        upcoming = self._player.peek()  # an attribute read is on the tape as a value (key ""), a call is not
+        if upcoming is not None and upcoming[0] != "mark" and upcoming[1:4] == (self._device, name, "") \
+                and upcoming[0] in ("value", "imu"):
+            return self._player.answer(upcoming[0], self._device, name, "")
         return lambda *args, **kwargs: self._player.answer("call", self._device, name, _key(args, kwargs))
 
 
@@ -309,9 +309,10 @@ class ReplayStation:
     unit's slot's own driver, and prompts go to the station's operator (through ``operator``, which the batch
     runner wraps to log them in the unit's record)."""
 
-    def __init__(self, station: Any, slot: str, tape: Path, *, operator: Any = None, fixture: Any = None,
-                 dead: str | None = None) -> None:
+    def __init__(self, station: Any, slot: str, tape: Path, *, first_slot: str, operator: Any = None,
+                 fixture: Any = None, dead: str | None = None) -> None:
         self._station, self.slot, self.dead = station, slot, dead
+        self._own_imu = "imu" if slot == first_slot else f"imu@{slot}"  # its name in the station's self-check
         self._player = _Player(tape, slot)
         self.replaying = False
         self.shared_part = True  # until the tool's own phases start, the run's time is the lead's
@@ -363,7 +364,7 @@ class ReplayStation:
         if not self.replaying:
             return self._station.self_check()
         report = self._player.answer("call", "station", "self_check", _key((), {}))
-        own = "imu" if self._station.config.slots[0].name == self.slot else f"imu@{self.slot}"
+        own = self._own_imu
         checks = []
         for check in report.devices:
             if check.device == own:
