@@ -14,6 +14,7 @@ from tiptrack.commands import results as results_command
 from tiptrack.commands import limits as limits_command
 from tiptrack.commands import msa as msa_command
 from tiptrack.commands import run as run_command
+from tiptrack.commands import station as station_command
 from tiptrack.errors import TipTrackError
 from tiptrack.logs import console_logging
 
@@ -26,7 +27,7 @@ app = typer.Typer(
 )
 
 for command_module in (imu_sim, allan, nav_sim, calibrate_cameras, sim_trial, run_command, limits_command, emulate,
-                       export_raw, results_command, msa_command, sim_trial_study):
+                       export_raw, results_command, msa_command, sim_trial_study, station_command):
     command_module.register(app)
 
 

@@ -9,12 +9,12 @@ from pathlib import Path
 
 from tiptrack.errors import InputError
 
-OPERATOR_KINDS = ("terminal", "emulated")
+OPERATOR_KINDS = ("terminal", "emulated", "web")  # web: a person at the station interface (tiptrack station serve)
 
 
 @dataclass(frozen=True)
 class OperatorChoice:
-    kind: str  # 'terminal' | 'emulated'
+    kind: str  # 'terminal' | 'emulated' | 'web'
     socket: Path | None = None  # emulated:SOCKET
 
     def __str__(self) -> str:
@@ -23,8 +23,8 @@ class OperatorChoice:
 
 def parse_operator(text: str, where: str = "--operator") -> OperatorChoice:
     kind, _, rest = text.partition(":")
-    if kind not in OPERATOR_KINDS or (kind == "terminal" and rest):
-        raise InputError("choose terminal, emulated or emulated:SOCKET (the backdoor socket of a `tiptrack "
+    if kind not in OPERATOR_KINDS or (kind == "terminal" and rest) or (kind == "web" and _):
+        raise InputError("choose terminal, web, emulated or emulated:SOCKET (the backdoor socket of a `tiptrack "
                          "emulate`)", where=where, value=text)
     if kind == "emulated" and rest:
         return OperatorChoice("emulated", Path(rest))

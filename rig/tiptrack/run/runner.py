@@ -193,6 +193,11 @@ class Runner:
         self._current_phase: str | None = None  # the phase running now (for the prompts' record)
         self._stored: dict[str, Any] | None = None  # the record as the results database got it
 
+    def abort(self, source: str) -> None:
+        """Stop the run from another thread (the station interface): ABORTED at its next check, through the
+        bounded teardown, as Ctrl-C does; the record's reason is ``aborted by <source>``."""
+        self.signals.request(source)
+
     # ---------------------------------------------------------------------------------------- preparation
     def _prepare(self) -> tuple[StationConfig, RunRecord, Calibration | None, Path, LimitsFile]:
         """Every check that can fail on bad input, before anything moves."""
@@ -305,10 +310,16 @@ class Runner:
         return data
 
     # ----------------------------------------------------------------------------------------------- run
-    def run(self) -> RunOutcome:
-        """Check the inputs, then run with everything the package logs (the drivers' wire trace included) in
-        ``DIR/SERIAL/run.log``, appended to by a resumed run."""
-        config, record, calibration_in, latch, limits = self._prepare()
+    def prepare(self) -> tuple[StationConfig, RunRecord, Calibration | None, Path, LimitsFile]:
+        """Every check that can fail on bad input (InputError, StationBroken), before anything moves: for a
+        caller that reports them before it hands the run to another thread (the station interface)."""
+        return self._prepare()
+
+    def run(self, prepared: tuple[StationConfig, RunRecord, Calibration | None, Path, LimitsFile] | None = None
+            ) -> RunOutcome:
+        """Check the inputs (unless ``prepare()`` did: ``prepared``), then run with everything the package logs
+        (the drivers' wire trace included) in ``DIR/SERIAL/run.log``, appended to by a resumed run."""
+        config, record, calibration_in, latch, limits = prepared if prepared is not None else self._prepare()
         with run_log(self.folder / "run.log"):
             logger.info("run of %s on station %r: phases %s%s", record.tool_serial, config.name,
                         ", ".join(record.selection), " (resumed)" if self.settings.resume else "")
@@ -419,6 +430,7 @@ class Runner:
             entry = record.phase(phase.name)
             if phase.name not in record.selection or entry.outcome in COMPLETED_PHASE_OUTCOMES:
                 continue
+            self.signals.check()  # an abort asked for between two phases stops here
             devices = {"imu": station.imu, "turntable": station.table, "chamber": station.chamber,
                        "stage": station.stage, "cameras": station.cameras}
             missing = [d for d in phase.needs if devices[d] is None]

@@ -53,6 +53,12 @@ class AbortSignals:
     def reason(self) -> str | None:
         return f"aborted by {self.received[0]}" if self.received else None
 
+    def request(self, source: str) -> None:
+        """An abort asked for from another thread (the station interface's abort button, ``source`` saying whose):
+        noted like a signal, it stops the run at its next ``check`` (a phase's progress, the start of a phase),
+        through the same bounded teardown."""
+        self.received.append(source)
+
     def check(self) -> None:
         """Raise Aborted if a signal arrived while shielded (call where stopping is safe again)."""
         if self.received and not self.shielded and not self._raised:

@@ -627,21 +627,26 @@ def remote_station_document(config: StationConfig, emulator: EmulatedStation, so
 
 
 def make_operator(choice: str | OperatorChoice | Operator | None, config: StationConfig, clock: Clock,
-                  emulator: EmulatedStation | None) -> Operator:
+                  emulator: EmulatedStation | None, person: Operator | None = None) -> Operator:
     """The station's operator: ``None`` is the emulated operator on the emulated station and a person at the
-    terminal on a bench; ``terminal``; ``emulated`` (the in-process world's, or that of the emulator a station
-    file's clock points at); ``emulated:SOCKET`` (a ``tiptrack emulate`` in another process); or an Operator."""
+    terminal on a bench; ``terminal``; ``web`` (``person``, the station interface's operator, answers; the
+    emulated world's hands then carry the action out, as for ``terminal``); ``emulated`` (the in-process
+    world's, or that of the emulator a station file's clock points at); ``emulated:SOCKET`` (a ``tiptrack
+    emulate`` in another process); or an Operator."""
     if choice is not None and not isinstance(choice, (str, OperatorChoice)):
         return choice
     if isinstance(choice, str):
         choice = parse_operator(choice)
     if choice is None:
         choice = OperatorChoice("emulated" if emulator is not None else "terminal")
-    if choice.kind == "terminal":
+    if choice.kind == "web" and person is None:
+        raise InputError("the web operator answers at the station interface: start it with `tiptrack station "
+                         "serve`", where="--operator", value=str(choice))
+    if choice.kind in ("terminal", "web"):
+        answering = person if choice.kind == "web" and person is not None else TerminalOperator(clock)
         if emulator is not None:  # a person answers; the emulated world's hands then do what they confirmed
-            return PersonAtEmulatedStation(TerminalOperator(clock), EmulatedOperator(InProcessChannel(emulator.backdoor),
-                                                                                     clock))
-        return TerminalOperator(clock)
+            return PersonAtEmulatedStation(answering, EmulatedOperator(InProcessChannel(emulator.backdoor), clock))
+        return answering
     if choice.socket is not None:
         return EmulatedOperator(BackdoorClient(choice.socket), clock, where=str(choice.socket))
     if emulator is not None:
@@ -655,14 +660,15 @@ def make_operator(choice: str | OperatorChoice | Operator | None, config: Statio
 def open_station(config: StationConfig | str | Path = "emulated", *, seed: int = 1, speed: float | None = None,
                  overrides: EmulatorOverrides | None = None, require_ok: bool = True,
                  operator: str | OperatorChoice | Operator | None = None, tool_serial: str = "",
-                 prompt_log: PromptLog | None = None, unit: UnitProfile | str | Path | None = None) -> Station:
+                 prompt_log: PromptLog | None = None, unit: UnitProfile | str | Path | None = None,
+                 person: Operator | None = None) -> Station:
     """Open a station (a StationConfig, a built-in name or a file). Emulated: start the world (``seed`` seeds
     the IMU's true errors and the tool's build, ``speed`` is simulated seconds per wall second, None = as fast
     as possible, ``tool_serial`` is the label on the tool, default TT-<seed>), open the drivers on its
     endpoints. A station file whose clock is an emulator's (``tiptrack emulate --write-station``) runs on that
     world's time, gated like the in-process one. ``operator``: see ``make_operator``; ``prompt_log`` receives
-    every prompt and its answer (tiptrack.operators.recording). ``unit``: the emulated unit's profile (a shipped
-    name, a file or a UnitProfile; None: the unit as drawn; refused on a hardware station). Then run the self-check;
+    every prompt and its answer (tiptrack.operators.recording); ``person`` answers for ``operator='web'``.
+    ``unit``: the emulated unit's profile (a shipped name, a file or a UnitProfile; None: the unit as drawn; refused on a hardware station). Then run the self-check;
     StationCheckFailed (with the report) if a device fails it and ``require_ok``. The station is closed again if
     anything fails while opening."""
     if not isinstance(config, StationConfig):
@@ -691,7 +697,7 @@ def open_station(config: StationConfig | str | Path = "emulated", *, seed: int =
             emulator.start()
         elif isinstance(clock, RemoteClock):
             clock.gate()  # the remote world waits for this thread likewise
-        station.operator = make_operator(operator, config, clock, emulator)
+        station.operator = make_operator(operator, config, clock, emulator, person)
         if prompt_log is not None:
             station.operator = RecordingOperator(station.operator, clock, prompt_log)
         station.fixture = OperatorFixture(station.operator, timeout_s=config.operator.prompt_timeout_s)

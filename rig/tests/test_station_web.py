@@ -1,0 +1,224 @@
+"""The station interface without a browser or a station: the web operator's answers, timeouts and aborts; the
+users file and its errors; the access rules (credentials on every route off loopback, roles, CSRF tokens);
+markup shown as text; the command's refusal to listen off loopback without users. The browser tests with a real
+run are hil_tests/test_station_interface.py."""
+
+from __future__ import annotations
+
+import base64
+import threading
+from pathlib import Path
+
+import pytest
+from starlette.testclient import TestClient
+from typer.testing import CliRunner
+
+from tiptrack.cli import app as cli_app
+from tiptrack.devices.errors import OperatorAborted, OperatorTimeout
+from tiptrack.devices.interfaces import Prompt
+from tiptrack.errors import InputError
+from tiptrack.operators import prompts
+from tiptrack.run.runner import RunSettings
+from tiptrack.web.app import create_app
+from tiptrack.web.auth import Authenticator, hash_password, is_loopback, load_users, verify_password
+from tiptrack.web.operator import WebOperator
+from tiptrack.web.service import StationService, StationSettings
+
+PASSWORDS = {"olga": "o-secret", "tom": "t-secret", "erin": "e-secret"}
+ROLES = {"olga": "operator", "tom": "technician", "erin": "engineer"}
+GET_ROUTES = ["/", "/run", "/history", "/station", "/api/state", "/runs/TT-000001/report", "/static/station.js",
+              "/favicon.ico"]
+POST_ROUTES = ["/api/start", "/api/answer", "/api/abort", "/api/rehome", "/api/sequence"]
+
+
+def _no_station(*_args, **_kwargs):
+    raise AssertionError("these tests open no station")
+
+
+def _answer_soon(operator: WebOperator, value: str, by: str) -> threading.Thread:
+    def answer() -> None:
+        while operator.current is None:
+            threading.Event().wait(0.005)
+        operator.answer(operator.current.id, value, by)
+
+    thread = threading.Thread(target=answer)
+    thread.start()
+    return thread
+
+
+# ----------------------------------------------------------------------------------------------- the operator
+def test_the_web_operator_returns_what_the_user_typed_and_who_they_are():
+    operator = WebOperator()
+    thread = _answer_soon(operator, "  TT-000007 ", "olga")
+    answer = operator.prompt(prompts.scan_serial(timeout_s=30))
+    thread.join()
+    assert (answer.value, answer.by) == ("TT-000007", "olga")
+    shown = operator.history[0]
+    assert (shown.outcome, shown.by, shown.answer) == ("answered", "olga", "TT-000007")
+    assert shown.asked <= shown.answered and operator.current is None
+
+
+def test_the_web_operator_confirms_an_action_with_done_and_shows_its_picture():
+    operator = WebOperator()
+    seen: list[str | None] = []
+    operator.on_change = lambda: seen.append(operator.current.picture if operator.current else None)
+    thread = _answer_soon(operator, "", "tom")
+    answer = operator.prompt(prompts.seat_tool("pivot", 60.0, timeout_s=30))
+    thread.join()
+    assert answer.value == "done" and seen[0] == prompts.PIVOT_PICTURE and seen[-1] is None
+
+
+def test_an_unanswered_web_prompt_times_out_and_a_scan_needs_text():
+    operator = WebOperator()
+    with pytest.raises(OperatorTimeout):
+        operator.prompt(Prompt(action="confirm", text="nobody there", timeout_s=0.05))
+    assert operator.history[0].outcome == "timeout"
+    done = threading.Event()
+
+    def empty_then_real() -> None:
+        while operator.current is None:
+            threading.Event().wait(0.005)
+        with pytest.raises(InputError, match="type or scan"):
+            operator.answer(operator.current.id, "   ", "olga")
+        with pytest.raises(InputError, match="no such prompt"):
+            operator.answer(operator.current.id + 1, "TT-000001", "olga")
+        operator.answer(operator.current.id, "TT-000001", "olga")
+        done.set()
+
+    thread = threading.Thread(target=empty_then_real)
+    thread.start()
+    assert operator.prompt(prompts.scan_serial(timeout_s=30)).value == "TT-000001"
+    thread.join()
+    assert done.is_set()
+
+
+def test_an_abort_ends_the_waiting_prompt_and_refuses_later_ones():
+    operator = WebOperator()
+
+    def abort() -> None:
+        while operator.current is None:
+            threading.Event().wait(0.005)
+        operator.abort("aborted by olga at the station interface")
+
+    thread = threading.Thread(target=abort)
+    thread.start()
+    with pytest.raises(OperatorAborted, match="olga"):
+        operator.prompt(prompts.scan_serial(timeout_s=30))
+    thread.join()
+    assert operator.history[0].outcome == "aborted"
+    with pytest.raises(OperatorAborted):
+        operator.prompt(prompts.confirm("again", timeout_s=30))
+
+
+# ------------------------------------------------------------------------------------------------ users file
+def test_a_password_verifies_against_its_hash_only():
+    hashed = hash_password("s3cret")
+    assert verify_password("s3cret", hashed) and not verify_password("s3cret ", hashed)
+    assert hash_password("s3cret") != hashed  # salted
+
+
+@pytest.mark.parametrize("text, where, value", [
+    ("users:\n  - {name: ann, role: boss, password: PW}\n", "users.0.role", "boss"),
+    ("users:\n  - {name: ann, role: operator, password: plain}\n", "users.0.password", "(hidden)"),
+    ("users:\n  - {name: 'a<b>', role: operator, password: PW}\n", "users.0.name", "a<b>"),
+    ("users:\n  - {name: ann, role: operator, password: PW}\n  - {name: ann, role: engineer, password: PW}\n",
+     "users.name", "ann"),
+])
+def test_a_bad_users_file_names_the_file_the_field_and_the_value(tmp_path, text, where, value):
+    path = tmp_path / "users.yaml"
+    path.write_text(text.replace("PW", hash_password("x")))
+    with pytest.raises(InputError) as error:
+        load_users(path)
+    assert f"{path}: {where}" in str(error.value) and repr(value) in str(error.value)
+    assert "plain" not in str(error.value)
+
+
+def test_loopback_addresses_are_told_from_others():
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.5")
+    with pytest.raises(InputError, match="--bind"):
+        is_loopback("station.local")
+
+
+def test_the_command_refuses_to_listen_off_loopback_without_users(tmp_path):
+    result = CliRunner().invoke(cli_app, ["station", "serve", "--bind", "0.0.0.0", "--out", str(tmp_path)])
+    assert isinstance(result.exception, InputError)  # tiptrack's main() makes it one line and exit code 2
+    assert "--bind" in str(result.exception) and "--users" in str(result.exception)
+    assert "0.0.0.0" in str(result.exception)
+
+
+# --------------------------------------------------------------------------------------------- access rules
+@pytest.fixture(scope="module")
+def users_file(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("users") / "users.yaml"
+    path.write_text("users:\n" + "".join(f"  - {{name: {n}, role: {ROLES[n]}, password: '{hash_password(p)}'}}\n"
+                                         for n, p in PASSWORDS.items()))
+    return path
+
+
+@pytest.fixture(scope="module")
+def client(users_file, tmp_path_factory) -> TestClient:
+    out = tmp_path_factory.mktemp("out")
+    service = StationService(StationSettings(RunSettings(tool_serial="", out=out, phases=("self_check",),
+                                                         operator="web")), _no_station)
+    auth = Authenticator(load_users(users_file), "nobody")
+    return TestClient(create_app(service, auth, "emulated"))
+
+
+def _basic(name: str) -> dict[str, str]:
+    token = base64.b64encode(f"{name}:{PASSWORDS[name]}".encode()).decode()
+    return {"Authorization": f"Basic {token}"}
+
+
+def _csrf(client: TestClient, name: str) -> str:
+    page = client.get("/", headers=_basic(name)).text
+    return page.split('name="csrf-token" content="', 1)[1].split('"', 1)[0]
+
+
+def test_every_route_refuses_a_request_without_or_with_wrong_credentials(client):
+    wrong = {"Authorization": "Basic " + base64.b64encode(b"olga:guess").decode()}
+    for route in GET_ROUTES + ["/events"]:
+        for headers in ({}, wrong):
+            response = client.get(route, headers=headers)
+            assert response.status_code == 401, route
+            assert response.headers["www-authenticate"].startswith("Basic")
+    for route in POST_ROUTES:
+        assert client.post(route, json={}).status_code == 401, route
+    assert client.get("/", headers=_basic("olga")).status_code == 200
+
+
+def test_a_state_changing_request_needs_its_users_csrf_token(client):
+    for token in (None, "0" * 64, _csrf(client, "erin")):  # none, made up, another user's
+        headers = {**_basic("olga"), **({"X-CSRF-Token": token} if token else {})}
+        response = client.post("/api/start", json={"serial": "TT-000001"}, headers=headers)
+        assert response.status_code == 403 and "CSRF" in response.json()["error"]
+
+
+def test_an_operator_cannot_reach_a_technicians_or_an_engineers_action(client):
+    headers = {**_basic("olga"), "X-CSRF-Token": _csrf(client, "olga")}
+    assert client.post("/api/sequence", json={"phases": "self_check"}, headers=headers).status_code == 403
+    assert client.post("/api/rehome", json={}, headers=headers).status_code == 403
+    technician = {**_basic("tom"), "X-CSRF-Token": _csrf(client, "tom")}
+    assert client.post("/api/sequence", json={"phases": "self_check"}, headers=technician).status_code == 403
+    engineer = {**_basic("erin"), "X-CSRF-Token": _csrf(client, "erin")}
+    response = client.post("/api/sequence", json={"phases": "self_check,imu_noise", "limits": ""}, headers=engineer)
+    assert response.status_code == 200 and response.json()["ok"]
+    assert "self_check, imu_noise" in client.get("/", headers=_basic("olga")).text
+    bad = client.post("/api/sequence", json={"phases": "self_check,<b>x</b>"}, headers=engineer)
+    assert bad.status_code == 400 and "--phases" in bad.json()["error"] and "<b>x</b>" in bad.json()["error"]
+
+
+def test_a_serial_with_markup_is_refused_and_shown_as_text(client):
+    headers = {**_basic("olga"), "X-CSRF-Token": _csrf(client, "olga")}
+    response = client.post("/api/start", json={"serial": "<script>alert(1)</script>"}, headers=headers)
+    assert response.status_code == 400 and "serial" in response.json()["error"]
+    page = client.get("/runs/<b id=x>TT-000001<b>/report", headers=_basic("olga"))
+    assert page.status_code == 404
+    assert "&lt;b id=x&gt;TT-000001&lt;b&gt;" in page.text and "<b id=x>" not in page.text
+
+
+def test_the_pages_carry_a_content_security_policy(client):
+    response = client.get("/", headers=_basic("olga"))
+    assert "script-src" not in response.headers["content-security-policy"]  # default-src 'self' covers scripts
+    assert response.headers["content-security-policy"].startswith("default-src 'self'")
+    assert response.headers["x-frame-options"] == "DENY"

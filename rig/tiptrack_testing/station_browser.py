@@ -1,0 +1,74 @@
+"""Test support for the station interface's browser tests: ``tiptrack station serve`` in a process of its own
+(on a free port, read from its first line), Playwright's chromium on the Debian package (no browser download), and
+pages that collect their console errors."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[2]
+FIGURES = REPO / "docs" / "figures"
+CHROMIUM = os.environ.get("TIPTRACK_CHROMIUM", "/usr/bin/chromium")
+VIEWPORT = {"width": 1366, "height": 768}
+
+
+class StationServer:
+    """``tiptrack station serve --port 0 ARGS`` with its runs in ``out``; ``url`` once it listens."""
+
+    def __init__(self, out: Path, *args: str) -> None:
+        command = [str(Path(sys.executable).parent / "tiptrack"), "station", "serve", "--out", str(out), "--port", "0",
+                   *args]
+        self.process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                        cwd=out)
+        self.url = ""
+
+    def wait_listening(self) -> StationServer:
+        """Block until the server prints its address (at once if it has)."""
+        if self.url:
+            return self
+        lines: list[str] = []
+        assert self.process.stdout is not None
+        for line in self.process.stdout:
+            lines.append(line)
+            found = re.search(r"station interface on http://[^:]+:(\d+)/", line)
+            if found:
+                self.url = f"http://127.0.0.1:{found.group(1)}"
+                return self
+        raise AssertionError("the station interface did not start:\n" + "".join(lines))
+
+    def stop(self) -> None:
+        self.process.terminate()  # uvicorn's graceful stop; a run in progress is aborted through its teardown
+        try:
+            self.process.wait(timeout=90)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+
+
+def launch_chromium(playwright: Any) -> Any:
+    if not (shutil.which(CHROMIUM) or Path(CHROMIUM).is_file()):
+        raise AssertionError(f"no chromium at {CHROMIUM}: tools/bootstrap installs the Debian package")
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox", "--disable-gpu"])
+
+
+def watched(context: Any) -> tuple[Any, list[str]]:
+    """A new page of ``context`` and the console errors and page errors it collects."""
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("console", lambda m: errors.append(f"console {m.type}: {m.text}") if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(f"page error: {e}"))
+    return page, errors
+
+
+def screenshot(page: Any, name: str) -> Path:
+    """docs/figures/station-NAME.png, the page as the viewport shows it."""
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    path = FIGURES / f"station-{name}.png"
+    page.screenshot(path=str(path))
+    return path
