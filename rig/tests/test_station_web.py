@@ -9,7 +9,9 @@ import base64
 import threading
 from pathlib import Path
 
+import numpy as np
 import pytest
+from markupsafe import escape
 from starlette.testclient import TestClient
 from typer.testing import CliRunner
 
@@ -215,6 +217,25 @@ def test_a_serial_with_markup_is_refused_and_shown_as_text(client):
     page = client.get("/runs/<b id=x>TT-000001<b>/report", headers=_basic("olga"))
     assert page.status_code == 404
     assert "&lt;b id=x&gt;TT-000001&lt;b&gt;" in page.text and "<b id=x>" not in page.text
+
+
+def test_a_waiting_prompt_is_on_the_live_page_with_its_picture_and_its_button(tmp_path):
+    from tiptrack.web.live import LiveRun
+
+    service = StationService(StationSettings(RunSettings(tool_serial="", out=tmp_path, operator="web")), _no_station)
+    service.live = LiveRun("TT-000001", tmp_path / "TT-000001" / "record.json", "pat")
+    service.operator = WebOperator()
+    client = TestClient(create_app(service, Authenticator(None, "pat"), "emulated"))
+    picture = prompts.fixture_picture("A", np.eye(3))
+    thread = threading.Thread(target=service.operator.prompt, args=(prompts.mount_imu("A", np.eye(3), timeout_s=30),))
+    thread.start()
+    while service.operator.current is None:
+        threading.Event().wait(0.005)
+    page = client.get("/run").text
+    service.operator.answer(service.operator.current.id, "", "pat")
+    thread.join()
+    assert 'data-action="mount_imu"' in page and 'id="answer-submit"' in page and ">Done<" in page
+    assert str(escape(picture)) in page and "-->" in picture and "-->" not in page.split("<pre")[1]
 
 
 def test_the_pages_carry_a_content_security_policy(client):
