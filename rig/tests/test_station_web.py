@@ -238,6 +238,21 @@ def test_a_waiting_prompt_is_on_the_live_page_with_its_picture_and_its_button(tm
     assert str(escape(picture)) in page and "-->" in picture and "-->" not in page.split("<pre")[1]
 
 
+def test_a_fail_verdict_is_large_with_its_failed_measurements_and_the_report_link(tmp_path):
+    from tiptrack.web.live import LiveRun, Verdict
+
+    service = StationService(StationSettings(RunSettings(tool_serial="", out=tmp_path, operator="web")), _no_station)
+    service.live = LiveRun("TT-000001", tmp_path / "TT-000001" / "record.json", "pat")
+    failed = {"phase": "imu_noise", "name": "gyro <b>x</b> ARW", "value": 0.31, "low": None, "high": 0.2,
+              "unit": "deg/rt-h", "outcome": "FAIL"}
+    service.live.finish(Verdict("FAIL", "1 measurement(s) outside their limits", [failed], report=True))
+    page = TestClient(create_app(service, Authenticator(None, "pat"), "emulated")).get("/run").text
+    verdict = page.split('<section class="verdict fail" data-outcome="FAIL">', 1)[1].split("</section>", 1)[0]
+    assert '<div class="big">FAIL</div>' in verdict and "outside their limits" in verdict
+    assert "gyro &lt;b&gt;x&lt;/b&gt; ARW" in verdict and "<td>0.31</td>" in verdict and "<td>0.2</td>" in verdict
+    assert 'href="/runs/TT-000001/report"' in verdict
+
+
 def test_the_pages_carry_a_content_security_policy(client):
     response = client.get("/", headers=_basic("olga"))
     assert "script-src" not in response.headers["content-security-policy"]  # default-src 'self' covers scripts

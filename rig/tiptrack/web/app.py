@@ -263,7 +263,7 @@ def create_app(service: StationService, auth: Authenticator, station_name: str,
         if service.busy and service.runner is not None:  # the server stops: the run ends ABORTED, safe
             logger.warning("the station interface stops: aborting the run in progress")
             try:
-                service.abort("the station interface stopping")
+                service.abort("server", source="the station interface stopping")
             except TipTrackError:
                 pass
             await asyncio.to_thread(service.wait_idle, shutdown_timeout_s)

@@ -121,11 +121,13 @@ class StationService:
         finally:
             root.removeHandler(live.handler)
 
-    def abort(self, by: str) -> None:
+    def abort(self, by: str, source: str | None = None) -> None:
+        """Abort the run in progress: the record's reason is ``aborted by SOURCE`` (default: ``BY at the station
+        interface``)."""
         runner, operator = self.runner, self.operator
         if runner is None or not self.busy or self.rehoming:
             raise InputError("no run is in progress", where="abort", value=by)
-        reason = f"{by} at the station interface"
+        reason = source or f"{by} at the station interface"
         if self.live is not None:
             self.live.aborting = reason
             self.live.bump()
