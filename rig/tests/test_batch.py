@@ -211,3 +211,20 @@ def test_the_results_database_has_every_unit_with_its_batch_and_slot(batch: dict
                           "ON unit.serial = run.unit_serial ORDER BY unit.serial").fetchall()
     assert rows == [("TT-000301", "LOT-1", "1", "PASS"), ("TT-000302", "LOT-1", "2", "FAIL"),
                     ("TT-000303", "LOT-1", "3", "ERROR")]
+
+
+def test_the_operator_takes_one_slots_tool_out_and_moves_that_one() -> None:
+    """A ``confirm`` prompt with a slot (what a batch asks before a tool's own phases) puts the tool in hand back
+    in its slot and takes that slot's tool: the later moves move it, its own IMU with it."""
+    config = load_station("emulated-fixture")
+    config = config.model_copy(update={"slots": config.slots[:3]})
+    with open_station(config, seed=5) as station:
+        hands, tools = station.emulator.hands, station.emulator.slot_tools  # the emulator's hands: tests only
+        assert len({id(tool) for tool in tools.values()}) == 3
+        hands.act("confirm", {"slot": "2", "tool_serial": "TT-000002"})
+        hands.act("move_tool", {"place": "pivot"})
+        assert {name: tool.mount_kind for name, tool in tools.items()} == {"1": "table", "2": "pivot", "3": "table"}
+        hands.act("confirm", {"slot": "3"})
+        hands.act("move_tool", {"place": "stage"})
+        assert {name: tool.mount_kind for name, tool in tools.items()} == {"1": "table", "2": "table", "3": "stage"}
+        assert not station.emulator.bench.slot_imus["3"].on_table and station.emulator.bench.slot_imus["2"].on_table

@@ -19,7 +19,9 @@ the operator aborts; ``ignore``: no answer, the prompt times out). The actions:
   stage's drives move it, tool_motion.py "Kinematics on the stage").
 * ``seat_tool`` at ``pivot``: still for 2 s from the answer, then the pivoting program (a hand pivoting a pen,
   tool_motion.WristProgram.pivoting).
-* ``scan_serial``: the label on the tool in the world; ``confirm``: done.
+* ``scan_serial``: the label on the tool in the world; ``confirm``: done; with a ``slot`` parameter (a
+  multi-slot fixture, ``slot_tools``), the tool in hand goes back to its slot and that slot's tool is taken: the
+  later actions move it.
 
 The cameras render the tool while it is at the pivot or on the stage (in their view), nothing while it is on the
 table inside the chamber.
@@ -51,6 +53,9 @@ class BenchHands:
         self.seed = seed
         # the other slots' units of a multi-slot fixture: the fixture turns as one, every unit with it
         self.fixture_imus: list[Any] = []
+        # a multi-slot fixture's tools by slot, (IMU, tool) each: ``confirm`` with a ``slot`` takes that one in hand
+        self.slot_tools: dict[str, tuple[Any, ToolMotion]] = {}
+        self._fixture_units: list[tuple[Any, ToolMotion]] = [(imu, tool)]
         self.log: list[dict[str, Any]] = []  # every action carried out: {t_ns, action, parameters, answer}
         self._behaviours: dict[str, deque[str]] = {}
 
@@ -92,10 +97,13 @@ class BenchHands:
         if self.tool.mount_kind != "table":  # the IMU is turned in its fixture: the tool is on the table
             self.tool.mount("table", self.world.clock.now_s())
             self._show(False)
-        self.imu.remount(matrix)
-        for unit in self.fixture_imus:
-            unit.remount(matrix)
-        self.tool.remount_on_table(matrix)
+        units = list(self.slot_tools.values()) or self._fixture_units
+        for imu, tool in units:
+            imu.remount(matrix)
+            tool.remount_on_table(matrix)
+        if not self.slot_tools:
+            for unit in self.fixture_imus:
+                unit.remount(matrix)
         return "done"
 
     def _move_tool(self, parameters: dict[str, Any]) -> str:
@@ -125,6 +133,12 @@ class BenchHands:
         return self.tool_serial
 
     def _confirm(self, parameters: dict[str, Any]) -> str:
+        slot = parameters.get("slot")
+        if slot is not None and str(slot) in self.slot_tools:  # take that slot's tool out of the fixture
+            if self.tool.mount_kind != "table":
+                self.tool.mount("table", self.world.clock.now_s())  # the one in hand back into its slot
+            self._show(False)
+            self.imu, self.tool = self.slot_tools[str(slot)]
         return "done"
 
     def _show(self, visible: bool) -> None:

@@ -81,6 +81,11 @@ class EmulatedStation:
         self.backdoor.tool = self.tool
         self.hands = BenchHands(self.world, self.bench.imu, self.tool, tool_serial=self.spec.label, seed=self.spec.seed)
         self.hands.fixture_imus = [u for u in self.bench.slot_imus.values() if u is not self.bench.imu]
+        # a multi-slot fixture: every slot's unit is in a tool of its own (drawn from the unit's seed)
+        self.slot_tools: dict[str, ToolMotion] = {
+            name: (self.tool if unit is self.bench.imu else self._tool(unit, int(unit.config.seed)))
+            for name, unit in self.bench.slot_imus.items()}
+        self.hands.slot_tools = {name: (self.bench.slot_imus[name], tool) for name, tool in self.slot_tools.items()}
         self.backdoor.hands = self.hands
         self.cameras: Any = None  # the emulated camera set, once the camera hook starts one
         self._camera_endpoint: dict[str, Any] = _no_cameras()
@@ -88,10 +93,12 @@ class EmulatedStation:
         self._socket: BackdoorSocket | None = None
         self._started = False
 
-    def _tool(self) -> ToolMotion:
-        """The tool in the world, built as drawn plus its own offsets (seeded), its IMU the bench's, on the table."""
-        mount = self.bench.imu.config.mount
-        geometry = ToolGeometry.drawn(self.spec.seed)
+    def _tool(self, imu: Any = None, seed: int | None = None) -> ToolMotion:
+        """The tool in the world, built as drawn plus its own offsets (seeded), its IMU the bench's (or ``imu``, a
+        slot's unit, with its ``seed``), on the table."""
+        imu = imu if imu is not None else self.bench.imu
+        mount = imu.config.mount
+        geometry = ToolGeometry.drawn(self.spec.seed if seed is None else seed)
         if any(self.spec.tip_offset_change_m):
             moved = np.add(geometry.tip_offset_b, self.spec.tip_offset_change_m)
             geometry = replace(geometry, tip_offset_b=tuple(float(v) for v in moved))  # type: ignore[arg-type]
@@ -102,7 +109,7 @@ class EmulatedStation:
             platform_from_imu=np.asarray(mount.platform_from_imu, dtype=float),
             lever_arm_platform_m=np.asarray(mount.lever_arm_m, dtype=float), lock=self.world.lock)
         with self.world.lock:
-            self.bench.imu.attach_tool(tool)
+            imu.attach_tool(tool)
         return tool
 
     # ------------------------------------------------------------------------------------------ life cycle

@@ -346,7 +346,8 @@ class BatchRunner:
         def opener(config: Any, **kwargs: Any) -> Any:
             log = kwargs.get("prompt_log")
             operator = RecordingOperator(station.operator, station.clock, log) if log is not None else station.operator
-            view = ReplayStation(station, unit.slot, tape, first_slot=self._used.slots[0].name, operator=operator,
+            view = ReplayStation(station, unit.slot, tape, first_slot=self._used.slots[0].name, serial=unit.serial,
+                                 operator=operator,
                                  fixture=OperatorFixture(operator, timeout_s=station.prompt_timeout_s), dead=dead)
             view.prompt_log = log
             return view

@@ -28,7 +28,7 @@ from typing import Any, BinaryIO
 
 import numpy as np
 
-from tiptrack.devices.interfaces import ImuBatch
+from tiptrack.devices.interfaces import ImuBatch, Prompt
 from tiptrack.errors import TipTrackError
 from tiptrack.station.report import SafeReport, SafeResult, SelfCheckReport
 
@@ -310,8 +310,9 @@ class ReplayStation:
     runner wraps to log them in the unit's record)."""
 
     def __init__(self, station: Any, slot: str, tape: Path, *, first_slot: str, operator: Any = None,
-                 fixture: Any = None, dead: str | None = None) -> None:
-        self._station, self.slot, self.dead = station, slot, dead
+                 fixture: Any = None, dead: str | None = None, serial: str = "") -> None:
+        self._station, self.slot, self.dead, self.serial = station, slot, dead, serial
+        self._taken = False  # the operator has taken this unit's tool out of the fixture
         self._own_imu = "imu" if slot == first_slot else f"imu@{slot}"  # its name in the station's self-check
         self._player = _Player(tape, slot)
         self.replaying = False
@@ -356,8 +357,15 @@ class ReplayStation:
         self.replaying = False
 
     def go_live(self) -> None:
-        """The tool's own phases: the station's devices and clock from now on."""
+        """The tool's own phases: the station's devices and clock from now on; first the operator takes this
+        unit's tool out of its slot (a ``confirm`` prompt with the ``slot`` and the ``tool_serial``)."""
         self.replaying = self.shared_part = False
+        if not self._taken:
+            self._operator.prompt(Prompt(
+                "confirm", f"Take tool {self.serial} out of slot {self.slot} of the fixture; the next steps are "
+                "for it. Press Enter to confirm.", parameters={"slot": self.slot, "tool_serial": self.serial},
+                timeout_s=self._station.prompt_timeout_s))
+            self._taken = True
 
     def self_check(self) -> SelfCheckReport:
         """The batch's self-check as this unit's: the shared devices and this slot's IMU (as ``imu``)."""
