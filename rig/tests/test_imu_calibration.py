@@ -168,13 +168,16 @@ def _noisy_draws(truth: ImuCalibration, spec: object, draws: int, seed: int
 def test_the_bias_process_fit_reports_honest_sigmas_where_a_random_walk_does_not() -> None:
     """Monte Carlo over 40 draws of the spec's own noise: the squared errors of the scale factors and of the
     test-mean biases, over their reported variances, average 1 (the chi-square band of 40 x 6 terms) for the
-    fit that carries the bias process, and far more for a random-walk fit of the test-scale rate."""
+    fit that carries the bias process, and far more for a random-walk fit of the test-scale rate; so do the
+    misalignments' (40 x 12 terms)."""
     spec, truth = _ambient_truth(7)
     draws = _noisy_draws(truth, spec, 40, seed=11)
     gyro_process, accel_process = BiasProcess.from_spec(spec.gyro), BiasProcess.from_spec(spec.accel)
 
-    def normalised(**fit_options: object) -> np.ndarray:
-        z2 = []
+    def normalised(**fit_options: object) -> tuple[np.ndarray, np.ndarray]:
+        """Squared normalised errors of every draw's fit: the scale factors and biases, and the matrix'
+        off-diagonal terms (the misalignments the record reports with their sigmas)."""
+        diagonal, off_diagonal = [], []
         for windows, true_gyro, true_accel in draws:
             fit = fit_imu(windows, **fit_options)
             for triad_fit, estimate, true_matrix, true_bias in (
@@ -183,15 +186,22 @@ def test_the_bias_process_fit_reports_honest_sigmas_where_a_random_walk_does_not
             ):
                 sigma = dict(zip(triad_fit.names, triad_fit.sigma()))
                 for i, axis in enumerate("xyz"):
-                    z2.append(((estimate.matrix[i, i] - true_matrix[i, i]) / sigma[f"M{axis}{axis}"]) ** 2)
-                    z2.append(((estimate.bias[i] - true_bias[i]) / sigma[f"b{axis}"]) ** 2)
-        return np.array(z2)
+                    diagonal.append(((estimate.matrix[i, i] - true_matrix[i, i]) / sigma[f"M{axis}{axis}"]) ** 2)
+                    diagonal.append(((estimate.bias[i] - true_bias[i]) / sigma[f"b{axis}"]) ** 2)
+                    for j, other in enumerate("xyz"):
+                        if i != j:
+                            off_diagonal.append(((estimate.matrix[i, j] - true_matrix[i, j])
+                                                 / sigma[f"M{axis}{other}"]) ** 2)
+        return np.array(diagonal), np.array(off_diagonal)
 
-    honest = normalised(gyro_process=gyro_process, accel_process=accel_process)
+    honest, off_diagonal = normalised(gyro_process=gyro_process, accel_process=accel_process)
     # 240 terms, correlated in pairs at most: the mean of chi-square(1) terms is 1 +- 0.13 (1 sigma, with the
     # correlation); the band is +-3.5 of those
     assert 0.55 < honest.mean() < 1.45, honest.mean()
-    walk = normalised(gyro_bias_walk=(0.0012 * math.pi / 180.0) ** 2, accel_bias_walk=(0.025e-3 * G) ** 2)
+    # the 480 off-diagonal terms, which the bias process hardly touches: 1 +- 0.065 (1 sigma); +-4 of those
+    assert off_diagonal.size == 40 * 12
+    assert 0.74 < off_diagonal.mean() < 1.26, off_diagonal.mean()
+    walk, _ = normalised(gyro_bias_walk=(0.0012 * math.pi / 180.0) ** 2, accel_bias_walk=(0.025e-3 * G) ** 2)
     assert walk.mean() > 1.5 * honest.mean(), (walk.mean(), honest.mean())
 
 
