@@ -62,7 +62,7 @@ def test_a_short_run_driven_from_the_browser_passes_and_a_second_page_follows_it
     second.goto(server.url + "/run")
     prompt = page.locator("#prompt .prompt[data-action=scan_serial]")
     prompt.wait_for(timeout=RUN_TIMEOUT_MS)
-    assert second.locator("#prompt .prompt[data-action=scan_serial]").count() == 1  # the same prompt on both
+    second.locator("#prompt .prompt[data-action=scan_serial]").wait_for(timeout=10_000)  # the same prompt on both
     page.locator("#answer").fill("TT-000011")
     shot(page, "prompt")
     page.locator("#answer-submit").click()

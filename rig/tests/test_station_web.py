@@ -29,7 +29,7 @@ from tiptrack.web.service import StationService, StationSettings
 PASSWORDS = {"olga": "o-secret", "tom": "t-secret", "erin": "e-secret"}
 ROLES = {"olga": "operator", "tom": "technician", "erin": "engineer"}
 GET_ROUTES = ["/", "/run", "/history", "/station", "/api/state", "/runs/TT-000001/report", "/static/station.js",
-              "/favicon.ico"]
+              "/favicon.ico", "/no-such-page"]
 POST_ROUTES = ["/api/start", "/api/answer", "/api/abort", "/api/rehome", "/api/sequence"]
 
 
@@ -187,6 +187,8 @@ def test_every_route_refuses_a_request_without_or_with_wrong_credentials(client)
     for route in POST_ROUTES:
         assert client.post(route, json={}).status_code == 401, route
     assert client.get("/", headers=_basic("olga")).status_code == 200
+    missing = client.get("/no-such-page<b>", headers=_basic("olga"))
+    assert missing.status_code == 404 and "/no-such-page&lt;b&gt;" in missing.text
 
 
 def test_a_state_changing_request_needs_its_users_csrf_token(client):

@@ -137,6 +137,10 @@ class StationApp:
             return HTMLResponse(self.env.get_template("missing.html").render(serial=serial), status_code=404)
         return FileResponse(path, media_type="text/html")
 
+    async def not_found(self, request: Request, user: User) -> Response:
+        return HTMLResponse(self.env.get_template("missing.html").render(serial=None, path=request.url.path),
+                            status_code=404)
+
     async def favicon(self, request: Request, user: User) -> Response:
         return FileResponse(HERE / "static" / "icon.svg", media_type="image/svg+xml")
 
@@ -278,5 +282,6 @@ def create_app(service: StationService, auth: Authenticator, station_name: str,
         Route("/api/rehome", g(app.rehome, "technician"), methods=["POST"]),
         Route("/api/sequence", g(app.sequence, "engineer"), methods=["POST"]),
         Mount("/static", app=guarded_static),
+        Route("/{path:path}", g(app.not_found), methods=["GET", "POST", "PUT", "DELETE", "PATCH"]),  # after auth
     ]
     return Starlette(routes=routes, lifespan=lifespan)
