@@ -228,3 +228,52 @@ def test_the_operator_takes_one_slots_tool_out_and_moves_that_one() -> None:
         hands.act("move_tool", {"place": "stage"})
         assert {name: tool.mount_kind for name, tool in tools.items()} == {"1": "table", "2": "table", "3": "stage"}
         assert not station.emulator.bench.slot_imus["3"].on_table and station.emulator.bench.slot_imus["2"].on_table
+
+
+# ------------------------------------------------------------------------------------------------ replay
+def _tape(path: Path, calls: list[tuple[str, str, tuple[Any, ...], Any]]) -> Path:
+    from tiptrack.run.batch_tape import TapeWriter, _key
+
+    tape = TapeWriter(path)
+    tape.write(("mark", "phase", "soak", 0))
+    for device, name, args, result in calls:
+        tape.write(("call", device, name, _key(args, {}), None, result))
+    tape.write(("mark", "phase_end", "soak", 99, []))
+    tape.close()
+    return path
+
+
+def _replay(path: Path) -> Any:
+    from types import SimpleNamespace
+
+    from tiptrack.run.batch_tape import ReplayStation
+
+    live = SimpleNamespace(clock=None, table=object(), chamber=object(), slot_imus={"1": None}, operator=None,
+                           fixture=None, stage=None, cameras=None, prompt_timeout_s=1.0)
+    view = ReplayStation(live, "1", path, first_slot="1")
+    view.begin("soak")
+    return view
+
+
+WAIT = [("clock", "now_ns", (), 1), ("imu", "temperature_c", (), 25.3), ("clock", "sleep", (30.0,), None),
+        ("clock", "now_ns", (), 2), ("imu", "temperature_c", (), 25.1), ("table", "move_to", (2, 45.0), None)]
+
+
+def test_a_replay_that_stops_waiting_sooner_skips_the_leads_remaining_polls(tmp_path: Path) -> None:
+    view = _replay(_tape(tmp_path / "t", WAIT))
+    assert view.clock.now_ns() == 1 and view.imu.temperature_c() == 25.3  # stable for this unit already
+    view.table.move_to(2, 45.0)  # the lead waited one poll more: skipped
+    assert view.end("soak") == [] and view.clock.now_ns() == 99
+
+
+def test_a_replay_that_asks_what_the_batch_did_not_stops_naming_the_call(tmp_path: Path) -> None:
+    from tiptrack.run.batch_tape import ReplayDiverged
+
+    view = _replay(_tape(tmp_path / "t", WAIT))
+    with pytest.raises(ReplayDiverged, match=r"table\.move_to\(\(2, 30\.0\).*where the batch asked table\.move_to"):
+        view.table.move_to(2, 30.0)
+    view = _replay(_tape(tmp_path / "u", WAIT))
+    view.clock.now_ns(), view.imu.temperature_c(), view.clock.sleep(30.0)
+    view.clock.now_ns(), view.imu.temperature_c()
+    with pytest.raises(ReplayDiverged, match=r"clock\.sleep.*where the batch asked table\.move_to"):
+        view.clock.sleep(30.0)  # this unit would wait longer than the lead did

@@ -8,9 +8,11 @@ self-check). The procedure sees the first answering slot's data. Then each unit'
 calls the same entry points on ``ReplayStation``, which answers every call from the unit's own tape: the
 per-unit fitting code runs on the unit's own stream; the table's motion is the one it made.
 
-A replay is checked call by call (the device and the method, and the arguments where they are small): a unit
-whose data would have sent the procedure another way (e.g. a temperature wait that ends a poll earlier) stops
-with an ERROR naming the call, never with another unit's answers. A slot whose IMU raised in the lead pass (it
+A replay is checked call by call (the device and the method, and the arguments where they are small). A unit
+whose own wait loop ends sooner than the lead's skips the lead's remaining polls of it (``IDLE_POLLS``: the time,
+the IMU temperature, the sleeps; the station waited on for the lead meanwhile); a unit whose data would send the
+procedure any other way (a longer wait, another move) stops with an ERROR naming the call, never with another
+unit's answers. A slot whose IMU raised in the lead pass (it
 stopped answering) gets that error in its replay, at that call: that unit ends ERROR; the others go on.
 
 Tapes are pickles on disk, one per slot, written and read as a stream (a long thermal phase's IMU data is not
@@ -33,6 +35,9 @@ from tiptrack.errors import TipTrackError
 from tiptrack.station.report import SafeReport, SafeResult, SelfCheckReport
 
 READ_CHUNK = 25  # samples per fan-out sub-read: one long stream step of the emulated world at 100 Hz
+# the calls of a wait loop (polls of the time and the IMU's temperature, sleeps): a replay whose procedure stops
+# waiting sooner than the lead's skips the rest of them (the station waited on for the lead meanwhile)
+IDLE_POLLS = {("clock", "now_ns"), ("clock", "now_s"), ("clock", "sleep"), ("imu", "temperature_c")}
 
 
 class ReplayDiverged(TipTrackError):
@@ -242,6 +247,7 @@ class _Player:
         self.slot = slot
         self._events = read_tape(path)
         self._pending: tuple[Any, ...] | None = None
+        self.skipped_polls = 0  # wait-loop calls of the lead's that this unit's procedure did not make
         first = self.peek()
         self.t_ns = int(first[3]) if first is not None and first[:2] == ("mark", "phase") else 0  # the lead's time
 
@@ -275,6 +281,18 @@ class _Player:
             raise ReplayDiverged(f"slot {self.slot}: {device}.{name}: the batch's phase made no more calls here "
                                  "(the unit's data sent the procedure another way)")
         _, recorded_device, recorded_name, recorded_key, raised, result = event
+        skipped = 0
+        while (recorded_device, recorded_name) != (device, name) and (recorded_device, recorded_name) in IDLE_POLLS:
+            if recorded_device == "clock" and recorded_name == "now_ns" and raised is None:
+                self.t_ns = int(result)
+            following = self.peek()
+            if following is None or following[0] == "mark":
+                break
+            event = self._next()
+            _, recorded_device, recorded_name, recorded_key, raised, result = event  # type: ignore[misc]
+            skipped += 1
+        if skipped:
+            self.skipped_polls += skipped
         if (recorded_device, recorded_name) != (device, name) or (key != recorded_key and "<" not in key + recorded_key):
             raise ReplayDiverged(f"slot {self.slot}: the procedure asked {device}.{name}{key[:120]} where the batch "
                                  f"asked {recorded_device}.{recorded_name}{recorded_key[:120]}")
