@@ -1,6 +1,7 @@
 """The station interface off loopback, in a real browser (Playwright driving the Debian chromium): ``tiptrack
 station serve --bind 0.0.0.0 --users FILE``: every route refuses a request without credentials, an operator cannot
-reach an engineer's action, and a serial with markup is shown as text (no element made of it, no script run).
+reach an engineer's action, and a serial with markup is shown as text (no element made of it, no script run);
+an operator aborts a run at its prompt and resumes it to PASS (the start page's resume box).
 The rules in detail, without a browser: rig/tests/test_station_web.py."""
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import pytest
 from tiptrack.web.auth import hash_password
 from tiptrack_testing.station_browser import VIEWPORT, StationServer, launch_chromium, watched
 
-pytestmark = pytest.mark.module_cost(10)
+pytestmark = pytest.mark.module_cost(20)
 
 
 @pytest.fixture(scope="module")
@@ -91,3 +92,35 @@ def test_off_loopback_credentials_roles_and_markup_are_enforced(off_loopback, br
     assert dialogs == []
     assert [e for e in errors if "400" not in e] == []  # the refused start is a 400, which the console reports
     context.close()
+
+
+def test_an_operator_aborts_at_the_prompt_and_resumes_the_run_to_pass(off_loopback, browser):
+    server, passwords = off_loopback
+    server.wait_listening()
+    context = browser.new_context(viewport=VIEWPORT, http_credentials={"username": "olga",
+                                                                       "password": passwords["olga"]})
+    page, errors = watched(context)
+    page.goto(server.url + "/")
+    page.locator("#serial").fill("TT-000014")
+    page.keyboard.press("Enter")
+    page.wait_for_url("**/run")
+    page.locator("#prompt .prompt[data-action=scan_serial]").wait_for(timeout=60_000)
+    page.locator("#abort").click()
+    page.locator("#verdict .verdict[data-outcome=ABORTED]").wait_for(timeout=60_000)
+    assert "olga at the station interface" in page.locator("#verdict .reason").inner_text()
+    page.goto(server.url + "/")
+    page.locator("#serial").fill("TT-000014")
+    page.keyboard.press("Enter")  # without resume: the run folder is there, refused with what to do
+    page.locator("#message", has_text="--resume").wait_for()
+    page.locator("#resume").check()
+    page.locator("#start").click()
+    page.wait_for_url("**/run")
+    page.locator("#answer").fill("TT-000014", timeout=60_000)
+    page.keyboard.press("Enter")
+    page.locator("#verdict .verdict[data-outcome]").wait_for(timeout=60_000)
+    assert page.locator("#verdict .big").inner_text() == "PASS"
+    assert [e for e in errors if "400" not in e] == []  # the refused start is a 400, which the console reports
+    context.close()
+    status, state = _request(server.url + "/api/state", user=("olga", passwords["olga"]))
+    prompts = json.loads(state)["run"]["prompts"]
+    assert [(p["outcome"], p["by"]) for p in prompts] == [("answered", "olga")]

@@ -164,7 +164,9 @@ def client(users_file, tmp_path_factory) -> TestClient:
     service = StationService(StationSettings(RunSettings(tool_serial="", out=out, phases=("self_check",),
                                                          operator="web")), _no_station)
     auth = Authenticator(load_users(users_file), "nobody")
-    return TestClient(create_app(service, auth, "emulated"))
+    test_client = TestClient(create_app(service, auth, "emulated"))
+    test_client.app_service = service  # type: ignore[attr-defined]
+    return test_client
 
 
 def _basic(name: str) -> dict[str, str]:
@@ -210,6 +212,17 @@ def test_an_operator_cannot_reach_a_technicians_or_an_engineers_action(client):
     assert "self_check, imu_noise" in client.get("/", headers=_basic("olga")).text
     bad = client.post("/api/sequence", json={"phases": "self_check,<b>x</b>"}, headers=engineer)
     assert bad.status_code == 400 and "--phases" in bad.json()["error"] and "<b>x</b>" in bad.json()["error"]
+
+
+def test_a_technician_passes_the_rehome_gate_and_a_busy_station_refuses_it(client):
+    service = client.app_service
+    technician = {**_basic("tom"), "X-CSRF-Token": _csrf(client, "tom")}
+    service.rehoming = True  # busy: the request passes the role and CSRF checks and is refused by the station
+    try:
+        response = client.post("/api/rehome", json={}, headers=technician)
+    finally:
+        service.rehoming = False
+    assert response.status_code == 400 and "busy" in response.json()["error"]
 
 
 def test_a_serial_with_markup_is_refused_and_shown_as_text(client):

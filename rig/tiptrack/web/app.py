@@ -220,7 +220,13 @@ class StationApp:
         return JSONResponse({"ok": True, **(result or {})})
 
     async def start(self, request: Request, user: User) -> Response:
-        return await self._act(request, lambda b: {"serial": self.service.start(b.get("serial", ""), user.name).serial})
+        def act(body: dict[str, str]) -> dict[str, str]:
+            resume = body.get("resume", "false")
+            if resume not in ("true", "false"):
+                raise TipTrackError(f"resume: true or false, not {resume!r}")
+            return {"serial": self.service.start(body.get("serial", ""), user.name, resume == "true").serial}
+
+        return await self._act(request, act)
 
     async def answer(self, request: Request, user: User) -> Response:
         def act(body: dict[str, str]) -> None:

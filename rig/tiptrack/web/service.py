@@ -71,8 +71,9 @@ class StationService:
         return select_phases(self.registry, self.sequence.phases, self.settings.base.skip)
 
     # ------------------------------------------------------------------------------------------- runs
-    def start(self, serial: str, by: str) -> LiveRun:
-        """Start the run of ``serial``; InputError for a bad serial, a run in progress, or an existing run."""
+    def start(self, serial: str, by: str, resume: bool = False) -> LiveRun:
+        """Start the run of ``serial`` (``resume``: continue its ABORTED, ERROR or INCONCLUSIVE run, as ``tiptrack
+        run --resume``); InputError for a bad serial, a run in progress, or an existing run without ``resume``."""
         serial = (serial or "").strip()
         try:
             check_tool_serial(serial)
@@ -84,7 +85,8 @@ class StationService:
                 raise InputError("the station is busy (a run or a re-homing is in progress)", where="serial",
                                  value=serial)
             settings = dataclasses.replace(self.settings.base, tool_serial=serial, operator_name=by,
-                                           phases=self.sequence.phases, limits=self.sequence.limits)
+                                           phases=None if resume else self.sequence.phases,
+                                           limits=self.sequence.limits, resume=resume)
             operator = WebOperator()
             live = LiveRun(serial, settings.out / serial / "record.json", by)
             operator.on_change = live.bump

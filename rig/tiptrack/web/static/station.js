@@ -29,7 +29,8 @@
     start.addEventListener("submit", async function (event) {
       event.preventDefault();
       const serial = document.getElementById("serial");
-      const reply = await post("/api/start", {serial: serial.value});
+      const resume = document.getElementById("resume");
+      const reply = await post("/api/start", {serial: serial.value, resume: resume && resume.checked ? "true" : "false"});
       if (reply.ok) window.location.assign("/run");
       else { serial.select(); }
     });
