@@ -277,3 +277,19 @@ def test_a_replay_that_asks_what_the_batch_did_not_stops_naming_the_call(tmp_pat
     view.clock.now_ns(), view.imu.temperature_c()
     with pytest.raises(ReplayDiverged, match=r"clock\.sleep.*where the batch asked table\.move_to"):
         view.clock.sleep(30.0)  # this unit would wait longer than the lead did
+
+
+def test_sigterm_in_the_shared_phases_aborts_every_unit_and_leaves_the_station_safe(tmp_path: Path) -> None:
+    import signal
+
+    def terminated(context: Any) -> Any:
+        signal.raise_signal(signal.SIGTERM)  # as `kill` would, while the batch's noise phase is being set up
+
+    registry = [replace(p, make_config=terminated) if p.name == "imu_noise" else p for p in default_registry()]
+    outcome = run_batch(BatchSettings(batch="TT-000601..TT-000602", out=tmp_path, seed=2,
+                                      phases=("self_check", "imu_noise")), registry, open_station)
+    document = json.loads((outcome.folder / "batch.json").read_text())
+    assert outcome.outcome == "ABORTED" and outcome.exit_code == 2
+    assert [u["outcome"] for u in document["units"]] == ["ABORTED", "ABORTED"]
+    assert "SIGTERM" in document["aborted"] and document["station_safe"] is True
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handlers are the process' own again

@@ -51,7 +51,8 @@ from tiptrack.run.runner import (
     merge_sections,
     select_phases,
 )
-from tiptrack.run.safety import default_state_dir, latch_path, refuse_if_broken, set_latch, teardown
+from tiptrack.run.phases import Aborted
+from tiptrack.run.safety import AbortSignals, default_state_dir, latch_path, refuse_if_broken, set_latch, teardown
 from tiptrack.run.batch_tape import Recorder, RecordingStation, ReplayStation
 from tiptrack.run.traceability import Product
 from tiptrack.station.config import StationConfig, load_station
@@ -249,9 +250,11 @@ class BatchRunner:
                                   "prompt_log": lead_prompts.append}
         if config.emulated:
             kwargs.update(seed=s.seed if s.seed is not None else 1, speed=s.speed)
-        station = self.open_station(used, **kwargs)
         units_out: list[dict[str, Any]] = []
         recorder: Recorder | None = None
+        signals = AbortSignals()  # Ctrl-C / SIGTERM in the shared phases: Aborted, then the teardown
+        signals.__enter__()
+        station = self.open_station(used, **kwargs)
         try:
             if self.on_open is not None:
                 self.on_open(station)
@@ -268,10 +271,24 @@ class BatchRunner:
                         logger.warning("batch: %s", error)
             document["shared"] = {"station_time_s": shared_s, "fault": fault, "dead_slots": dict(recorder.dead)}
             for unit in plan.units:
+                if document.get("aborted"):  # a signal stopped an earlier unit's run: the batch stops with it
+                    units_out.append({"serial": unit.serial, "slot": unit.slot, "unit_profile": unit.unit,
+                                      "outcome": "ABORTED", "reason": f"not run: {document['aborted']}",
+                                      "tool_station_time_s": 0.0})
+                    continue
                 units_out.append(self._unit(unit, station, station_file, plan, selection, folder,
                                             recorder.dead.get(unit.slot), latch))
+                if units_out[-1]["outcome"] == "ABORTED" and "aborted by SIG" in str(units_out[-1].get("reason")):
+                    document["aborted"] = units_out[-1]["reason"]
+        except Aborted as stop:
+            document["aborted"] = str(stop)
+            units_out = [{"serial": u.serial, "slot": u.slot, "unit_profile": u.unit, "outcome": "ABORTED",
+                          "reason": f"{stop} in the batch's shared phases", "tool_station_time_s": 0.0}
+                         for u in plan.units]
         finally:
-            result = teardown(station, s.teardown_timeout_s)
+            with signals.shield():
+                result = teardown(station, s.teardown_timeout_s)
+            signals.__exit__(None, None, None)
             # a faulted unit's IMU does not answer its stop either: recorded, but it leaves nothing unsafe
             faulted = {("imu" if used.slots[0].name == slot else f"imu@{slot}"): why
                        for slot, why in (recorder.dead.items() if recorder is not None else ())}
@@ -322,6 +339,9 @@ class BatchRunner:
                 if hasattr(result, "to_calibration"):
                     merge_sections(context.calibration, result.to_calibration() or {})
                 self.ui.phase_ended(phase.name, "DONE")
+            except Aborted:
+                self.ui.phase_ended(phase.name, "ABORTED")
+                raise
             except Exception as error:  # noqa: BLE001 - judged per unit on replay; a station fault stops the batch
                 logger.warning("batch: lead pass of %s: %s: %s", phase.name, type(error).__name__, error)
                 self.ui.phase_ended(phase.name, "ERROR")
