@@ -173,7 +173,7 @@ class StationApp:
             return {"run": None, "busy": self.service.busy}
         return {"busy": self.service.busy, "run": {
             "serial": live.serial, "started_by": live.started_by, "version": live.version,
-            "phases": [vars(p) for p in live.phases], "measurements": live.measurements, "log": list(live.notes),
+            "phases": [vars(p) for p in live.phases], "measurements": live.measurements, "log": live.log_lines(),
             "prompt": operator.current.to_json() if operator is not None and operator.current is not None else None,
             "prompts": [p.to_json() for p in operator.history] if operator is not None else [],
             "verdict": vars(live.verdict) if live.verdict is not None else None, "aborting": live.aborting}}

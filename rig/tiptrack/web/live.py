@@ -77,8 +77,14 @@ class LiveRun:
             return self.version
 
     def log(self, line: str) -> None:
-        self.notes.append(line)
+        with self.changed:
+            self.notes.append(line)
         self.bump()
+
+    def log_lines(self) -> list[str]:
+        """The log tail, copied (lines arrive from the run's threads while a page is rendered)."""
+        with self.changed:
+            return list(self.notes)
 
     def _phase(self, name: str) -> PhaseView | None:
         return next((p for p in self.phases if p.name == name), None)
