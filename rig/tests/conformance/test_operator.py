@@ -14,7 +14,9 @@ Implementations, each with the bench side that answers it:
   builds it);
 * a person at a terminal (TerminalOperator) on a pseudo-terminal, and on a pair of pipes: the test types the
   answers into the terminal's input (a real file descriptor, so that the operator's select-based wait and its
-  timeout run); the terminal's timeout is wall time (its clock is the wall clock here).
+  timeout run); the terminal's timeout is wall time (its clock is the wall clock here);
+* a person at the station interface (tiptrack.web.operator.WebOperator): the test answers or aborts the prompt
+  shown as the interface's requests do (``answer(id, value, by)``, ``abort(reason)``), from another thread.
 """
 
 from __future__ import annotations
@@ -197,12 +199,52 @@ def _terminal_on_pipes(request: pytest.FixtureRequest) -> Iterator[OperatorUnder
         os.close(output_read)
 
 
+# --------------------------------------------------------------------------------------------- web
+@contextmanager
+def _web(request: pytest.FixtureRequest) -> Iterator[OperatorUnderTest]:
+    from tiptrack.web.operator import WebOperator
+
+    def when_shown(act: Callable[[WebOperator], None]) -> Callable[[Prompt], None]:
+        def start(_prompt: Prompt) -> None:
+            web = under_test.operator
+            assert isinstance(web, WebOperator)
+
+            def wait_then_act() -> None:
+                deadline = time.monotonic() + 10.0
+                while web.current is None and time.monotonic() < deadline:
+                    time.sleep(0.005)
+                time.sleep(TYPING_DELAY_S)
+                act(web)
+
+            thread = threading.Thread(target=wait_then_act, name="browser")
+            thread.start()
+            under_test.finish.append(thread.join)
+
+        return start
+
+    def click(web: WebOperator) -> None:
+        shown = web.current
+        assert shown is not None
+        web.answer(shown.id, TYPED_SERIAL if shown.expects_text else "", "olga")
+
+    def reset() -> None:
+        under_test.operator = WebOperator(clock)  # an abort ends the run's operator for good: a new run's
+
+    clock = WallClock()
+    under_test = OperatorUnderTest(
+        WebOperator(clock), clock=clock, timeout_s=0.5, serial=lambda: TYPED_SERIAL, answer=when_shown(click),
+        abort=when_shown(lambda web: web.abort("aborted by olga at the station interface")), ignore=_nothing,
+        reset=reset)
+    yield under_test
+
+
 IMPLEMENTATIONS = [
     pytest.param(_emulated_in_process, id="EmulatedOperator-in-process"),
     pytest.param(_emulated_over_socket, id="EmulatedOperator-backdoor-socket"),
     pytest.param(_recording, id="RecordingOperator"),
     pytest.param(_terminal_on_a_pty, id="TerminalOperator-pty"),
     pytest.param(_terminal_on_pipes, id="TerminalOperator-pipes"),
+    pytest.param(_web, id="WebOperator"),
 ]
 
 
