@@ -74,6 +74,29 @@ def _thermal(kind: str) -> Callable[[PhaseLimits], list[dict[str, Any]]]:
     return build
 
 
+def _thermal_cycle(limits: PhaseLimits) -> list[dict[str, Any]]:
+    from tiptrack.procedures.imu_calibration_model import ImuCalibration
+    from tiptrack.procedures.thermal_cycle import CycleResult, SliceResult, fit_cycle_model, stop_check, CycleConfig
+
+    rng = np.random.default_rng(2)
+    slices = []
+    for k, (t, rate) in enumerate([(t, 0.075) for t in np.linspace(23, 62, 10)] +
+                                  [(t, -0.05) for t in np.linspace(62, -22, 20)] +
+                                  [(t, 0.075) for t in np.linspace(-22, 21, 10)]):
+        d = t - 25.0
+        slices.append(SliceResult(
+            name=f"slice {k}", temperature_c=float(t), temperature_rate_c_s=rate,
+            gyro_bias=np.full(3, 1.7e-4 * d) + rng.normal(0, 2e-5, 3),
+            accel_bias=np.full(3, 1.5e-3 * d) + rng.normal(0, 2e-4, 3),
+            gyro_scale=np.full(3, 5e-5 * d) + rng.normal(0, 2e-5, 3),
+            accel_scale=np.full(3, 5e-5 * d) + rng.normal(0, 2e-5, 3), start_s=k, end_s=k + 1.0,
+            gyro_misalignment=rng.normal(0, 2e-5, 3), accel_misalignment=rng.normal(0, 2e-5, 3)))
+    model = fit_cycle_model(slices, CycleConfig(limits=limits).model)
+    return CycleResult(kind="cycle", steps=slices, model=model.thermal, calibration=ImuCalibration(), simulated_s=1.0,
+                       wall_s=1.0, limits=limits, cycle_model=model,
+                       stop=stop_check(slices, CycleConfig(limits=limits, min_slices=6))).to_record()
+
+
 def _tip_calibration(limits: PhaseLimits, sigma_m: float = 0.3e-3, vision: bool = True) -> list[dict[str, Any]]:
     from tiptrack.procedures.tip_calibration import SurveyedDivot, TipCalibrationConfig, TipCalibrationResult
 
@@ -137,6 +160,7 @@ def measurement_code() -> dict[str, Callable[[PhaseLimits], list[dict[str, Any]]
         "chamber_steps": _builtin(b.run_chamber_steps, b.ChamberStepsConfig, record_s=1.0, hold_s=1.0),
         "imu_noise": _builtin(b.run_imu_noise, b.ImuNoiseConfig, duration_s=30.0),
         "imu_calibration": _imu_calibration, "thermal_soak": _thermal("soak"), "thermal_ramp": _thermal("ramp"),
+        "thermal_cycle": _thermal_cycle,
         "tip_calibration": _tip_calibration, "registration": _registration, "accuracy_trial": _accuracy_trial,
         "static_accuracy": _static_accuracy,
     }

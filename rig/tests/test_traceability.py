@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import datetime as dt
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -130,8 +131,13 @@ def test_a_resumed_run_keeps_its_part_and_its_limits_file(tmp_path: Path) -> Non
     with pytest.raises(InputError, match=r"--batch: the run was started with --batch 'LOT-1'"):
         _run(tmp_path, resume=True, product=Product(batch="LOT-2"))
     other = tmp_path / "limits.yaml"
-    other.write_text(load_limits().path.read_text().replace('version: "1.1"', 'version: "1.1-other"'))
-    with pytest.raises(InputError, match=r"--limits: the run was judged by the limits file .*\(version 1\.1, sha256"):
+    shipped = load_limits()
+    version = shipped.version  # the shipped file's, whatever it is now
+    text = shipped.path.read_text()
+    assert f'version: "{version}"' in text
+    other.write_text(text.replace(f'version: "{version}"', f'version: "{version}-other"', 1))
+    with pytest.raises(InputError, match=rf"--limits: the run was judged by the limits file .*\(version "
+                                         rf"{re.escape(version)}, sha256"):
         _run(tmp_path, resume=True, limits=other)
     resumed = _run(tmp_path, resume=True)
     assert resumed["outcome"] == "PASS" and resumed["traceability"]["batch"] == "LOT-1"

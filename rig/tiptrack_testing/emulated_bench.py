@@ -15,6 +15,7 @@ import numpy as np
 from tiptrack.devices.esp300 import AxisLimits, Esp300Config, Esp300Table
 from tiptrack.devices.imu_mip import MipImu, MipImuConfig
 from tiptrack.devices.watlow_f4 import ChamberLimits, WatlowF4Chamber, WatlowF4Config
+from tiptrack.emulators.chamber_physics import ChamberSpec
 from tiptrack.emulators.imu_physics import ImuPhysicsConfig
 from tiptrack.emulators.serial_bench import SerialBench, SerialBenchConfig
 
@@ -55,10 +56,11 @@ class EmulatedBench:
     cameras = None
 
     def __init__(self, seed: int, speed: float | None = None, step_ns: int = 250_000_000,
-                 imu: ImuPhysicsConfig | None = None) -> None:
+                 imu: ImuPhysicsConfig | None = None, chamber: ChamberSpec | None = None) -> None:
         imu_config = imu if imu is not None else ImuPhysicsConfig()
         imu_config = ImuPhysicsConfig(**{**imu_config.__dict__, "seed": seed})
-        self.bench = SerialBench(SerialBenchConfig(speed=speed, step_ns=step_ns, imu=imu_config))
+        extra = {} if chamber is None else {"chamber": chamber}  # a faster chamber for small-scale thermal tests
+        self.bench = SerialBench(SerialBenchConfig(speed=speed, step_ns=step_ns, imu=imu_config, **extra))
         self.emulator = _Emulator(self.bench)
         self.clock = self.bench.clock
         self.world = self.bench.world

@@ -33,7 +33,10 @@ stage, the stage-mounted IMU's samples trail by one world step (they are still s
 Off the table the case sits at ``ambient_c`` (the chamber is not around it).
 
 The case temperature comes from the chamber (its IMU-case lag), else ``ambient_c``; the model adds the
-sensor's own lag and every error the switches enable.
+sensor's own lag and every error the switches enable. The misalignment's change with the sensor temperature,
+which the core's model does not carry, is added to its output (``thermal_misalignment``,
+imu_thermal_misalignment.py: on by default, off with its switch or the model's ``thermal``; a dead axis still
+reads 0, the unit's extra noise comes after it).
 
 **A unit's own faults** (``ImuUnitOverrides``, a unit profile's IMU part; the default changes nothing, bit for
 bit): a triad axis' true scale-factor error set to a value (in the drawn parameters, before the model is built,
@@ -54,6 +57,7 @@ from typing import Any
 import numpy as np
 
 from tiptrack.emulators.chamber_physics import ChamberPhysics
+from tiptrack.emulators.imu_thermal_misalignment import ThermalMisalignment, ThermalMisalignmentConfig
 from tiptrack.emulators.turntable_physics import TurntablePhysics
 
 EARTH_RATE_RAD_S = 7.292115e-5
@@ -205,6 +209,8 @@ class ImuPhysicsConfig:
     mag_field_n_gauss: tuple[float, float, float] = (0.21, 0.0, 0.43)
     mount: ImuMount = field(default_factory=ImuMount)
     unit: ImuUnitOverrides = field(default_factory=ImuUnitOverrides)  # a unit profile's IMU faults (none)
+    # the misalignment's change with temperature (imu_thermal_misalignment.py; also off with errors.thermal)
+    thermal_misalignment: ThermalMisalignmentConfig = field(default_factory=ThermalMisalignmentConfig)
 
 
 @dataclass(frozen=True)
@@ -288,6 +294,9 @@ class ImuPhysics:
         self.unit = config.unit
         self._unit_noise = (None if config.unit.empty else
                             _UnitNoise(config.unit, self.spec, config.errors, self.model.noise_densities()))
+        tm = config.thermal_misalignment
+        self.thermal_misalignment = (ThermalMisalignment(tm, config.seed, self.spec, config.errors)
+                                     if tm.enabled and config.errors.thermal else None)
         rate = config.rate_hz if config.rate_hz is not None else float(self.spec.sample_rate_hz)
         if not rate > 0:
             raise ValueError(f"IMU sample rate must be positive, got {rate!r}")
@@ -444,6 +453,9 @@ class ImuPhysics:
             case = np.full(n, self.config.ambient_c)
         measured = self.model.measure(true_dtheta, true_dvel, np.full(n, h), np.ascontiguousarray(case, dtype=float))
         dtheta, dvel = np.asarray(measured["dtheta"]), np.asarray(measured["dvel"])
+        if self.thermal_misalignment is not None:
+            dtheta, dvel = self.thermal_misalignment.apply(dtheta, dvel, true_dtheta, true_dvel,
+                                                           np.asarray(measured["temperature_c"]), h)
         if self._unit_noise is not None:
             dtheta, dvel = self._unit_noise.apply(dtheta, dvel, h)
         batch = ImuSampleBatch(

@@ -67,6 +67,17 @@ CATALOG: dict[str, tuple[Declared, ...]] = {
         Declared("thermal_ramp.gyro.bias_residual_rms", "deg/s"),
         Declared("thermal_ramp.accel.bias_residual_rms", "mg"),
     ),
+    "thermal_cycle": (
+        Declared("thermal_cycle.temperature_span", "degC"),
+        Declared("thermal_cycle.gyro.bias_residual_rms", "deg/s"),
+        Declared("thermal_cycle.accel.bias_residual_rms", "mg"),
+        Declared("thermal_cycle.gyro.bias_uncertainty_fraction", ""),
+        Declared("thermal_cycle.accel.bias_uncertainty_fraction", ""),
+        Declared("thermal_cycle.gyro.scale_uncertainty_fraction", ""),
+        Declared("thermal_cycle.accel.scale_uncertainty_fraction", ""),
+        Declared("thermal_cycle.gyro.misalignment_sigma_max.{pair}", "deg"),
+        Declared("thermal_cycle.accel.misalignment_sigma_max.{pair}", "deg"),
+    ),
     "tip_calibration": (
         Declared("tip.imu.sigma_{axis}", "mm"),
         Declared("tip.vision.sphere_residual_rms", "mm"),

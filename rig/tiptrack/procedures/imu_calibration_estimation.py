@@ -78,6 +78,10 @@ class LinearFit:
         return np.sqrt(np.diag(self.covariance))
 
 
+# the off-diagonal terms (output axis, input axis) ``TriadOptions.free_misalignment`` fits
+FREE_PAIRS = ((0, 1), (1, 2), (2, 0))
+
+
 @dataclass
 class TriadOptions:
     """Which terms are estimated. ``g_sensitivity``: gyro only. ``fixed_matrix``: estimate only the diagonal
@@ -88,6 +92,10 @@ class TriadOptions:
     nonlinearity: bool = True
     g_sensitivity: bool = False
     fixed_matrix: np.ndarray | None = None
+    # with ``fixed_matrix``: also a change of the off-diagonal terms xy, yz, zx (output axis, input axis) from the
+    # fixed matrix's, fitted (the thermal cycle: in the one skew mounting the table excites a plane of inputs,
+    # and the diagonal with these three is what that plane determines, six terms of the nine)
+    free_misalignment: bool = False
 
 
 def _rows(x: np.ndarray, u: np.ndarray, f: np.ndarray, options: TriadOptions) -> tuple[np.ndarray, list[str]]:
@@ -105,6 +113,12 @@ def _rows(x: np.ndarray, u: np.ndarray, f: np.ndarray, options: TriadOptions) ->
         np.fill_diagonal(n_fixed, 0.0)
         blocks.append(np.diag(x + n_fixed @ x))
         names += [f"M{a}{a}" for a in axes]
+        if options.free_misalignment:
+            block = np.zeros((3, 3))
+            for k, (i, j) in enumerate(FREE_PAIRS):
+                block[i, k] = x[j]
+            blocks.append(block)
+            names += [f"dM{axes[i]}{axes[j]}" for i, j in FREE_PAIRS]
     if options.asymmetry:
         blocks.append(np.diag(np.abs(u)))
         names += [f"a{a}" for a in axes]
@@ -420,6 +434,8 @@ def _unpack(theta: np.ndarray, names: list[str], options: TriadOptions) -> tuple
         ratio = options.fixed_matrix / np.diag(options.fixed_matrix)[:, None]
         diag = np.array([value[f"M{a}{a}"] for a in axes])
         matrix = ratio * diag[:, None]
+        for i, j in FREE_PAIRS if options.free_misalignment else ():
+            matrix[i, j] += value[f"dM{axes[i]}{axes[j]}"]
     cal = TriadCalibration(
         matrix=matrix,
         bias=np.array([value[f"b{a}"] for a in axes]),

@@ -48,6 +48,20 @@ class AxisModel:
     cv_rms: dict[int, float]
     hysteresis_fitted: bool
     reference_c: float
+    # covariance of [c0..c_p, h (when fitted)] from the fit: (A^T W A)^-1 times the residuals' reduced chi^2
+    # (the points' scatter, wander included, measured by the fit itself); None: not known
+    covariance: np.ndarray | None = None
+
+    def sigma_at(self, temperature_c: np.ndarray, rate_c_s: np.ndarray | None = None) -> np.ndarray:
+        """Standard uncertainty of the model's value at each temperature (and rate), from ``covariance``."""
+        if self.covariance is None:
+            raise ThermalModelError("the thermal model carries no covariance (fitted before it was recorded)")
+        d = np.atleast_1d(np.asarray(temperature_c, dtype=float)) - self.reference_c
+        columns = [d**k for k in range(self.order + 1)]
+        if self.hysteresis_fitted:
+            columns.append(np.zeros_like(d) if rate_c_s is None else np.broadcast_to(rate_c_s, d.shape))
+        g = np.stack(columns, axis=1)
+        return np.sqrt(np.maximum(np.einsum("ki,ij,kj->k", g, self.covariance, g), 0.0))
 
     def __call__(self, temperature_c: np.ndarray, rate_c_s: np.ndarray | None = None) -> np.ndarray:
         d = np.asarray(temperature_c, dtype=float) - self.reference_c
@@ -126,7 +140,22 @@ def fit_axis(temperature_c: np.ndarray, rate_c_s: np.ndarray, value: np.ndarray,
     beta = _fit(d, rate, y, w, order, hysteresis, drift)
     coefficients = beta[: order + 1]
     return AxisModel(coefficients=coefficients, hysteresis=float(beta[order + 1]) if hysteresis else 0.0, order=order,
-                     cv_rms=cv, hysteresis_fitted=hysteresis, reference_c=config.reference_c)
+                     cv_rms=cv, hysteresis_fitted=hysteresis, reference_c=config.reference_c,
+                     covariance=_covariance(d, rate, y, w, order, hysteresis, drift, beta))
+
+
+def _covariance(d: np.ndarray, rate: np.ndarray, y: np.ndarray, w: np.ndarray, order: int, hysteresis: bool,
+                drift: np.ndarray | None, beta: np.ndarray) -> np.ndarray:
+    """Covariance of the model's terms (the polynomial and the rate term; the drift terms marginalised): the
+    weighted normal matrix' inverse scaled by the residuals' reduced chi^2 (for the default unit weights: their
+    variance), so the points' own scatter sets it."""
+    a = _design(d, rate, order, hysteresis, drift)
+    aw = a * np.sqrt(w)[:, None]
+    residual = (y - a @ beta) * np.sqrt(w)
+    dof = max(1, y.size - a.shape[1])
+    inverse = np.linalg.pinv(aw.T @ aw)
+    keep = order + 1 + (1 if hysteresis else 0)
+    return inverse[:keep, :keep] * float(residual @ residual) / dof
 
 
 @dataclass

@@ -323,7 +323,8 @@ def render_report(record: dict[str, Any], phase_data: dict[str, dict[str, Any]])
     parts.append(_section_plot("Allan deviation", _plot_allan(allan) if allan and "tau_s" in allan else None,
                                "no static IMU recording in this run"))
     for key, title in (("thermal_soak", "Bias and scale factor against temperature: soak"),
-                       ("thermal_ramp", "Bias and scale factor against temperature: ramp")):
+                       ("thermal_ramp", "Bias and scale factor against temperature: ramp"),
+                       ("thermal_cycle", "Bias and scale factor against temperature: thermal cycle")):
         data = plots.get(key)
         parts.append(_section_plot(title, _plot_thermal(data, title) if data else None,
                                    f"the {key.split('_')[1]} test did not run or produced no estimates",

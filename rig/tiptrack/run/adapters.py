@@ -146,3 +146,18 @@ def run_ramp(station: Any, job: RampJob, progress: Any, raw_sink: Any = None) ->
     result = run(station, job.config, progress, raw_sink=raw_sink)
     extra = compare_soak_ramp(job.soak, result) if job.soak is not None else []
     return ThermalOutputs(result, "ramp", extra)
+
+
+# ------------------------------------------------------------------------------------------ thermal cycle
+def thermal_cycle_config(context: PhaseContext) -> Any:
+    from tiptrack.procedures.thermal_cycle import CycleConfig
+
+    return CycleConfig(calibration=_ambient_calibration(context), limits=context.limits.phase("thermal_cycle"))
+
+
+def run_thermal_cycle(station: Any, config: Any, progress: Any, raw_sink: Any = None) -> ThermalOutputs:
+    """The production thermal calibration (procedures/thermal_cycle.py): ``(station, config, progress) -> result``;
+    the result's own record, ``thermal.cycle`` calibration section and report data."""
+    from tiptrack.procedures.thermal_cycle import run_thermal_cycle as run
+
+    return ThermalOutputs(run(station, config, progress, raw_sink=raw_sink), "cycle")

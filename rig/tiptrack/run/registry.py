@@ -1,7 +1,8 @@
 """The phases of ``tiptrack run``, in order. The production sequence (``default=True``): the self-check, the IMU
-noise at rest (Allan deviation), the IMU calibration on the rate table, the thermal soak and ramp, the tip
+noise at rest (Allan deviation), the IMU calibration on the rate table, the thermal calibration cycle, the tip
 calibration, the registration of the stage (the accuracy reference) and the accuracy trial against it. The run's
-own short table and chamber checks and the static accuracy test are selectable with ``--phases``.
+own short table and chamber checks, the thermal soak and ramp (qualification tests) and the static accuracy test
+are selectable with ``--phases``.
 
 Every configuration carries its phase's limits from the run's limits file (``context.limits``).
 
@@ -53,11 +54,16 @@ def default_registry() -> list[Phase]:
         Phase("imu_calibration", "IMU calibration on the rate table", entry=adapters.run_imu_calibration,
               make_config=adapters.imu_calibration_config, stop_on_fail=True,
               needs=("turntable", "imu")),
-        Phase("thermal_soak", "thermal soak (steps, calibration at each)", entry=adapters.run_soak,
-              make_config=adapters.soak_config, resumable=True,
+        # qualification tests (--phases): the soak (hours of dwell at 11 set points) and the fixed-length ramp
+        Phase("thermal_soak", "thermal soak (steps, calibration at each; qualification)", entry=adapters.run_soak,
+              make_config=adapters.soak_config, resumable=True, default=False,
               needs=("turntable", "chamber", "imu")),
-        Phase("thermal_ramp", "thermal ramp (continuous cycle; restarts on resume)", entry=adapters.run_ramp,
-              make_config=adapters.ramp_config,
+        Phase("thermal_ramp", "thermal ramp (continuous cycle; restarts on resume; qualification)",
+              entry=adapters.run_ramp, make_config=adapters.ramp_config, default=False,
+              needs=("turntable", "chamber", "imu")),
+        # the production thermal calibration: one heat-cool cycle that stops on the data (procedures/thermal_cycle.py)
+        Phase("thermal_cycle", "thermal calibration cycle (bias, scale, misalignment; restarts on resume)",
+              entry=adapters.run_thermal_cycle, make_config=adapters.thermal_cycle_config,
               needs=("turntable", "chamber", "imu")),
         Phase("tip_calibration", "tip (lever-arm) calibration",
               load=_entry(f"{p}.tip_calibration", "run_tip_calibration"),

@@ -9,7 +9,7 @@
 # Change a limit here, raise the version, and every record names the version and this file's SHA-256.
 # `tiptrack limits` lists the file; `tiptrack run --limits FILE` runs with another one. The file is refused if a
 # measurement is missing or unknown, a unit is wrong, or low is above high (docs/production-run.md, "Limits").
-version: "1.1"  # 1.1: registration.centre_tip_sigma high 0.03 -> 0.04 mm (the reference U budget)
+version: "1.2"  # 1.2: the thermal cycle's limits (thermal_cycle); 1.1: registration.centre_tip_sigma high 0.03 -> 0.04 mm
 description: TipTrack tool with a 3DM-GX1-class IMU, on the two-axis table, chamber, reference stage and cameras
 
 phases:
@@ -137,6 +137,52 @@ phases:
       high: 0.6
       marginal: 0.12
       description: accelerometer bias RMS over the slices after temperature compensation (twice the bias instability)
+
+  thermal_cycle:
+    thermal_cycle.temperature_span:
+      unit: degC
+      low: 76
+      description: the temperature span the cycle's slices cover (-20..60 degC, 2 degC short at each end at most)
+    thermal_cycle.gyro.bias_residual_rms:
+      unit: deg/s
+      high: 0.06
+      marginal: 0.012
+      description: gyro bias RMS over the slices after temperature compensation (twice the bias instability)
+    thermal_cycle.accel.bias_residual_rms:
+      unit: mg
+      high: 0.6
+      marginal: 0.12
+      description: accelerometer bias RMS over the slices after temperature compensation (twice the bias instability)
+    thermal_cycle.gyro.bias_uncertainty_fraction:
+      unit: ""
+      high: 0.10
+      marginal: 0.02
+      description: the compensated gyro bias' expanded uncertainty (k = 2, the fit's covariance, largest over the span) over its uncompensated spread
+    thermal_cycle.accel.bias_uncertainty_fraction:
+      unit: ""
+      high: 0.10
+      marginal: 0.02
+      description: the compensated accelerometer bias' expanded uncertainty (k = 2) over its uncompensated spread
+    thermal_cycle.gyro.scale_uncertainty_fraction:
+      unit: ""
+      high: 0.10
+      marginal: 0.02
+      description: the compensated gyro scale factor's expanded uncertainty (k = 2) over its uncompensated spread
+    thermal_cycle.accel.scale_uncertainty_fraction:
+      unit: ""
+      high: 0.10
+      marginal: 0.02
+      description: the compensated accelerometer scale factor's expanded uncertainty (k = 2) over its uncompensated spread
+    thermal_cycle.gyro.misalignment_sigma_max.{pair}:
+      unit: deg
+      high: 0.005
+      marginal: 0.001
+      description: standard uncertainty of the gyro misalignment's temperature model (xy, yz, zx), largest over the span; half the ambient limit
+    thermal_cycle.accel.misalignment_sigma_max.{pair}:
+      unit: deg
+      high: 0.01
+      marginal: 0.002
+      description: standard uncertainty of the accelerometer misalignment's temperature model, largest over the span; the ambient limit (its slices carry the unit's wander)
 
   tip_calibration:
     tip.imu.sigma_{axis}:

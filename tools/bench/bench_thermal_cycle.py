@@ -1,0 +1,183 @@
+#!/usr/bin/env python3
+"""Thermal calibration: the soak (qualification) against the production thermal cycle, on emulated units,
+scored against each unit's truth (the emulator's, read here and nowhere in the procedures).
+
+For each seed the serial bench (table, chamber, IMU; rig/tiptrack_testing/emulated_bench.py) is opened twice,
+once for the soak and once for the cycle, each starting from the same fresh unit at room temperature and the
+unit's exact ambient calibration without its temperature terms (so that only the thermal procedure's own errors
+remain; the chain calibration -> thermal runs in hil_tests/test_imu_calibration_procedure.py). Printed per unit
+and test: the simulated chamber time, why the cycle stopped, and over -20..60 degC, per axis, the compensated
+spread (peak to peak of truth minus model) over the uncompensated one (peak to peak of the truth) of the bias and
+of the scale factor, and the largest in-plane misalignment error (the triad's response to the inputs the one
+mounting excites; the tilt axis' direction is not observable there) before and after compensation. The
+thermal limit is 10 % of the uncompensated spread (per triad: the vector spread; the table also gives each axis).
+
+    .venv/bin/python tools/bench/bench_thermal_cycle.py --seeds 1-5 [--tests soak,cycle] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "rig"))  # tiptrack_testing (not installed)
+
+from tiptrack.procedures.imu_calibration import DPS, MG  # noqa: E402
+from tiptrack.procedures.imu_calibration_estimation import FREE_PAIRS  # noqa: E402
+from tiptrack.procedures.imu_calibration_sequence import MOUNT_S  # noqa: E402
+from tiptrack.procedures.thermal import SoakConfig, run_soak  # noqa: E402
+from tiptrack.procedures.thermal_cycle import CycleConfig, run_thermal_cycle  # noqa: E402
+from tiptrack_testing.emulated_bench import EmulatedBench  # noqa: E402
+from tiptrack_testing.imu_calibration_truth import true_calibration, true_thermal_bias  # noqa: E402
+
+log = logging.getLogger("bench_thermal_cycle")
+GRID = np.linspace(-20.0, 60.0, 81)
+LIMIT = 0.10
+
+
+def _seeds(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        first, _, last = part.partition("-")
+        out += list(range(int(first), int(last or first) + 1))
+    return out
+
+
+def _ambient(physics: Any) -> Any:
+    base = true_calibration(physics)
+    for triad in (base.gyro, base.accel):
+        triad.thermal.bias[:] = 0.0
+        triad.thermal.scale[:] = 0.0
+        triad.thermal.hysteresis[:] = 0.0
+    return base
+
+
+def _vector_spread(values: np.ndarray) -> float:
+    diff = values[:, None, :] - values[None, :, :]
+    return float(np.sqrt((diff**2).sum(axis=-1)).max())
+
+
+def true_matrices(physics: Any, triad: str) -> np.ndarray:
+    """The unit's true forward matrix at each grid temperature (core model + the emulator's thermal misalignment)."""
+    cal = getattr(true_calibration(physics), triad)
+    out = np.array([cal.matrix_at(float(t)) for t in GRID])
+    if physics.thermal_misalignment is not None:
+        out = out + physics.thermal_misalignment.matrix_at(triad, GRID) * np.diagonal(out, axis1=1, axis2=2)[:, :, None]
+    return out
+
+
+def model_matrices(result: Any, base: Any, triad: str) -> np.ndarray:
+    """The compensated forward matrix the result's model gives at each grid temperature."""
+    ratio = getattr(base, triad).misalignment + np.eye(3)
+    scale = getattr(result.model, triad).scale_at(GRID)  # N x 3
+    out = np.array([ratio * (1.0 + s)[:, None] for s in scale])
+    cycle = getattr(result, "cycle_model", None)
+    if cycle is not None:
+        mis = cycle.misalignment_at(triad, GRID)
+        for k, (i, j) in enumerate(FREE_PAIRS):
+            out[:, i, j] = mis[:, k] * out[:, i, i]
+    return out
+
+
+def score(result: Any, physics: Any, base: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    n = MOUNT_S.matrix[0]  # the tilt axis in IMU axes: the direction one mounting does not excite
+    plane = np.eye(3) - np.outer(n, n)
+    for triad, unit in (("gyro", DPS), ("accel", MG)):
+        truth = true_thermal_bias(physics, triad, GRID) / unit
+        residual = truth - getattr(result.model, triad).bias_at(GRID) / unit
+        true_m = true_matrices(physics, triad)
+        true_scale = np.diagonal(true_m, axis1=1, axis2=2) - 1.0
+        est_m = model_matrices(result, base, triad)
+        scale_res = true_scale - (np.diagonal(est_m, axis1=1, axis2=2) - 1.0)
+        amb = np.array([ratio_at_ref(base, triad)] * GRID.size)
+
+        def off_plane(error: np.ndarray) -> float:
+            return float(np.degrees(np.abs(error @ plane).max()))
+
+        out[triad] = {
+            "bias_fraction": _vector_spread(residual) / _vector_spread(truth),
+            "bias_fraction_axes": (np.ptp(residual, axis=0) / np.ptp(truth, axis=0)).tolist(),
+            "scale_fraction": _vector_spread(scale_res) / _vector_spread(true_scale),
+            "scale_fraction_axes": (np.ptp(scale_res, axis=0) / np.ptp(true_scale, axis=0)).tolist(),
+            "misalignment_uncompensated_deg": off_plane(_normalised(amb) - _normalised(true_m)),
+            "misalignment_compensated_deg": off_plane(_normalised(est_m) - _normalised(true_m)),
+        }
+    return out
+
+
+def ratio_at_ref(base: Any, triad: str) -> np.ndarray:
+    return getattr(base, triad).misalignment + np.eye(3)
+
+
+def _normalised(m: np.ndarray) -> np.ndarray:
+    """M_ij / M_ii with a unit diagonal restored (so that a difference is the misalignment's alone)."""
+    return m / np.diagonal(m, axis1=1, axis2=2)[:, :, None]
+
+
+def run_one(seed: int, test: str) -> dict[str, Any]:
+    with EmulatedBench(seed=seed, speed=None) as bench:
+        physics = bench.emulator.bench.imu
+        base = _ambient(physics)
+        if test == "soak":
+            result = run_soak(bench, SoakConfig(calibration=base))
+            reason = f"{len(result.steps)} steps"
+        else:
+            result = run_thermal_cycle(bench, CycleConfig(calibration=base))
+            reason = result.stop.reason
+        scores = score(result, physics, base)
+    return {"seed": seed, "test": test, "simulated_s": result.simulated_s, "wall_s": result.wall_s,
+            "points": len(result.steps), "stop": reason, **scores}
+
+
+def _axes(values: list[float]) -> str:
+    return "/".join(f"{100 * v:.1f}" for v in values)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", default="1-5", help="units, e.g. 1-5 or 1,3")
+    parser.add_argument("--tests", default="soak,cycle")
+    parser.add_argument("--json", type=Path)
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.WARNING)
+    rows = []
+    header = ("| seed | test | sim s | points | stop | gyro bias % (x/y/z) | accel bias % | gyro SF % | accel SF % "
+              "| gyro mis deg before/after | accel mis deg before/after |")
+    lines = [header, "|" + "---|" * 11]
+    for seed in _seeds(args.seeds):
+        for test in args.tests.split(","):
+            row = run_one(seed, test)
+            rows.append(row)
+            g, a = row["gyro"], row["accel"]
+            line = (f"| {seed} | {test} | {row['simulated_s']:.0f} | {row['points']} | {row['stop']} "
+                    f"| {100 * g['bias_fraction']:.1f} ({_axes(g['bias_fraction_axes'])}) "
+                    f"| {100 * a['bias_fraction']:.1f} ({_axes(a['bias_fraction_axes'])}) "
+                    f"| {100 * g['scale_fraction']:.1f} ({_axes(g['scale_fraction_axes'])}) "
+                    f"| {100 * a['scale_fraction']:.1f} ({_axes(a['scale_fraction_axes'])}) "
+                    f"| {g['misalignment_uncompensated_deg']:.4f} / {g['misalignment_compensated_deg']:.4f} "
+                    f"| {a['misalignment_uncompensated_deg']:.4f} / {a['misalignment_compensated_deg']:.4f} |")
+            lines.append(line)
+            log.warning("%s", line)
+    sys.stdout.write("\n".join(lines) + "\n")
+    ok = all(r[t]["bias_fraction"] <= LIMIT and r[t]["scale_fraction"] <= LIMIT for r in rows for t in ("gyro", "accel"))
+    for test in args.tests.split(","):
+        times = [r["simulated_s"] for r in rows if r["test"] == test]
+        sys.stdout.write(f"{test}: simulated chamber time mean {np.mean(times):.0f} s, max {np.max(times):.0f} s over "
+                         f"{len(times)} units\n")
+    sys.stdout.write(f"every unit within the {100 * LIMIT:.0f} % thermal limit (triad, bias and scale factor): "
+                     f"{'yes' if ok else 'NO'}\n")
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(rows, indent=2) + "\n")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
