@@ -64,8 +64,16 @@ class Gx1ImuServer:
         """Continuous mode is on (a reply per sample; the world then keeps its fine step)."""
         return self.continuous is not None
 
+    @property
+    def wants_step_ticks(self) -> bool:
+        """The endpoint must run ``on_tick`` after every world step (the serial bench's listener): only while it
+        streams. Otherwise a tick only keeps the latest sample for a poll, and ``on_bytes`` takes what is due
+        before it answers, so the answers are the same without a thread hand-over per step."""
+        return self.streaming
+
     # ---------------------------------------------------------------------------------------------- handler
     def on_bytes(self, data: bytes, endpoint: PtyEndpoint) -> None:
+        self._take_due(endpoint)  # what a tick after the last world step would have taken (wants_step_ticks)
         self._buffer += data
         while self._buffer:
             command = self._buffer[0]
@@ -116,7 +124,16 @@ class Gx1ImuServer:
         return gx1.encode_instant_vectors(mag, accel_g, rate, gx1.ticks_at(t_ns), self.config.gains)
 
     def on_tick(self, endpoint: PtyEndpoint) -> None:
+        self._take_due(endpoint)
+
+    def _take_due(self, endpoint: PtyEndpoint) -> None:
+        """The samples up to the clock's time: each streamed in continuous mode, the latest kept for a poll."""
         batches = self._queue.take_until(endpoint.clock.now_ns())
+        if batches and self.continuous != gx1.CMD_INSTANT_VECTORS:  # only the latest sample counts
+            last, i = batches[-1], len(batches[-1]) - 1
+            self._latest = (int(last.t_ns[i]), last.dtheta[i] / last.dt_s, last.dvel[i] / last.dt_s / STANDARD_GRAVITY,
+                            last.mag_b[i], float(last.temperature_c[i]))
+            return
         out = bytearray()
         for batch in batches:
             rates = batch.dtheta / batch.dt_s

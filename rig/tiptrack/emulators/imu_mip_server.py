@@ -132,6 +132,14 @@ class MipImuServer:
         """Data packets go out as samples arrive (the world then keeps its fine step)."""
         return self.stream_enabled and not self.idle and bool(self.format)
 
+    @property
+    def wants_step_ticks(self) -> bool:
+        """The endpoint must run ``on_tick`` after every world step (the serial bench's listener): only while it
+        streams. Otherwise a tick only keeps the latest sample for a poll and restarts the stream's packet, and
+        ``on_bytes`` takes what is due before it handles the host's bytes, so the answers are the same without a
+        thread hand-over per step."""
+        return self.streaming
+
     def next_packet_ns(self, now_ns: int) -> int | None:
         """While streaming, the instant of the next data packet: the stamp of the last of the d base samples it
         covers (``now_ns`` when its samples are already made and wait for the endpoint's tick); None otherwise."""
@@ -145,6 +153,8 @@ class MipImuServer:
 
     # ---------------------------------------------------------------------------------------------- handler
     def on_bytes(self, data: bytes, endpoint: PtyEndpoint) -> None:
+        if not self.streaming:
+            self._take_samples(endpoint)  # what a tick after the last world step would have taken (wants_step_ticks)
         for packet in self._parser.feed(data):
             if packet.descriptor_set == mip.THREEDM_SET and packet.field(mip.CMD_POLL_IMU_MESSAGE) is not None:
                 self._take_samples(endpoint)  # a poll answers for now (and the stream's packets up to now go first)

@@ -129,7 +129,10 @@ class SerialBench:
         }
         for name, port in self.ports.items():
             if name in ("imu", "imu_gx1") or name.startswith("imu@"):
-                self.world.add_listener(lambda _now, port=port: port.wake())
+                # only a streaming unit needs its endpoint's tick after every step; an idle one takes what is
+                # due when the host writes (wants_step_ticks), so no endpoint thread wakes for nothing
+                self.world.add_listener(lambda _now, port=port, server=self.servers[name]:
+                                        port.wake() if server.wants_step_ticks else None)
         for port in self.ports.values():
             self.hold_while_busy(port)
         for server in self.servers.values():
