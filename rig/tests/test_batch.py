@@ -148,6 +148,10 @@ def test_every_unit_gets_its_own_record_and_verdict(batch: dict[str, Any]) -> No
         assert record["traceability"]["batch"] == "LOT-1"
         assert record["traceability"]["slot"] == units[serial]["slot"]
         assert record["traceability"]["fixture_id"] == "EMU-FIXTURE-8"
+        measured = {m["name"]: m["value"] for m in record["measurements"]}  # its own label, scanned in its slot
+        assert measured["tool serial scanned"] == serial and measured["the scanned tool is the run's"] is True
+        scans = [p for p in record["prompts"] if p["action"] == "scan_serial"]
+        assert [p["parameters"]["slot"] for p in scans] == [units[serial]["slot"]]
 
 
 def test_the_unit_whose_imu_stops_answering_is_error_alone(batch: dict[str, Any]) -> None:

@@ -19,7 +19,7 @@ the operator aborts; ``ignore``: no answer, the prompt times out). The actions:
   stage's drives move it, tool_motion.py "Kinematics on the stage").
 * ``seat_tool`` at ``pivot``: still for 2 s from the answer, then the pivoting program (a hand pivoting a pen,
   tool_motion.WristProgram.pivoting).
-* ``scan_serial``: the label on the tool in the world; ``confirm``: done; with a ``slot`` parameter (a
+* ``scan_serial``: the label on the tool in the world (with a ``slot``, on that slot's tool); ``confirm``: done; with a ``slot`` parameter (a
   multi-slot fixture, ``slot_tools``), the tool in hand goes back to its slot and that slot's tool is taken: the
   later actions move it.
 
@@ -56,6 +56,7 @@ class BenchHands:
         # a multi-slot fixture's tools by slot, (IMU, tool) each: ``confirm`` with a ``slot`` takes that one in hand
         self.slot_tools: dict[str, tuple[Any, ToolMotion]] = {}
         self._fixture_units: list[tuple[Any, ToolMotion]] = [(imu, tool)]
+        self.slot_labels: dict[str, str] = {}  # the label on each slot's tool (what ``scan_serial`` reads there)
         self.log: list[dict[str, Any]] = []  # every action carried out: {t_ns, action, parameters, answer}
         self._behaviours: dict[str, deque[str]] = {}
 
@@ -130,6 +131,9 @@ class BenchHands:
         return "done"
 
     def _scan_serial(self, parameters: dict[str, Any]) -> str:
+        slot = parameters.get("slot")
+        if slot is not None and str(slot) in self.slot_labels:  # the label on that slot's tool
+            return self.slot_labels[str(slot)]
         return self.tool_serial
 
     def _confirm(self, parameters: dict[str, Any]) -> str:

@@ -86,6 +86,8 @@ class EmulatedStation:
             name: (self.tool if unit is self.bench.imu else self._tool(unit, int(unit.config.seed)))
             for name, unit in self.bench.slot_imus.items()}
         self.hands.slot_tools = {name: (self.bench.slot_imus[name], tool) for name, tool in self.slot_tools.items()}
+        self.hands.slot_labels = {slot.name: slot.label or f"TT-{int(slot.imu.seed) % 1_000_000:06d}"
+                                  for slot in self.spec.bench.slots}
         self.backdoor.hands = self.hands
         self.cameras: Any = None  # the emulated camera set, once the camera hook starts one
         self._camera_endpoint: dict[str, Any] = _no_cameras()

@@ -62,6 +62,7 @@ class BenchSlot:
 
     name: str
     imu: ImuPhysicsConfig
+    label: str = ""  # the serial label on the slot's tool ("" = TT-<its seed>)
 
 
 def slot_endpoint(name: str) -> str:

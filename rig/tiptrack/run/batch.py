@@ -39,7 +39,6 @@ from tiptrack.operators import OperatorFixture
 from tiptrack.operators.recording import RecordingOperator
 from tiptrack.records.atomic import write_atomic
 from tiptrack.records.record import utc_now
-from tiptrack.run.builtin_phases import SelfCheckConfig
 from tiptrack.run.phases import Phase, PhaseContext
 from tiptrack.run.runner import (
     EXIT_CODES,
@@ -203,8 +202,9 @@ class _NullSink:
 def _unit_config(config: StationConfig, plan: BatchPlan) -> StationConfig:
     """The station as the batch uses it: the batch's slots (in the file's order), each with its unit profile."""
     by_slot = {u.slot: u for u in plan.units}
-    slots = tuple(s.model_copy(update={"unit": by_slot[s.name].unit or s.unit}) for s in config.slots
-                  if s.name in by_slot)
+    slots = tuple(s.model_copy(update={"unit": by_slot[s.name].unit or s.unit,
+                                       **({"label": by_slot[s.name].serial} if config.emulated else {})})
+                  for s in config.slots if s.name in by_slot)
     return config.model_copy(update={"slots": slots})
 
 
@@ -390,13 +390,13 @@ class BatchRunner:
 
     def _registry(self, off_axis: bool) -> list[Phase]:
         """The runner's phases for one unit of the batch: a shared phase is replayed from the unit's tape (the
-        self-check without the label scan: the lead pass made none; the IMU calibration's accelerometer from the
+        self-check's label scan asked live, of the unit's slot; the IMU calibration's accelerometer from the
         statics only for a unit off the table's axis), a tool's phase runs live."""
         out = []
         for phase in self.registry:
             if phase.name in SHARED_PHASES:
-                make = (lambda c: SelfCheckConfig(tool_serial="")) if phase.name == "self_check" else phase.make_config
-                out.append(replace(phase, entry=_replayed(phase), load=None, make_config=_statics_only(make, off_axis)))
+                out.append(replace(phase, entry=_replayed(phase), load=None,
+                                   make_config=_statics_only(phase.make_config, off_axis)))
             else:
                 out.append(replace(phase, entry=_live(phase), load=None))
         return out

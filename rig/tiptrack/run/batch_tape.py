@@ -321,6 +321,23 @@ class _ReplayDevice:
         return lambda *args, **kwargs: self._player.answer("call", self._device, name, _key(args, kwargs))
 
 
+class _ScanLive:
+    """The operator of a replayed phase: from the tape, but a label scan (the self-check's; the lead pass made
+    none) is asked live, of the unit's slot (``slot`` in its parameters: the tool there)."""
+
+    def __init__(self, replayed: Any, live: Callable[[], Any], slot: str) -> None:
+        self._replayed, self._live, self._slot = replayed, live, slot
+
+    def prompt(self, prompt: Prompt) -> Any:
+        if prompt.action == "scan_serial":
+            return self._live().prompt(dataclasses.replace(
+                prompt, text=f"Slot {self._slot}: {prompt.text}", parameters={**prompt.parameters, "slot": self._slot}))
+        return self._replayed.prompt(prompt)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._replayed, name)
+
+
 class ReplayStation:
     """One unit's view of the batch station (the Station protocol). In a shared phase (``replaying``) every
     device answers from the unit's tape; in the tool's own phases the devices are the station's, the IMU the
@@ -342,7 +359,8 @@ class ReplayStation:
         self._imu = _ReplayDevice(self._player, "imu", lambda: station.slot_imus[slot], mode)
         self._table = _ReplayDevice(self._player, "table", lambda: station.table, mode)
         self._chamber = _ReplayDevice(self._player, "chamber", lambda: station.chamber, mode)
-        self._replay_operator = _ReplayDevice(self._player, "operator", lambda: self._operator, mode)
+        self._replay_operator = _ScanLive(_ReplayDevice(self._player, "operator", lambda: self._operator, mode),
+                                          lambda: self._operator, slot)
         self._replay_fixture = _ReplayDevice(self._player, "fixture", lambda: self._fixture, mode)
 
     imu = property(lambda self: self._imu)

@@ -458,12 +458,14 @@ class SlotSection(_Section):
     the centripetal and tangential accelerations there are the table's motion at that lever arm) and, on a
     hardware station, the port of the unit's IMU (the first slot's IMU is the ``imu`` section's port; every other
     slot names its own, with the ``imu`` section's driver and settings). ``unit``: on the emulated station, the
-    unit profile served in the slot (a batch file's per-slot ``unit`` sets it; refused on hardware)."""
+    unit profile served in the slot (a batch file's per-slot ``unit`` sets it; refused on hardware), and ``label``
+    the label on its tool, what the operator scans (a batch sets its unit's serial; refused on hardware)."""
 
     name: str = Field(min_length=1, pattern=r"^[A-Za-z0-9_-]+$")
     lever_arm_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     port: str | None = None
     unit: str | None = None
+    label: str | None = None  # emulated station: the serial label on the slot's tool (a batch sets its unit's)
 
 
 # --------------------------------------------------------------------------------------------- traceability
@@ -612,9 +614,10 @@ def parse_station(document: object, where: str, source: Path | None = None) -> S
                                  where=f"{where}: {name}.port", value=getattr(section, "port", None))
     if not config.emulated:
         for index, slot in enumerate(config.slots):
-            if slot.unit is not None:
-                raise InputError("a unit profile is served by the emulated station only", where=f"{where}: "
-                                 f"slots.{index}.unit", value=slot.unit)
+            if slot.unit is not None or slot.label is not None:
+                field_name = "unit" if slot.unit is not None else "label"
+                raise InputError("a slot's unit profile and label are the emulated station's only",
+                                 where=f"{where}: slots.{index}.{field_name}", value=getattr(slot, field_name))
             if index and slot.port in (None, ""):
                 raise InputError("on a hardware station every slot after the first names its IMU's port",
                                  where=f"{where}: slots.{index}.port", value=slot.port)

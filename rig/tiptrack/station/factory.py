@@ -206,7 +206,7 @@ def _bench_slots(config: StationConfig, imu: ImuPhysicsConfig, seed: int,
         physics = replace(imu, seed=unit_seed, mount=replace(imu.mount, lever_arm_m=tuple(slot.lever_arm_m)),
                           unit=(unit_overrides(profile, unit_seed) if profile is not None and not profile.golden
                                 else ImuUnitOverrides()))
-        out.append(BenchSlot(slot.name, physics))
+        out.append(BenchSlot(slot.name, physics, label=slot.label or ""))
     return tuple(out)
 
 
