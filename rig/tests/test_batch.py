@@ -207,6 +207,8 @@ def test_the_batch_record_lists_units_slots_verdicts_and_station_time(batch: dic
     assert shared >= NOISE_S
     for unit in document["units"]:  # no tool phases: each unit's share is a third of the shared time
         assert unit["station_time_s"] == pytest.approx(shared / 3)
+    log = (batch["outcome"].folder / "batch.log").read_text()  # the shared phases' own log
+    assert "shared phase imu_noise started (slots answering: 1, 2, 3)" in log and "shared phase imu_noise done" in log
 
 
 def test_the_results_database_has_every_unit_with_its_batch_and_slot(batch: dict[str, Any]) -> None:

@@ -35,6 +35,7 @@ import yaml
 
 from tiptrack.errors import InputError, TipTrackError
 from tiptrack.limits import load_limits
+from tiptrack.logs import run_log
 from tiptrack.operators import OperatorFixture
 from tiptrack.operators.recording import RecordingOperator
 from tiptrack.records.atomic import write_atomic
@@ -260,7 +261,13 @@ class BatchRunner:
                 self.on_open(station)
             t0 = station.clock.now_ns()
             recorder = Recorder(folder / "_tapes", {u.slot: station.slot_imus[u.slot] for u in plan.units})
-            fault = self._lead(station, recorder, shared, limits, lead_prompts, s.seed)
+            with run_log(folder / "batch.log", level=logging.INFO):  # the shared phases' log (each unit has its own)
+                logger.info("batch %s on station %r: %s in slots %s; shared phases %s", plan.batch_id, config.name,
+                            ", ".join(u.serial for u in plan.units), ", ".join(u.slot for u in plan.units),
+                            ", ".join(shared))
+                fault = self._lead(station, recorder, shared, limits, lead_prompts, s.seed)
+                logger.info("batch %s: shared phases done (%.1f s of run time)%s", plan.batch_id,
+                            (station.clock.now_ns() - t0) * 1e-9, f"; stopped by {fault}" if fault else "")
             shared_s = (station.clock.now_ns() - t0) * 1e-9
             recorder.close()
             for device in (station.table, station.chamber):  # the shared phases are done with them
@@ -327,7 +334,9 @@ class BatchRunner:
             if phase.name not in shared:
                 continue
             asked = len(prompts)
-            recorder.mark("phase", phase.name, station.clock.now_ns())
+            start_ns = station.clock.now_ns()
+            logger.info("batch: shared phase %s started (slots answering: %s)", phase.name, ", ".join(recorder.alive))
+            recorder.mark("phase", phase.name, start_ns)
             recorder.shared_fault = None
             context.phase, context.raw_sink = phase.name, _NullSink()
             self.ui.phase_started(phase.name)
@@ -339,6 +348,8 @@ class BatchRunner:
                 if hasattr(result, "to_calibration"):
                     merge_sections(context.calibration, result.to_calibration() or {})
                 self.ui.phase_ended(phase.name, "DONE")
+                logger.info("batch: shared phase %s done (%.1f s of run time)", phase.name,
+                            (station.clock.now_ns() - start_ns) * 1e-9)
             except Aborted:
                 self.ui.phase_ended(phase.name, "ABORTED")
                 raise
