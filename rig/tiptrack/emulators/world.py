@@ -49,7 +49,10 @@ Nor while the host computes: a thread the clock gates (the procedures' thread on
 world while it runs outside a wait (SimulatedClock, "The host gate"), for at most ``MAX_HOST_HOLD_S`` per step;
 the holds' ``MAX_HOLD_S`` then counts from the last time the host ran. While the gated host waits for a device,
 the world steps only after two quiet polls, and after a step it settles (``_settle``: the holds quiet again, the
-step's output taken) before the clock lets a gated sleeper wake (``SimulatedClock.deliver``).
+step's output taken) before the clock lets a gated sleeper wake (``SimulatedClock.deliver``). When the settling's
+own two quiet polls found the host and its sleepers quiet as well, the next step needs one more quiet poll, not
+two: it does not wait a poll interval to see again what it has just seen (a streaming IMU's step: one poll
+interval less per step).
 """
 
 from __future__ import annotations
@@ -169,18 +172,22 @@ class World:
         allowed -= allowed % fine
         return allowed - t_ns % allowed
 
-    def _wait_for_holds(self) -> None:
+    def _wait_for_holds(self, primed: bool = False) -> None:
         """Wait (wall time) until no gated host runs and no hold is busy. The host is checked first, the holds
         after it: a host that stops running because it has just sent a request has put it on a line by then.
         The holds lapse after MAX_HOLD_S of their own (the clock restarts whenever the host runs: a host that
         spent seconds on exchanges that needed no step must not use up the next request's hold); the gate
         after MAX_HOST_HOLD_S of the host running without a wait (a host may compute for seconds, a fit; a lapse
-        means a driver waits outside Clock.waiting(), a bug: counted, and the world goes on one step)."""
+        means a driver waits outside Clock.waiting(), a bug: counted, and the world goes on one step).
+
+        ``primed``: the last step's settling ended on QUIET_POLLS polls, a poll apart, that found the host, its
+        sleepers and the holds all quiet (``_settle``); one more quiet poll then suffices, as a poll after those
+        two, so that the step does not wait a poll interval to see again what the settling has just seen."""
         with self.lock:
             holds = (self.clock.waiter_overdue, *self._holds)  # a sleeper wakes at its time (waiter_overdue)
         start = hold_since = time.monotonic()
         host_since: float | None = None
-        quiet = 0  # consecutive polls that found nothing busy
+        quiet = QUIET_POLLS - 1 if primed else 0  # consecutive polls that found nothing busy
         while not self._stop.is_set():
             now = time.monotonic()
             if self.clock.host_absent():  # an emulator served to other processes, between its hosts' runs
@@ -214,6 +221,10 @@ class World:
         self.held_s += time.monotonic() - start
 
     def step_once(self) -> int:
+        return self._step_once()[0]
+
+    def _step_once(self) -> tuple[int, bool]:
+        """One step; returns the new time and whether its settling ended quiet on every check (``_settle``)."""
         with self.lock:
             t = self.clock.now_ns()
             dt = self._step_size_ns(t)
@@ -227,29 +238,37 @@ class World:
         now = self.clock.advance(dt)
         for listener in listeners:
             listener(now)
-        self._settle()
+        settled_quiet = self._settle()
         self.clock.deliver(now)
-        return now
+        return now, settled_quiet
 
-    def _settle(self) -> None:
+    def _settle(self) -> bool:
         """Before a gated host may see the step (SimulatedClock.deliver): wait (wall time, at most MAX_HOLD_S)
         until the devices' holds are quiet on QUIET_POLLS polls in a row (the step's output written to the lines
-        and taken by the host's receiving threads). Nothing to wait for while no gated thread would notice."""
+        and taken by the host's receiving threads). Nothing to wait for while no gated thread would notice.
+
+        Returns True when those polls also found no gated host running and no sleeper overdue: what the next
+        step's ``_wait_for_holds`` looks for, which then needs one more quiet poll, not two (``primed``)."""
         if not self._holds or not self.clock.host_attentive():
-            return
+            return False
         with self.lock:
             holds = tuple(self._holds)
         start = time.monotonic()
         quiet = 0
+        all_quiet = 0  # of those quiet polls, the consecutive ones that found the host and its sleepers quiet too
+        settled = False
         while not self._stop.is_set() and time.monotonic() - start < MAX_HOLD_S:
             if any([busy() for busy in holds]):
-                quiet = 0
+                quiet = all_quiet = 0
             else:
                 quiet += 1
+                all_quiet = 0 if self.clock.host_running() or self.clock.waiter_overdue() else all_quiet + 1
                 if quiet >= QUIET_POLLS:
+                    settled = all_quiet >= QUIET_POLLS
                     break
             time.sleep(_HOLD_POLL_S)
         self.held_s += time.monotonic() - start
+        return settled
 
     def run_for(self, seconds: float) -> None:
         """Step synchronously (no thread) for a span of simulated time; for tests and batch runs."""
@@ -275,9 +294,10 @@ class World:
 
     def _loop(self) -> None:
         try:
+            primed = False
             while not self._stop.is_set():
-                self._wait_for_holds()
-                self.step_once()
+                self._wait_for_holds(primed)
+                _, primed = self._step_once()
                 self.clock.pace()
                 # Hand the interpreter to the endpoint and driver threads after every step: a world that is
                 # behind its speed factor never sleeps in pace(), and would otherwise keep the GIL for whole
