@@ -80,6 +80,17 @@ def test_a_unit_profile_in_a_slot_of_a_hardware_station_is_refused() -> None:
                        "slots": [{"name": "1"}, {"name": "2"}]}, "bench.yaml")
 
 
+def test_the_phases_without_stage_or_cameras_are_the_batchs_shared_ones() -> None:
+    from tiptrack.run.batch import is_shared
+
+    registry = default_registry()
+    assert [p.name for p in registry if is_shared(p)] == [
+        "self_check", "table_check", "chamber_steps", "imu_noise", "imu_calibration", "thermal_soak",
+        "thermal_ramp", "thermal_cycle"]
+    assert [p.name for p in registry if not is_shared(p)] == [
+        "tip_calibration", "registration", "accuracy_trial", "static_accuracy"]
+
+
 # -------------------------------------------------------------------------------------- the slots' physics
 def test_each_slot_reads_the_centripetal_force_of_the_table_at_its_own_lever_arm() -> None:
     """At a constant azimuth rate w, a unit at lever arm r (platform axes, table level) has the true specific

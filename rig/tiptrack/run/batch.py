@@ -8,8 +8,9 @@ The batch file names the units and their slots (the station file's ``slots``), a
       - {serial: TT-000102, slot: "2", unit: noisy-gyro-x}   # emulated station: the slot's unit profile
     # or: range: TT-000101..TT-000108    (slots in the station file's order)
 
-or the range itself as the argument (``--batch TT-000101..TT-000108``). The table and chamber phases (self-check,
-IMU noise, IMU calibration, thermal soak and ramp, the table and chamber checks) run once for the batch, every
+or the range itself as the argument (``--batch TT-000101..TT-000108``). The table and chamber phases (every phase
+that needs neither the stage nor the cameras: self-check, IMU noise, IMU calibration, the thermal cycle, soak and
+ramp, the table and chamber checks) run once for the batch, every
 slot's IMU recorded through its own driver (tiptrack.run.batch_tape: the lead pass and the replays); then every
 unit's run is the runner's, one tool after the other, with its shared phases answered from its own recording and
 its own phases (tip calibration, registration, accuracy trial) live on the station with its slot's IMU. Each unit
@@ -61,9 +62,15 @@ from tiptrack.station.unit_profile import load_unit_profile
 
 logger = logging.getLogger(__name__)
 
-# the phases of the table and the chamber: once for the batch; the others are each tool's own
-SHARED_PHASES = ("self_check", "table_check", "chamber_steps", "imu_noise", "imu_calibration", "thermal_soak",
-                 "thermal_ramp")
+# the phases of the table and the chamber, once for the batch: every phase that needs neither the stage nor the
+# cameras (the built-in ones: self_check, table_check, chamber_steps, imu_noise, imu_calibration, thermal_soak,
+# thermal_ramp, thermal_cycle); the others are each tool's own
+TOOL_DEVICES = frozenset({"stage", "cameras"})
+
+
+def is_shared(phase: Phase) -> bool:
+    """A phase of the whole fixture (the table, the chamber, the IMUs), run once for the batch."""
+    return not TOOL_DEVICES & set(phase.needs)
 RANGE = re.compile(r"^(TT-)([0-9]{6})\.\.(TT-)([0-9]{6})$")
 WORST = ("PASS", "INCONCLUSIVE", "FAIL", "ABORTED", "ERROR")
 
@@ -224,8 +231,9 @@ class BatchRunner:
         plan = load_batch(s.batch, config)
         used = _unit_config(config, plan)
         self._used = used
+        self._shared = {p.name for p in self.registry if is_shared(p)}
         selection = select_phases(self.registry, s.phases, s.skip)
-        shared = [name for name in selection if name in SHARED_PHASES]
+        shared = [p.name for p in self.registry if p.name in selection and is_shared(p)]
         folder = s.out / f"batch-{re.sub(r'[^A-Za-z0-9_.-]', '_', plan.batch_id)}"
         if folder.exists():
             raise InputError("a batch of this id is already here; use another --out", where="--out",
@@ -396,7 +404,7 @@ class BatchRunner:
                      calibration=outcome.outputs.get("calibration"),
                      phases={p.name: p.outcome for p in record.phases if p.name in selection},
                      tool_station_time_s=sum(p.run_time_s or 0.0 for p in record.phases
-                                             if p.name in selection and p.name not in SHARED_PHASES))
+                                             if p.name in selection and p.name not in self._shared))
         return entry
 
     def _registry(self, off_axis: bool) -> list[Phase]:
@@ -405,7 +413,7 @@ class BatchRunner:
         statics only for a unit off the table's axis), a tool's phase runs live."""
         out = []
         for phase in self.registry:
-            if phase.name in SHARED_PHASES:
+            if is_shared(phase):
                 out.append(replace(phase, entry=_replayed(phase), load=None,
                                    make_config=_statics_only(phase.make_config, off_axis)))
             else:
@@ -454,4 +462,4 @@ def run_batch(settings: BatchSettings, registry: list[Phase], open_station: Stat
     return BatchRunner(settings, registry, open_station, ui, on_open).run()
 
 
-__all__ = ["BatchOutcome", "BatchPlan", "BatchSettings", "BatchUnit", "SHARED_PHASES", "load_batch", "run_batch"]
+__all__ = ["BatchOutcome", "BatchPlan", "BatchSettings", "BatchUnit", "is_shared", "load_batch", "run_batch"]
