@@ -310,3 +310,14 @@ def test_sigterm_in_the_shared_phases_aborts_every_unit_and_leaves_the_station_s
     assert [u["outcome"] for u in document["units"]] == ["ABORTED", "ABORTED"]
     assert "SIGTERM" in document["aborted"] and document["station_safe"] is True
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # the handlers are the process' own again
+
+
+def test_a_batch_that_fails_itself_ends_every_unit_error_with_the_reason_and_the_station_safe(tmp_path: Path) -> None:
+    def broken(station: Any) -> None:
+        raise RuntimeError("the fixture's clamp reports open")
+
+    outcome = run_batch(BatchSettings(batch="TT-000611..TT-000612", out=tmp_path, seed=2, phases=("self_check",)),
+                        default_registry(), open_station, on_open=broken)
+    document = json.loads((outcome.folder / "batch.json").read_text())
+    assert outcome.outcome == "ERROR" and document["error"] == "RuntimeError: the fixture's clamp reports open"
+    assert [u["outcome"] for u in document["units"]] == ["ERROR", "ERROR"] and document["station_safe"] is True

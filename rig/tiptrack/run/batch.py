@@ -263,7 +263,11 @@ class BatchRunner:
         recorder: Recorder | None = None
         signals = AbortSignals()  # Ctrl-C / SIGTERM in the shared phases: Aborted, then the teardown
         signals.__enter__()
-        station = self.open_station(used, **kwargs)
+        try:
+            station = self.open_station(used, **kwargs)
+        except BaseException:
+            signals.__exit__(None, None, None)
+            raise
         try:
             if self.on_open is not None:
                 self.on_open(station)
@@ -300,6 +304,13 @@ class BatchRunner:
             units_out = [{"serial": u.serial, "slot": u.slot, "unit_profile": u.unit, "outcome": "ABORTED",
                           "reason": f"{stop} in the batch's shared phases", "tool_station_time_s": 0.0}
                          for u in plan.units]
+        except Exception as error:  # noqa: BLE001 - the batch's own failure: the units not done are ERROR, with it
+            document["error"] = f"{type(error).__name__}: {error}"
+            logger.error("batch %s: %s", plan.batch_id, document["error"])
+            done = {u["serial"] for u in units_out}
+            units_out += [{"serial": u.serial, "slot": u.slot, "unit_profile": u.unit, "outcome": "ERROR",
+                           "reason": f"not run: the batch failed: {document['error']}", "tool_station_time_s": 0.0}
+                          for u in plan.units if u.serial not in done]
         finally:
             with signals.shield():
                 result = teardown(station, s.teardown_timeout_s)
