@@ -321,3 +321,11 @@ def test_a_batch_that_fails_itself_ends_every_unit_error_with_the_reason_and_the
     document = json.loads((outcome.folder / "batch.json").read_text())
     assert outcome.outcome == "ERROR" and document["error"] == "RuntimeError: the fixture's clamp reports open"
     assert [u["outcome"] for u in document["units"]] == ["ERROR", "ERROR"] and document["station_safe"] is True
+
+
+def test_a_replay_whose_procedure_is_done_sooner_than_the_batchs_phase_skips_the_rest(tmp_path: Path) -> None:
+    """A unit whose own data met a stopping rule sooner (a thermal cycle's targets) ends its phase there: the
+    station went on for the other units."""
+    view = _replay(_tape(tmp_path / "t", [("table", "move_to", (2, 45.0), None), ("table", "move_to", (2, 0.0), None)]))
+    view.table.move_to(2, 45.0)
+    assert view.end("soak") == [] and view.unused_calls == 1

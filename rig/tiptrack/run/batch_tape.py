@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import logging
 import pickle
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -34,6 +35,7 @@ from tiptrack.devices.interfaces import ImuBatch, Prompt
 from tiptrack.errors import TipTrackError
 from tiptrack.station.report import SafeReport, SafeResult, SelfCheckReport
 
+logger = logging.getLogger(__name__)
 READ_CHUNK = 25  # samples per fan-out sub-read: one long stream step of the emulated world at 100 Hz
 # the calls of a wait loop (polls of the time and the IMU's temperature, sleeps): a replay whose procedure stops
 # waiting sooner than the lead's skips the rest of them (the station waited on for the lead meanwhile)
@@ -262,6 +264,16 @@ class _Player:
             self._pending = next(self._events, None)
         return self._pending
 
+    def skip_to(self, kind: str) -> int:
+        """Skip the calls before the next marker (of ``kind``: ReplayDiverged if another marker comes first)."""
+        skipped = 0
+        while True:
+            event = self.peek()
+            if event is None or event[0] == "mark":
+                return skipped
+            self._next()
+            skipped += 1
+
     def mark(self, kind: str) -> tuple[Any, ...]:
         """The next marker of ``kind`` (ReplayDiverged if a device call comes first)."""
         event = self._next()
@@ -383,7 +395,13 @@ class ReplayStation:
         self._player.t_ns = int(self._player.mark("phase")[3])
 
     def end(self, phase: str) -> list[dict[str, Any]]:
-        """A shared phase returned: everything the batch's phase asked was asked; its prompts (the lead's)."""
+        """A shared phase returned: its prompts (the lead's). A procedure that returned before the batch's phase
+        ended (its own data met its stopping rule sooner, e.g. a thermal cycle's uncertainty targets) skips the
+        rest: the station went on for the other units."""
+        self.unused_calls = self._player.skip_to("phase_end")
+        if self.unused_calls:
+            logger.info("slot %s: the unit's %s was done %d station calls before the batch's", self.slot, phase,
+                        self.unused_calls)
         event = self._player.mark("phase_end")
         self._player.t_ns = int(event[3])
         self.replaying = False
