@@ -53,7 +53,6 @@ class StationService:
         self.thread: threading.Thread | None = None
         self.rehoming = False
         self._lock = threading.Lock()
-        self.listeners: list[threading.Condition] = []
 
     @property
     def out(self) -> Path:
