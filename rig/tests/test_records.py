@@ -166,7 +166,8 @@ def test_report_draws_every_plot_it_has_data_for_and_says_so_for_the_rest() -> N
         "trajectory/planar 20 fps": {"t_s": t, "tip_m": rng.random((600, 3)) * 0.01,
                                      "truth_m": rng.random((600, 3)) * 0.01},
         "error/planar 20 fps": {"t_s": t, "tip_error_m": np.abs(rng.normal(size=600)) * 3e-4,
-                                "attitude_error_deg": np.abs(rng.normal(size=600)) * 0.2, "alarm": [[30.0, 31.5]]},
+                                "attitude_error_deg": np.abs(rng.normal(size=600)) * 0.2, "alarm": [[30.0, 31.5]],
+                                "scored_s": [2.0, 57.0], "coast_from_s": 57.0},  # normal running, then the coast
         "error/broken": {"t_s": t, "tip_error_m": "not numbers"},
     }
     record = _record().to_json()
@@ -175,6 +176,36 @@ def test_report_draws_every_plot_it_has_data_for_and_says_so_for_the_rest() -> N
     assert "No data" in page and "ramp" in page  # the ramp did not run: its plot says so
     assert "Plot failed" in page  # bad data is reported in place, never a crash
     assert "<script" not in page
+
+
+def test_the_report_opens_with_the_verdict_and_the_judged_figures_worst_first() -> None:
+    """The first screen: the verdict, then every judged measurement against its limit, failed and marginal ones
+    first, then by the share of the limit used with U; measurements without a limit only in the folded table."""
+    from tiptrack.records.report import key_figures, limit_use
+
+    def m(name: str, value: object, outcome: str, low: float | None = None, high: float | None = None,
+          u: float | None = None) -> dict[str, object]:
+        return {"phase": "p", "name": name, "value": value, "unit": "mm", "low": low, "high": high,
+                "marginal": None, "outcome": outcome, "uncertainty": u}
+
+    rows = [m("info only", 3.0, "INFO"), m("tip rms", 0.4, "PASS", high=1.0, u=0.1),
+            m("poses", 18, "PASS", low=12), m("scale", -500.0, "PASS", low=-1000.0, high=1000.0),
+            m("near", 0.9, "MARGINAL", high=1.0), m("broken", 1.2, "FAIL", high=1.0), m("coast ok", True, "PASS")]
+    assert limit_use(rows[1]) == pytest.approx((0.5, 0.5))  # (0.4 + 0.1) / 1.0 used, 1.0 - 0.4 - 0.1 left
+    assert limit_use(rows[2]) == pytest.approx((12 / 18, 6.0))
+    assert limit_use(rows[3]) == pytest.approx((0.5, 500.0))  # from the middle of the band
+    assert limit_use(rows[6]) == (None, None)
+    order = [r["name"] for r in key_figures(rows)]
+    assert order == ["broken", "near", "poses", "tip rms", "scale", "coast ok"]
+    record = _record().to_json()
+    record["measurements"] = rows
+    page = render_report(record, {})
+    verdict, figures, full = (page.index('class="verdict"'), page.index("Key figures against their limits"),
+                              page.index("<h2>All measurements</h2><details>"))
+    assert verdict < figures < page.index("<h2>Phases</h2>") < full < page.index("Appendix: configuration")
+    assert page.index("broken") < page.index("near") < page.index("tip rms", figures)
+    assert "info only" not in page[figures:full] and "info only" in page[full:]
+    assert "@media print" in page and "details-content" in page  # printing unfolds the folded sections
 
 
 def test_the_decision_rule_passes_fails_or_is_inconclusive_by_the_expanded_uncertainty() -> None:

@@ -264,8 +264,13 @@ class AccuracyTrialResult:
             edges = np.flatnonzero(np.diff(np.concatenate([[0], alarm.astype(int), [0]])))
             episodes = [[float(a["t_s"][s]), float(a["t_s"][min(e, len(alarm)) - 1])] for s, e in zip(edges[::2],
                                                                                                   edges[1::2])]
+            scored = np.asarray(a.get("scored", np.zeros(0, dtype=bool)), dtype=bool)
+            scored_span = ([float(a["t_s"][scored][0]), float(a["t_s"][scored][-1])]
+                           if scored.size == a["t_s"].size and scored.any() else None)
             out[f"error/{r.label}"] = {"t_s": a["t_s"].tolist(), "tip_error_m": a["tip_error_m"].tolist(),
-                                       "attitude_error_deg": a["attitude_error_deg"].tolist(), "alarm": episodes}
+                                       "attitude_error_deg": a["attitude_error_deg"].tolist(), "alarm": episodes,
+                                       "scored_s": scored_span,  # normal running (what the RMS is scored on)
+                                       "coast_from_s": scored_span[1] if scored_span else None}  # cameras blocked
         return out
 
     @property

@@ -37,7 +37,8 @@ def _figure_png(draw: Callable[[Any], None], size: tuple[float, float] = (7.0, 3
     figure = plt.figure(figsize=size, dpi=96)
     try:
         draw(figure)
-        figure.tight_layout()
+        if figure.get_layout_engine() is None:  # a plot that lays itself out (constrained) keeps its own
+            figure.tight_layout()
         buffer = io.BytesIO()
         figure.savefig(buffer, format="png")
     finally:
@@ -145,31 +146,67 @@ def _plot_trajectory(data: dict[str, Any], label: str) -> Callable[[Any], None]:
     return draw
 
 
-def _alarm_spans(ax: Any, alarm: Any) -> None:
-    for span in alarm or []:
-        if len(span) == 2:
-            ax.axvspan(float(span[0]), float(span[1]), color="#cf222e", alpha=0.15, lw=0)
+def _alarm_strip(ax: Any, alarm: Any, t_range: tuple[float, float]) -> None:
+    """The integrity alarm as a band on its own strip (red where it is up), readable however short or long."""
+    spans = [(float(a), max(float(b) - float(a), 1e-3)) for a, b in (alarm or []) if b is not None]
+    spans = [(a, w) for a, w in spans if a + w >= t_range[0] and a <= t_range[1]]
+    ax.broken_barh(spans, (0.0, 1.0), color="#cf222e")
+    ax.set_xlim(*t_range)
+    ax.set_ylim(0.0, 1.0)
+    ax.set_yticks([0.5], ["alarm"], fontsize=7)
+    up = sum(min(a + w, t_range[1]) - max(a, t_range[0]) for a, w in spans)
+    share = up / max(t_range[1] - t_range[0], 1e-9)
+    ax.text(0.995, 0.5, f"up {100 * share:.0f} % of this span, {len(spans)} episode(s)", transform=ax.transAxes,
+            ha="right", va="center", fontsize=7, color="#1f2328",
+            bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
 
 
-def _plot_error(data: dict[str, Any], label: str) -> Callable[[Any], None]:
+def _plot_error(data: dict[str, Any], label: str, tip_limit_mm: float = 1.0, attitude_limit_deg: float = 1.0
+                ) -> Callable[[Any], None]:
+    """Error against time in two panels, each at the scale of what it shows: normal running (the scored span,
+    linear, with the limit in view) and the coast test (cameras blocked: the error grows a hundredfold, so a log
+    scale), each with the alarm as a band on a strip of its own."""
     def draw(figure: Any) -> None:
         t = _array(data.get("t_s"))
         tip = _array(data.get("tip_error_m")) * 1e3
         attitude = _array(data.get("attitude_error_deg"))
-        ax = figure.add_subplot(1, 1, 1)
-        if t.size == tip.size:
-            ax.plot(t, tip, lw=0.8, color="#0969da", label="tip error [mm]")
-        if t.size == attitude.size:
-            ax.plot(t, attitude, lw=0.8, color="#9a6700", label="attitude error [deg]")
-        ax.axhline(1.0, color="k", ls="--", lw=0.7, label="limit 1 mm / 1 deg")
-        _alarm_spans(ax, data.get("alarm"))
-        if data.get("alarm"):
-            ax.plot([], [], color="#cf222e", alpha=0.3, lw=6, label="integrity alarm")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("error")
-        ax.legend(fontsize=7)
-        ax.grid(True, alpha=0.3)
-        ax.set_title(f"error against time: {label}", fontsize=10)
+        if t.size != tip.size:
+            raise ValueError(f"{t.size} times but {tip.size} tip errors")
+        scored = data.get("scored_s")
+        coast_from = data.get("coast_from_s")
+        normal = (float(scored[0]), float(scored[1])) if scored else (float(t[0]), float(t[-1]))
+        panels = [("normal running", normal, False)]
+        if coast_from is not None and float(coast_from) < float(t[-1]):
+            panels.append(("coast test (cameras blocked)", (float(coast_from) - 0.5, float(t[-1])), True))
+        figure.set_layout_engine("constrained")
+        grid = figure.add_gridspec(2, len(panels), height_ratios=(5, 1))
+        for column, (title, (t0, t1), log) in enumerate(panels):
+            ax = figure.add_subplot(grid[0, column])
+            inside = (t >= t0) & (t <= t1)
+            ax.plot(t[inside], tip[inside], lw=0.8, color="#0969da", label="tip error [mm]")
+            if attitude.size == t.size:
+                ax.plot(t[inside], attitude[inside], lw=0.8, color="#9a6700", label="attitude error [deg]")
+            if attitude_limit_deg == tip_limit_mm:
+                ax.axhline(tip_limit_mm, color="#cf222e", ls="--", lw=0.8,
+                           label=f"RMS limits {tip_limit_mm:g} mm / {attitude_limit_deg:g} deg")
+            else:
+                ax.axhline(tip_limit_mm, color="#cf222e", ls="--", lw=0.8, label=f"RMS limit {tip_limit_mm:g} mm")
+                ax.axhline(attitude_limit_deg, color="#9a6700", ls=":", lw=0.8,
+                           label=f"RMS limit {attitude_limit_deg:g} deg")
+            if log:
+                ax.set_yscale("log")
+                ax.axvline(float(coast_from), color="#6e7781", lw=0.8)
+            else:
+                peak = float(np.nanmax(tip[inside])) if inside.any() else 0.0
+                ax.set_ylim(0.0, 1.15 * max(peak, tip_limit_mm, attitude_limit_deg))
+            ax.set_xlim(t0, t1)
+            ax.set_title(f"{label}: {title}", fontsize=9)
+            ax.grid(True, which="both", alpha=0.3)
+            ax.tick_params(labelbottom=False)
+            ax.legend(fontsize=7, loc="upper left")
+            strip = figure.add_subplot(grid[1, column], sharex=ax)
+            _alarm_strip(strip, data.get("alarm"), (t0, t1))
+            strip.set_xlabel("t [s]")
     return draw
 
 
@@ -275,12 +312,111 @@ def collect_plot_data(phase_data: dict[str, dict[str, Any]]) -> dict[str, Any]:
     return merged
 
 
+_SEVERITY = {"FAIL": 0, "ERROR": 0, "ABORTED": 0, "MARGINAL": 1, "INCONCLUSIVE": 1, "PASS": 2}
+_VERDICT_TEXT = {"PASS": "PASS", "FAIL": "FAIL", "INCONCLUSIVE": "INCONCLUSIVE", "ERROR": "ERROR: the run could not finish",
+                 "ABORTED": "ABORTED"}
+
+
+def limit_use(m: dict[str, Any]) -> tuple[float | None, float | None]:
+    """How much of its tolerance a judged measurement uses, with its uncertainty (ISO 14253-1: the value +- U
+    must lie inside the limits): (share of the limit used, margin left in the measurement's unit). A two-sided
+    limit counts from the middle of the band; a high limit from zero; a low limit as low / (value - U). None
+    where it does not apply (a check that is true or false, no number)."""
+    value = m.get("value")
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        return None, None
+    u = float(m.get("uncertainty") or 0.0)
+    low, high = m.get("low"), m.get("high")
+    if low is not None and high is not None:
+        half, middle = 0.5 * (float(high) - float(low)), 0.5 * (float(high) + float(low))
+        margin = half - abs(float(value) - middle) - u
+        return ((abs(float(value) - middle) + u) / half if half > 0 else None), margin
+    if high is not None:
+        margin = float(high) - float(value) - u
+        return ((float(value) + u) / float(high) if float(high) > 0 else None), margin
+    if low is not None:
+        margin = float(value) - u - float(low)
+        lowest = float(value) - u
+        return ((float(low) / lowest) if lowest > 0 and float(low) > 0 else None), margin
+    return None, None
+
+
+def key_figures(measurements: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Every judged measurement (an outcome other than INFO), failed and marginal ones first, then by the share
+    of the limit used, largest first."""
+    judged = []
+    for m in measurements:
+        if m.get("outcome") in (None, "INFO"):
+            continue
+        used, margin = limit_use(m)
+        judged.append({**m, "used": used, "margin": margin})
+    return sorted(judged, key=lambda m: (_SEVERITY.get(str(m["outcome"]), 1),
+                                         -(m["used"] if m["used"] is not None else -1.0)))
+
+
+def _limit_text(m: dict[str, Any]) -> str:
+    low, high, unit = m.get("low"), m.get("high"), m.get("unit") or ""
+    if low is not None and high is not None:
+        return f"{_fmt(low)} .. {_fmt(high)} {html.escape(unit)}"
+    if high is not None:
+        return f"&le; {_fmt(high)} {html.escape(unit)}"
+    if low is not None:
+        return f"&ge; {_fmt(low)} {html.escape(unit)}"
+    return "true" if m.get("value") is not None and isinstance(m.get("value"), bool) else ""
+
+
+def _use_bar(used: float | None, outcome: str) -> str:
+    if used is None:
+        return ""
+    width = max(0.0, min(used, 1.2)) / 1.2 * 100
+    colour = _OUTCOME_COLOURS.get(outcome, "#6e7781")
+    return (f'<span class="bar"><span style="width:{width:.0f}%;background:{colour}"></span>'
+            f'<i style="left:{100 / 1.2:.1f}%"></i></span> {100 * used:.0f} %')
+
+
+def _key_figures_html(measurements: list[dict[str, Any]]) -> str:
+    rows = key_figures(measurements)
+    if not rows:
+        return "<h2>Key figures</h2><p class='nodata'>No judged measurement in this run.</p>"
+    out = ["<h2>Key figures against their limits</h2>",
+           "<p class='hint'>Every judged measurement, failed and marginal first, then by the share of its limit used "
+           "(the value with its expanded uncertainty U; the tick marks the limit).</p>",
+           "<table class='key'><tr><th>measurement</th><th>value &plusmn; U</th><th>limit</th><th>margin</th>"
+           "<th>limit used</th><th>outcome</th></tr>"]
+    for m in rows:
+        value = m.get("value")
+        u = m.get("uncertainty")
+        shown = _fmt(value) + (f" &plusmn; {_fmt(u)}" if u else "") + f" {html.escape(m.get('unit') or '')}"
+        margin = "" if m["margin"] is None else f"{_fmt(m['margin'])} {html.escape(m.get('unit') or '')}"
+        out.append(f"<tr class='o-{html.escape(str(m['outcome']))}'><td>{_fmt(m['name'])}</td><td>{shown}</td>"
+                   f"<td>{_limit_text(m)}</td><td>{margin}</td><td>{_use_bar(m['used'], str(m['outcome']))}</td>"
+                   f"<td>{_badge(str(m['outcome']))}</td></tr>")
+    out.append("</table>")
+    return "".join(out)
+
+
+def _verdict_html(record: dict[str, Any]) -> str:
+    outcome = str(record["outcome"])
+    colour = _OUTCOME_COLOURS.get(outcome, "#6e7781")
+    failed = [m for m in record["measurements"] if m.get("outcome") in ("FAIL", "ERROR")]
+    marginal = [m for m in record["measurements"] if m.get("outcome") in ("MARGINAL", "INCONCLUSIVE")]
+    judged = [m for m in record["measurements"] if m.get("outcome") not in (None, "INFO")]
+    summary = (f"{len(judged)} judged measurements: {len(failed)} failed, {len(marginal)} marginal or inconclusive, "
+               f"{len(judged) - len(failed) - len(marginal)} passed")
+    reason = f'<p class="reason">{html.escape(record["reason"])}</p>' if record.get("reason") else ""
+    return (f'<div class="verdict" style="border-color:{colour}"><div class="big" style="background:{colour}">'
+            f'{html.escape(_VERDICT_TEXT.get(outcome, outcome))}</div><div><div class="serial">'
+            f'{html.escape(record["tool_serial"])}</div><div>{html.escape(summary)}</div>{reason}</div></div>')
+
+
 def render_report(record: dict[str, Any], phase_data: dict[str, dict[str, Any]]) -> str:
+    """The page a quality engineer reads: the verdict, each judged figure against its limit (failed and marginal
+    first), the phases, the plots at the scale of what they show, then the full table and the configuration
+    (both folded; printing unfolds them)."""
     plots = collect_plot_data(phase_data)
     parts: list[str] = []
-    parts.append(f"<h1>TipTrack production run: {html.escape(record['tool_serial'])} {_badge(record['outcome'])}</h1>")
-    if record.get("reason"):
-        parts.append(f'<p class="reason">{html.escape(record["reason"])}</p>')
+    parts.append(f"<h1>TipTrack production run: {html.escape(record['tool_serial'])}</h1>")
+    parts.append(_verdict_html(record))
     software = record.get("software", {})
     station = record.get("station", {})
     facts = [("tool serial", record["tool_serial"]), ("operator", record["operator"]),
@@ -296,8 +432,7 @@ def render_report(record: dict[str, Any], phase_data: dict[str, dict[str, Any]])
                                 f"{limits.get('path')})"))
     for instrument, certificate in (trace.get("calibration_due") or {}).items():
         facts.append((f"{instrument} calibration", f"{certificate.get('certificate')}, due {certificate.get('due')}"))
-    parts.append("<table class='facts'>" + "".join(f"<tr><th>{k}</th><td>{_fmt(v)}</td></tr>" for k, v in facts)
-                 + "</table>")
+    parts.append(_key_figures_html(record["measurements"]))
 
     parts.append("<h2>Phases</h2><table><tr><th>phase</th><th>outcome</th><th>start</th><th>end</th>"
                  "<th>run time [s]</th><th>note</th></tr>")
@@ -306,18 +441,8 @@ def render_report(record: dict[str, Any], phase_data: dict[str, dict[str, Any]])
                      f"<td>{_fmt(p.get('end'))}</td><td>{_fmt(p.get('run_time_s'))}</td>"
                      f"<td>{_fmt(p.get('reason'))}</td></tr>")
     parts.append("</table>")
-
-    parts.append("<h2>Measurements</h2><table><tr><th>phase</th><th>measurement</th><th>value</th><th>U (k = 2)</th>"
-                 "<th>unit</th><th>low</th><th>high</th><th>marginal</th><th>outcome</th></tr>")
-    for m in record["measurements"]:
-        parts.append(f"<tr><td>{_fmt(m.get('phase'))}</td><td>{_fmt(m['name'])}</td><td>{_fmt(m.get('value'))}</td>"
-                     f"<td>{_fmt(m.get('uncertainty'))}</td><td>{_fmt(m.get('unit'))}</td><td>{_fmt(m.get('low'))}</td>"
-                     f"<td>{_fmt(m.get('high'))}</td><td>{_fmt(m.get('marginal'))}</td><td>{_badge(m['outcome'])}</td>"
-                     "</tr>")
-    if not record["measurements"]:
-        parts.append("<tr><td colspan='9'>no measurements</td></tr>")
-    parts.append("</table>")
-
+    parts.append("<h2>Run</h2><table class='facts'>" + "".join(f"<tr><th>{k}</th><td>{_fmt(v)}</td></tr>"
+                                                             for k, v in facts) + "</table>")
     parts.append("<h2>IMU calibration</h2>")
     allan = plots.get("allan")
     parts.append(_section_plot("Allan deviation", _plot_allan(allan) if allan and "tau_s" in allan else None,
@@ -359,9 +484,16 @@ def render_report(record: dict[str, Any], phase_data: dict[str, dict[str, Any]])
         parts.append(_section_plot(f"Trajectory against the reference: {label}", _plot_trajectory(data, label), ""))
     if not errors:
         parts.append(_section_plot("Error against time, with alarm episodes", None, "the accuracy trial did not run"))
-    for label, data in errors.items():
-        parts.append(_section_plot(f"Error against time: {label}", _plot_error(data, label), ""))
     measured = {m["name"]: m for m in record["measurements"]}
+
+    def limit(name: str, default: float) -> float:
+        high = measured.get(name, {}).get("high")
+        return float(high) if isinstance(high, (int, float)) else default
+
+    for label, data in errors.items():
+        parts.append(_section_plot(f"Error against time: {label}",
+                                   _plot_error(data, label, limit(f"trial.{label}.tip_rms", 1.0),
+                                               limit(f"trial.{label}.attitude_rms", 1.0)), "", size=(9.0, 3.8)))
     for key, data in plots.items():
         if not key.startswith("budget/") or not isinstance(data, dict):
             continue
@@ -375,18 +507,48 @@ def render_report(record: dict[str, Any], phase_data: dict[str, dict[str, Any]])
     parts.append(_section_plot("Tip error histogram", _plot_histogram(histogram) if histogram else None,
                                "no tip-error series in this run"))
 
-    parts.append("<h2>Station</h2><pre>" + html.escape(_pretty(station)) + "</pre>")
+    parts.append("<h2>All measurements</h2><details><summary>the full table: "
+                 f"{len(record['measurements'])} measurements</summary>")
+    parts.append("<table><tr><th>phase</th><th>measurement</th><th>value</th><th>U (k = 2)</th>"
+                 "<th>unit</th><th>low</th><th>high</th><th>marginal</th><th>outcome</th></tr>")
+    for m in record["measurements"]:
+        parts.append(f"<tr><td>{_fmt(m.get('phase'))}</td><td>{_fmt(m['name'])}</td><td>{_fmt(m.get('value'))}</td>"
+                     f"<td>{_fmt(m.get('uncertainty'))}</td><td>{_fmt(m.get('unit'))}</td><td>{_fmt(m.get('low'))}</td>"
+                     f"<td>{_fmt(m.get('high'))}</td><td>{_fmt(m.get('marginal'))}</td><td>{_badge(m['outcome'])}</td>"
+                     "</tr>")
+    if not record["measurements"]:
+        parts.append("<tr><td colspan='9'>no measurements</td></tr>")
+    parts.append("</table></details>")
+    parts.append("<h2>Appendix: configuration</h2><details><summary>the station as this run opened it</summary><pre>"
+                 + html.escape(_pretty(station)) + "</pre></details>")
     body = "\n".join(parts)
     return (
         "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
+        "<meta name='viewport' content='width=device-width, initial-scale=1'>"
         f"<title>TipTrack {html.escape(record['tool_serial'])}: {html.escape(record['outcome'])}</title>"
-        "<style>body{font-family:system-ui,sans-serif;margin:2em;max-width:1100px;color:#1f2328}"
-        "table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #d0d7de;padding:3px 8px;"
-        "font-size:13px;text-align:left}.badge{color:#fff;border-radius:4px;padding:1px 6px;font-size:0.8em}"
-        ".nodata{color:#6e7781;font-style:italic;border:1px dashed #d0d7de;padding:1em}img{max-width:100%}"
-        ".reason{color:#cf222e}pre{background:#f6f8fa;padding:1em;font-size:12px;overflow:auto}</style>"
-        f"</head><body>\n{body}\n</body></html>\n"
+        f"<style>{_STYLE}</style></head><body>\n{body}\n</body></html>\n"
     )
+
+
+_STYLE = (
+    "body{font-family:system-ui,sans-serif;margin:2em;max-width:1100px;color:#1f2328}"
+    "table{border-collapse:collapse;margin:0.5em 0 1.5em}td,th{border:1px solid #d0d7de;padding:3px 8px;"
+    "font-size:13px;text-align:left}.badge{color:#fff;border-radius:4px;padding:1px 6px;font-size:0.8em}"
+    ".nodata{color:#6e7781;font-style:italic;border:1px dashed #d0d7de;padding:1em}img{max-width:100%}"
+    ".reason{color:#cf222e}pre{background:#f6f8fa;padding:1em;font-size:12px;overflow:auto}"
+    ".verdict{display:flex;gap:1.2em;align-items:center;border:3px solid;border-radius:8px;padding:0.8em;"
+    "margin:0.5em 0 1em}.verdict .big{color:#fff;font-size:2.6em;font-weight:700;padding:0.2em 0.6em;"
+    "border-radius:6px}.verdict .serial{font-size:1.3em;font-weight:600}.hint{color:#6e7781;font-size:0.85em}"
+    ".bar{display:inline-block;position:relative;width:90px;height:9px;background:#eaeef2;border-radius:2px;"
+    "vertical-align:middle}.bar span{position:absolute;left:0;top:0;bottom:0;border-radius:2px}"
+    ".bar i{position:absolute;top:-2px;bottom:-2px;width:1px;background:#1f2328}"
+    "tr.o-FAIL td,tr.o-ERROR td{background:#ffebe9}tr.o-MARGINAL td,tr.o-INCONCLUSIVE td{background:#fff8c5}"
+    "summary{cursor:pointer;color:#0969da}"
+    "*{-webkit-print-color-adjust:exact;print-color-adjust:exact}"
+    "@media print{body{margin:0;max-width:none}summary{display:none}"
+    "details::details-content{content-visibility:visible;display:block}details>*{display:block}"
+    "img,tr,.verdict{break-inside:avoid}h2,h3{break-after:avoid}}"
+)
 
 
 def _pretty(value: Any) -> str:
