@@ -82,6 +82,15 @@ def test_a_short_run_driven_from_the_browser_passes_and_a_second_page_follows_it
     report = opened.value
     report.wait_for_load_state()
     assert "TT-000011" in report.content()
+    # the report's first screen: the verdict and the judged figures against their limits
+    verdict_box = report.locator(".verdict").bounding_box()
+    first_figure = report.locator("table.key tr").nth(1).bounding_box()
+    height = report.viewport_size["height"] if report.viewport_size else 768
+    assert verdict_box is not None and verdict_box["y"] + verdict_box["height"] <= height
+    assert first_figure is not None and first_figure["y"] + first_figure["height"] <= height
+    # styled (the report's own inline styles are allowed through the interface's content policy)
+    assert report.locator(".verdict .big").evaluate("e => getComputedStyle(e).backgroundColor") != "rgba(0, 0, 0, 0)"
+    shot(report, "report")
     page.goto(server.url + "/history")
     assert page.locator("table.history td", has_text="TT-000011").count() == 1
     assert page.locator("#first-pass-yield").inner_text() == "100.0 %"

@@ -48,6 +48,7 @@ SECURITY_HEADERS = {
     "X-Frame-Options": "DENY", "X-Content-Type-Options": "nosniff", "Referrer-Policy": "same-origin",
     "Cache-Control": "no-store",
 }
+REPORT_POLICY = "default-src 'none'; style-src 'unsafe-inline'; img-src data:; frame-ancestors 'none'"
 Handler = Callable[[Request], Awaitable[Response]]
 
 
@@ -135,7 +136,8 @@ class StationApp:
         path = self.service.out / serial / "report.html"
         if not TOOL_SERIAL_PATTERN.match(serial) or not path.is_file():
             return HTMLResponse(self.env.get_template("missing.html").render(serial=serial), status_code=404)
-        return FileResponse(path, media_type="text/html")
+        # a report is one self-contained page: its own inline styles and embedded PNGs, and no script at all
+        return FileResponse(path, media_type="text/html", headers={"Content-Security-Policy": REPORT_POLICY})
 
     async def not_found(self, request: Request, user: User) -> Response:
         return HTMLResponse(self.env.get_template("missing.html").render(serial=None, path=request.url.path),
