@@ -13,6 +13,7 @@ mounting excites; the tilt axis' direction is not observable there) before and a
 thermal limit is 10 % of the uncompensated spread (per triad: the vector spread; the table also gives each axis).
 
     .venv/bin/python tools/bench/bench_thermal_cycle.py --seeds 1-5 [--tests soak,cycle] [--json out.json]
+        [--thermal-misalignment-sigma 0]   # the emulated IMU's thermal misalignment off (default: on, 3e-6 rad/degC)
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "rig"))  # tiptrack_testing (not installed)
 
+from tiptrack.emulators.imu_physics import ImuPhysicsConfig  # noqa: E402
+from tiptrack.emulators.imu_thermal_misalignment import ThermalMisalignmentConfig  # noqa: E402
 from tiptrack.procedures.imu_calibration import DPS, MG  # noqa: E402
 from tiptrack.procedures.imu_calibration_estimation import FREE_PAIRS  # noqa: E402
 from tiptrack.procedures.imu_calibration_sequence import MOUNT_S  # noqa: E402
@@ -121,8 +124,12 @@ def _normalised(m: np.ndarray) -> np.ndarray:
     return m / np.diagonal(m, axis1=1, axis2=2)[:, :, None]
 
 
-def run_one(seed: int, test: str) -> dict[str, Any]:
-    with EmulatedBench(seed=seed, speed=None) as bench:
+def run_one(seed: int, test: str, misalignment_sigma: float | None = None) -> dict[str, Any]:
+    imu = None
+    if misalignment_sigma is not None:
+        imu = ImuPhysicsConfig(thermal_misalignment=ThermalMisalignmentConfig(
+            enabled=misalignment_sigma > 0, sigma_rad_per_c=misalignment_sigma))
+    with EmulatedBench(seed=seed, speed=None, imu=imu) as bench:
         physics = bench.emulator.bench.imu
         base = _ambient(physics)
         if test == "soak":
@@ -144,6 +151,8 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="1-5", help="units, e.g. 1-5 or 1,3")
     parser.add_argument("--tests", default="soak,cycle")
+    parser.add_argument("--thermal-misalignment-sigma", type=float, default=None,
+                        help="the emulated IMU's misalignment change, rad/degC 1 sigma (0: off; default: the emulator's)")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
@@ -153,7 +162,7 @@ def main() -> int:
     lines = [header, "|" + "---|" * 11]
     for seed in _seeds(args.seeds):
         for test in args.tests.split(","):
-            row = run_one(seed, test)
+            row = run_one(seed, test, args.thermal_misalignment_sigma)
             rows.append(row)
             g, a = row["gyro"], row["accel"]
             line = (f"| {seed} | {test} | {row['simulated_s']:.0f} | {row['points']} | {row['stop']} "

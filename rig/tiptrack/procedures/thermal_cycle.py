@@ -102,7 +102,10 @@ class CycleConfig:
     targets: StopTargets = field(default_factory=StopTargets)
     min_slices: int = 12
     sequence: SequenceConfig = field(default_factory=slice_sequence)
-    model: ThermalModelConfig = field(default_factory=ThermalModelConfig)
+    # bias and scale: at most quadratic (the unit class' thermal terms are linear and quadratic; on one cycle's
+    # 30-40 slices the cross-validation let a cubic follow the wander: seed 3's gyro z came out at 21 % of its
+    # spread against the truth as a cubic, 13 % as a quadratic)
+    model: ThermalModelConfig = field(default_factory=lambda: ThermalModelConfig(max_order=2))
     # the misalignment's temperature model: a line (the slices' scatter, ~0.02 deg for the accelerometers, cannot
     # resolve a curvature, and a higher order's uncertainty at the span's ends is what the stop rule judges)
     misalignment_max_order: int = 1

@@ -49,7 +49,8 @@ class AxisModel:
     hysteresis_fitted: bool
     reference_c: float
     # covariance of [c0..c_p, h (when fitted)] from the fit: (A^T W A)^-1 times the residuals' reduced chi^2
-    # (the points' scatter, wander included, measured by the fit itself); None: not known
+    # (the points' scatter, wander included, measured by the fit itself) and their autocorrelation's inflation
+    # (points in time order); None: not known
     covariance: np.ndarray | None = None
 
     def sigma_at(self, temperature_c: np.ndarray, rate_c_s: np.ndarray | None = None) -> np.ndarray:
@@ -155,7 +156,12 @@ def _covariance(d: np.ndarray, rate: np.ndarray, y: np.ndarray, w: np.ndarray, o
     dof = max(1, y.size - a.shape[1])
     inverse = np.linalg.pinv(aw.T @ aw)
     keep = order + 1 + (1 if hysteresis else 0)
-    return inverse[:keep, :keep] * float(residual @ residual) / dof
+    # neighbours in time share the unit's wander (minutes), so the points are fewer independent ones than they
+    # look: the variance is inflated by the residuals' lag-1 autocorrelation rho (points in time order), the
+    # AR(1) factor (1 + rho) / (1 - rho), rho clipped to [0, 0.9]
+    rho = float(residual[1:] @ residual[:-1] / (residual @ residual)) if residual.size > 2 and residual.any() else 0.0
+    rho = min(max(rho, 0.0), 0.9)
+    return inverse[:keep, :keep] * float(residual @ residual) / dof * (1.0 + rho) / (1.0 - rho)
 
 
 @dataclass
