@@ -37,6 +37,9 @@ from tiptrack.station.report import SafeReport, SafeResult, SelfCheckReport
 
 logger = logging.getLogger(__name__)
 READ_CHUNK = 25  # samples per fan-out sub-read: one long stream step of the emulated world at 100 Hz
+# the longest a sub-read waits (run time) whatever the procedure's own read allows: while it waits on a unit that
+# has stopped answering, the other slots' streams pile up unread on their lines
+SUBREAD_TIMEOUT_S = 10.0
 # the calls of a wait loop (polls of the time and the IMU's temperature, sleeps): a replay whose procedure stops
 # waiting sooner than the lead's skips the rest of them (the station waited on for the lead meanwhile)
 IDLE_POLLS = {("clock", "now_ns"), ("clock", "now_s"), ("clock", "sleep"), ("imu", "temperature_c")}
@@ -150,6 +153,8 @@ class Recorder:
         if name == "read":
             count = int(args[0] if args else kwargs["count"])
             rest = {k: v for k, v in kwargs.items() if k != "count"}
+            if rest.get("timeout_s") is not None:
+                rest["timeout_s"] = min(float(rest["timeout_s"]), SUBREAD_TIMEOUT_S)
             parts: dict[str, list[ImuBatch]] = {slot: [] for slot in self.alive}
             done = 0
             while done < count and parts:
