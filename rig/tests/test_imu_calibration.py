@@ -296,3 +296,24 @@ def test_the_same_seed_gives_the_same_windows_under_load() -> None:
     assert [w[:2] for w in loaded] == [w[:2] for w in quiet]
     for a, b in zip(quiet, loaded):
         assert np.array_equal(a[2], b[2]) and np.array_equal(a[3], b[3]), a[0]
+
+
+def test_window_noise_is_pooled_over_windows_of_one_kind_and_rate_except_a_disturbed_one() -> None:
+    """Each window's variance of its mean becomes its group's pooled noise density over its own duration (the
+    mean of the group's unbiased estimates); a window three times noisier than its group keeps its own and stays
+    out of the pool, and a group too small to pool keeps its windows' own."""
+    from tiptrack.procedures.imu_calibration_estimation import pooled_variances
+
+    rng = np.random.default_rng(3)
+    own = (1.0 + 0.4 * rng.standard_normal((8, 3))).clip(0.3) * 1e-8  # a handful of degrees of freedom each
+    own[5] = 1e-7  # a disturbed window
+    durations = np.array([6.0, 6.0, 3.0, 6.0, 6.0, 6.0, 6.0, 6.0])
+    own[2] *= 2.0  # half the duration: twice the variance of its mean
+    groups = [("static", 0)] * 6 + [("rate", 270)] * 2
+    pooled = pooled_variances(own, durations, groups)
+    static = [0, 1, 2, 3, 4]
+    density = np.mean(own[:5] * durations[:5, None], axis=0)  # the disturbed window is not in the pool
+    np.testing.assert_allclose(pooled[static], density / durations[static, None])
+    np.testing.assert_allclose(pooled[5], own[5])  # disturbed: its own
+    np.testing.assert_allclose(pooled[6:], own[6:])  # two rate windows: too few to pool
+    assert np.ptp(pooled[[0, 1, 3, 4]], axis=0).max() == 0.0 and np.ptp(own[[0, 1, 3, 4]], axis=0).max() > 0.0

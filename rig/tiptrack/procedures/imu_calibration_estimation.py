@@ -32,6 +32,7 @@ the last (ImuCalibrationConfig.bias_model_spec).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -96,6 +97,8 @@ class TriadOptions:
     # fixed matrix's, fitted (the thermal cycle: in the one skew mounting the table excites a plane of inputs,
     # and the diagonal with these three is what that plane determines, six terms of the nine)
     free_misalignment: bool = False
+    # the windows' noise pooled over the windows of one kind and rate (pooled_variances); False: each window's own
+    pool_noise: bool = True
 
 
 def _rows(x: np.ndarray, u: np.ndarray, f: np.ndarray, options: TriadOptions) -> tuple[np.ndarray, list[str]]:
@@ -373,6 +376,41 @@ def _solve_process(h_static: np.ndarray, y: np.ndarray, var: np.ndarray, mid_s: 
                      track[-1], chi2, track)
 
 
+OUTLIER_VARIANCE_RATIO = 3.0  # a window whose own noise is this much above its group's keeps its own
+
+
+def _noise_group(window: Window) -> tuple[str, int]:
+    """Windows whose white noise is the same: one kind (static, rate) at one table rate (deg/s, rounded)."""
+    return window.kind, int(round(math.degrees(float(np.linalg.norm(window.rate)))))
+
+
+def pooled_variances(variances: np.ndarray, durations: np.ndarray, groups: list[tuple[str, int]],
+                     min_windows: int = 3) -> np.ndarray:
+    """Each window's variance of its mean, K x 3, from its group's pooled noise instead of its own estimate.
+
+    A window's own estimate comes from the scatter of its block means (imu_calibration_sequence._variance_of_mean):
+    a handful of degrees of freedom nu (the emulated 3DM-GX1's 6 s windows scatter by 40 % about their group's
+    mean, nu ~ 12). Weighting by 1/s^2 with s^2 that noisy is optimistic twice over: E[1/s^2] = sigma^-2 nu/(nu - 2),
+    so the fit's covariance (H^T W H)^-1 is about 20 % too small in variance, and the weights' own scatter adds
+    variance to the estimate that the covariance does not carry. Run to run this showed as estimates of one seed
+    differing by more than their reported sigmas allow. The white noise is the unit's, the same in every window
+    of one kind at one rate, so its density (variance of the mean times duration) is pooled over the group, the
+    mean of unbiased estimates, and each window gets density / duration. A window whose own estimate exceeds its
+    group's median by ``OUTLIER_VARIANCE_RATIO`` (beyond the 99.9 % point of F(12, many) = 2.7: a disturbed
+    window) keeps its own and is left out of the pool. Groups with fewer than ``min_windows`` keep theirs."""
+    out = np.array(variances, dtype=float, copy=True)
+    durations = np.asarray(durations, dtype=float)
+    for group in set(groups):
+        members = np.array([i for i, g in enumerate(groups) if g == group])
+        if members.size < min_windows:
+            continue
+        density = out[members] * durations[members, None]
+        quiet = density <= OUTLIER_VARIANCE_RATIO * np.median(density, axis=0)  # the disturbed ones do not pool
+        pooled_density = np.sum(density * quiet, axis=0) / np.maximum(quiet.sum(axis=0), 1)
+        out[members] = np.where(quiet, pooled_density / durations[members, None], out[members])
+    return out
+
+
 def fit_triad(windows: list[Window], triad: str, options: TriadOptions, passes: int = 3,
               bias_walk: float = 0.0, bias_process: BiasProcess | None = None
               ) -> tuple[TriadCalibration, np.ndarray, LinearFit]:
@@ -390,6 +428,8 @@ def fit_triad(windows: list[Window], triad: str, options: TriadOptions, passes: 
     variances = np.maximum(np.array([w.gyro_var if triad == "gyro" else w.accel_var for w in windows]), 1e-30)
     times = np.array([w.t_start_ns * 1e-9 for w in windows])
     durations = np.array([w.duration_s for w in windows])
+    if options.pool_noise:
+        variances = pooled_variances(variances, durations, [_noise_group(w) for w in windows])
     u = inputs.copy()
     calibration = TriadCalibration()
     g_sens = np.zeros((3, 3))
