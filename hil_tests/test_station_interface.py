@@ -21,7 +21,7 @@ from typing import Any
 
 import pytest
 
-from tiptrack_testing.station_browser import VIEWPORT, StationServer, launch_chromium, watched
+from tiptrack_testing.station_browser import VIEWPORT, StationServer, chromium_browser, watched
 from tiptrack_testing.station_browser import screenshot as shot
 
 pytestmark = pytest.mark.module_cost(25)
@@ -31,12 +31,8 @@ RUN_TIMEOUT_MS = 120_000
 
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as playwright:
-        chromium = launch_chromium(playwright)
+    with chromium_browser() as chromium:
         yield chromium
-        chromium.close()
 
 
 @pytest.fixture(scope="module")

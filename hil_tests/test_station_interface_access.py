@@ -17,19 +17,15 @@ from typing import Any
 import pytest
 
 from tiptrack.web.auth import hash_password
-from tiptrack_testing.station_browser import VIEWPORT, StationServer, launch_chromium, watched
+from tiptrack_testing.station_browser import VIEWPORT, StationServer, chromium_browser, watched
 
 pytestmark = pytest.mark.module_cost(20)
 
 
 @pytest.fixture(scope="module")
 def browser() -> Iterator[Any]:
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as playwright:
-        chromium = launch_chromium(playwright)
+    with chromium_browser() as chromium:
         yield chromium
-        chromium.close()
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,8 @@ import re
 import shutil
 import subprocess
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +57,19 @@ def launch_chromium(playwright: Any) -> Any:
     if not (shutil.which(CHROMIUM) or Path(CHROMIUM).is_file()):
         raise AssertionError(f"no chromium at {CHROMIUM}: tools/bootstrap installs the Debian package")
     return playwright.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox", "--disable-gpu"])
+
+
+@contextmanager
+def chromium_browser() -> Iterator[Any]:
+    """Playwright driving the Debian chromium (no browser download), for a module's tests."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as playwright:
+        chromium = launch_chromium(playwright)
+        try:
+            yield chromium
+        finally:
+            chromium.close()
 
 
 def watched(context: Any) -> tuple[Any, list[str]]:
