@@ -125,7 +125,8 @@ def station_opener(backdoor: Path | None = None) -> StationOpener:
     return opener
 
 
-def _operator_default() -> str:
+def operator_default() -> str:
+    """Who runs it, for the record: the login name."""
     return os.environ.get("USER") or getpass.getuser()
 
 
@@ -153,7 +154,7 @@ def register(app: typer.Typer) -> None:
                                      "serial): 'terminal' (a person here; the default on a hardware station), "
                                      "'emulated' (the emulated station's own; its default) or 'emulated:SOCKET' "
                                      "(the emulated operator of a `tiptrack emulate` in another process)"),
-        operator_name: str = typer.Option(_operator_default(), "--operator-name",
+        operator_name: str = typer.Option(operator_default(), "--operator-name",
                                           help="who runs it, for the record (default: $USER)"),
         db: Optional[str] = typer.Option(None, "--db", help="the line's central results database URL, e.g. "
                                                             "postgresql+psycopg://user@host/tiptrack: the run is "

@@ -5,20 +5,16 @@ from __future__ import annotations
 
 import getpass
 import logging
-import os
 import sys
 from pathlib import Path
 from typing import Optional
 
 import typer
 
+from tiptrack.commands.run import operator_default
 from tiptrack.errors import InputError
 
 logger = logging.getLogger(__name__)
-
-
-def _default_name() -> str:
-    return os.environ.get("USER") or getpass.getuser()
 
 
 def register(app: typer.Typer) -> None:
@@ -39,7 +35,7 @@ def register(app: typer.Typer) -> None:
         operator: str = typer.Option("web", "--operator", help="who answers the prompts: 'web' (a person in the "
                                                                "browser, the default), 'emulated' or "
                                                                "'emulated:SOCKET'"),
-        operator_name: str = typer.Option(_default_name(), "--operator-name",
+        operator_name: str = typer.Option(operator_default(), "--operator-name",
                                           help="who acts on loopback without --users (default: $USER)"),
         phases: Optional[str] = typer.Option(None, "--phases", help="comma-separated phases of every run (default: "
                                                                     "the production sequence); an engineer can "
