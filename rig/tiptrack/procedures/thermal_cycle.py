@@ -11,9 +11,9 @@ of units in one chamber calls it once per unit's stream.
 
 **Profile.** From room temperature (the IMU turned to the skew mounting first, at room temperature): heat to
 ``high_c``, cool to ``low_c``, heat back to ``room_c``, each leg through the chamber's profile engine at
-``rate_c_per_min``. The air is driven ``overshoot_c`` past each end and the leg ends when the IMU's own
-temperature is ``end_margin_c`` past the end, so the unit, which lags the air by several minutes at
-these rates, covers the span without dwelling there. The heating legs (room..high, low..room) and the cooling leg
+``heat_rate_c_per_min`` / ``cool_rate_c_per_min``. The air is driven ``overshoot_c`` past each end and the leg
+ends when the IMU's own temperature is ``end_margin_c`` past the end, so the unit, which lags the air by several
+minutes at these rates, covers the span without dwelling there. The heating legs (room..high, low..room) and the cooling leg
 (high..low) cover the span in both directions, so the dT/dt term (hysteresis) is fitted from balanced data.
 
 **Slices.** The slice sequence runs back to back throughout: statics at five tilts and azimuth spins at
