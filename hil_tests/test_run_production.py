@@ -38,7 +38,8 @@ ROOT = Path(__file__).resolve().parent.parent
 SCREENSHOT = ROOT / "tools" / "report_screenshot"
 
 
-PROCEDURES = ("imu_calibration", "thermal", "tip_calibration", "registration", "accuracy_trial", "static_accuracy")
+PROCEDURES = ("imu_calibration", "thermal", "thermal_cycle", "tip_calibration", "registration", "accuracy_trial",
+              "static_accuracy")
 
 
 @pytest.mark.parametrize("name", PROCEDURES)
