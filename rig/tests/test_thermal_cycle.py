@@ -183,8 +183,8 @@ def test_the_emulated_misalignment_changes_with_temperature_per_seed_and_switche
 
 @pytest.mark.timeout(300)
 def test_a_short_cycle_on_the_serial_bench_heats_cools_returns_and_records_why_it_stopped() -> None:
-    """The cycle's loop on the emulated serial bench at a small scale (18..30 degC at 5 degC/min in a quick chamber, a short slice
-    of three statics and two spin tilts at 50 Hz): the legs in
+    """The cycle's loop on the emulated serial bench at a small scale (18..30 degC at 5 degC/min in a quick chamber,
+    a short slice of three statics and two spin tilts at 50 Hz): the legs in
     order heat, cool, return, the stop reason recorded, the slices' raw windows and results sunk, the unit back
     near room temperature, and a record judged by the limits file's thermal_cycle limits. Unreachable targets
     make it run its one cycle to the end and say which terms missed."""

@@ -152,7 +152,8 @@ def main() -> int:
     parser.add_argument("--seeds", default="1-5", help="units, e.g. 1-5 or 1,3")
     parser.add_argument("--tests", default="soak,cycle")
     parser.add_argument("--thermal-misalignment-sigma", type=float, default=None,
-                        help="the emulated IMU's misalignment change, rad/degC 1 sigma (0: off; default: the emulator's)")
+                        help="the emulated IMU's misalignment change, rad/degC 1 sigma (0: off; default: the "
+                             "emulator's)")
     parser.add_argument("--json", type=Path)
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
@@ -175,7 +176,8 @@ def main() -> int:
             lines.append(line)
             log.warning("%s", line)
     sys.stdout.write("\n".join(lines) + "\n")
-    ok = all(r[t]["bias_fraction"] <= LIMIT and r[t]["scale_fraction"] <= LIMIT for r in rows for t in ("gyro", "accel"))
+    ok = all(r[t]["bias_fraction"] <= LIMIT and r[t]["scale_fraction"] <= LIMIT
+             for r in rows for t in ("gyro", "accel"))
     for test in args.tests.split(","):
         times = [r["simulated_s"] for r in rows if r["test"] == test]
         sys.stdout.write(f"{test}: simulated chamber time mean {np.mean(times):.0f} s, max {np.max(times):.0f} s over "

@@ -13,8 +13,8 @@ of units in one chamber calls it once per unit's stream.
 ``high_c``, cool to ``low_c``, heat back to ``room_c``, each leg through the chamber's profile engine at
 ``heat_rate_c_per_min`` / ``cool_rate_c_per_min``. The air is driven ``overshoot_c`` past each end and the leg
 ends when the IMU's own temperature is ``end_margin_c`` past the end, so the unit, which lags the air by several
-minutes at these rates, covers the span without dwelling there. The heating legs (room..high, low..room) and the cooling leg
-(high..low) cover the span in both directions, so the dT/dt term (hysteresis) is fitted from balanced data.
+minutes at these rates, covers the span without dwelling there. The heating legs (room..high, low..room) and the
+cooling leg (high..low) cover the span in both directions, so the dT/dt term (hysteresis) is fitted from balanced data.
 
 **Slices.** The slice sequence runs back to back throughout: statics at five tilts and azimuth spins at
 +-270 deg/s at the tilts that put the rate on each axis, in the skew mounting (every axis 0.816 in the plane the
