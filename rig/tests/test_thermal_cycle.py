@@ -27,6 +27,8 @@ from tiptrack.procedures.thermal_model import ThermalModelConfig, fit_axis
 
 G = 9.80665
 
+pytestmark = pytest.mark.module_cost(40)  # seconds, roughly (the serial-bench cycle): the longest modules start first
+
 
 def _windows(matrix_g: np.ndarray, matrix_a: np.ndarray, bias_g: np.ndarray, bias_a: np.ndarray,
              rng: np.random.Generator, sigma_g: float, sigma_a: float) -> list[Window]:
