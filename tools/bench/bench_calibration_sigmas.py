@@ -25,17 +25,10 @@ import numpy as np
 from tiptrack.procedures.imu_calibration import ImuCalibrationConfig, run_imu_calibration
 from tiptrack.station import load_station, open_station
 from tiptrack_testing.imu_calibration_truth import TruthRecorder, compare
+from bench_common import parse_seeds  # tools/bench (the script's own folder)
 
 logger = logging.getLogger("bench_calibration_sigmas")
 G = 9.80665
-
-
-def parse_seeds(text: str) -> list[int]:
-    seeds: list[int] = []
-    for part in text.split(","):
-        low, _, high = part.partition("-")
-        seeds.extend(range(int(low), int(high or low) + 1))
-    return seeds
 
 
 def z_scores(seed: int) -> dict[str, float]:

@@ -28,6 +28,7 @@ from tiptrack.procedures.imu_calibration_model import ImuCalibration
 from tiptrack.procedures.registration import RegistrationConfig, run_registration
 from tiptrack.station import open_station
 from tiptrack_testing.reference_truth import ReferenceCheck
+from bench_common import parse_seeds  # tools/bench (the script's own folder)
 
 
 @dataclass
@@ -48,14 +49,6 @@ class Row:
     missing_pdos: int
     late_setpoints: int
     passed: bool
-
-
-def _seeds(text: str) -> list[int]:
-    out: list[int] = []
-    for part in text.split(","):
-        first, _, last = part.partition("-")
-        out += list(range(int(first), int(last or first) + 1))
-    return out
 
 
 def bench_seed(seed: int, duration_s: float, rates: tuple[float, ...], path: str) -> list[Row]:
@@ -93,7 +86,7 @@ def main() -> None:
     rates = tuple(float(r) for r in args.rates.split(","))
     rows: list[Row] = []
     print("seed run            ref-err[mm] dt[ms] (truth, sigma)   RMS ref/truth [mm]  |diff|   U [mm]  covered")
-    for seed in _seeds(args.seeds):
+    for seed in parse_seeds(args.seeds):
         for r in bench_seed(seed, args.duration, rates, args.path):
             rows.append(r)
             print(f"{r.seed:4d} {r.run:14s} {r.reference_tip_rms_mm:8.4f}  {r.time_offset_ms:7.4f} "

@@ -38,18 +38,11 @@ from tiptrack.procedures.thermal import SoakConfig, run_soak  # noqa: E402
 from tiptrack.procedures.thermal_cycle import CycleConfig, run_thermal_cycle  # noqa: E402
 from tiptrack_testing.emulated_bench import EmulatedBench  # noqa: E402
 from tiptrack_testing.imu_calibration_truth import true_calibration, true_thermal_bias  # noqa: E402
+from bench_common import parse_seeds  # tools/bench (the script's own folder)
 
 log = logging.getLogger("bench_thermal_cycle")
 GRID = np.linspace(-20.0, 60.0, 81)
 LIMIT = 0.10
-
-
-def _seeds(text: str) -> list[int]:
-    out: list[int] = []
-    for part in text.split(","):
-        first, _, last = part.partition("-")
-        out += list(range(int(first), int(last or first) + 1))
-    return out
 
 
 def _ambient(physics: Any) -> Any:
@@ -161,7 +154,7 @@ def main() -> int:
     header = ("| seed | test | sim s | points | stop | gyro bias % (x/y/z) | accel bias % | gyro SF % | accel SF % "
               "| gyro mis deg before/after | accel mis deg before/after |")
     lines = [header, "|" + "---|" * 11]
-    for seed in _seeds(args.seeds):
+    for seed in parse_seeds(args.seeds):
         for test in args.tests.split(","):
             row = run_one(seed, test, args.thermal_misalignment_sigma)
             rows.append(row)

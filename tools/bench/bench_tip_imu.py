@@ -21,16 +21,9 @@ from tiptrack.procedures.imu_calibration_model import ImuCalibration
 from tiptrack.procedures.tip_calibration import _calibrated, _record_imu, park_stage
 from tiptrack.procedures.tip_estimation import estimate_tip_from_imu, sensor_delays_s
 from tiptrack.station import open_station
+from bench_common import parse_seeds  # tools/bench (the script's own folder)
 
 RATE_HZ = 100.0
-
-
-def _seeds(text: str) -> list[int]:
-    out: list[int] = []
-    for part in text.split(","):
-        first, _, last = part.partition("-")
-        out += list(range(int(first), int(last or first) + 1))
-    return out
 
 
 def main() -> None:
@@ -39,7 +32,7 @@ def main() -> None:
     parser.add_argument("--jackknife-blocks", type=int, default=6, help="0: the least-squares sigma alone")
     args = parser.parse_args()
     zs = []
-    for seed in _seeds(args.seeds):
+    for seed in parse_seeds(args.seeds):
         with open_station("emulated", seed=seed) as st:
             calibration = ImuCalibration.from_core(st.emulator.bench.imu.parameters)  # the unit's true model
             park_stage(st.stage, (0.15, 0.15, 0.15))
