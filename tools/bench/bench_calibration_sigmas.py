@@ -63,7 +63,7 @@ def summary(per_seed: dict[int, dict[str, float]]) -> list[dict[str, Any]]:
             classes.setdefault(f"{triad}.{kind}", []).append(value)
             classes.setdefault("all", []).append(value)
     rows = []
-    for name, values in classes.items():
+    for name, values in sorted(classes.items(), key=lambda kv: (kv[0] == "all", kv[0])):
         v = np.asarray(values)
         n = v.size
         rows.append({"terms": name, "n": n, "rms": float(np.sqrt(np.mean(v**2))), "mean": float(v.mean()),
