@@ -312,10 +312,23 @@ def test_host_produced_sync_at_wall_time(host_at: Callable[[float | None], Host]
     host.network.sync.start(PERIOD_S)
     time.sleep(1.0)
     host.network.sync.stop()
-    received = {axis: host.stage.drives[axis].syncs_received - before[axis] for axis in AXES}
+
+    def taken() -> dict[str, int]:
+        return {axis: host.stage.drives[axis].syncs_received - before[axis] for axis in AXES}
+
+    # the SYNCs still on their way when the producer stopped (a loaded machine's world lags the wall clock): count
+    # once the drives have taken every one, i.e. the counts stand still for a few world steps
+    deadline = time.monotonic() + 10.0
+    received = taken()
+    while time.monotonic() < deadline:
+        time.sleep(0.2)
+        now = taken()
+        if now == received:
+            break
+        received = now
     assert len(set(received.values())) == 1  # every drive saw every SYNC
     count = received["x"]
-    deadline = time.monotonic() + 10.0  # the last answers (a loaded machine's world may lag the wall clock)
+    deadline = time.monotonic() + 10.0  # the last answers
     while any(len(host.tpdos[axis]) < count for axis in AXES) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert 0.5 * 1.0 / PERIOD_S < count < 1.5 * 1.0 / PERIOD_S  # wall time: a loaded machine's jitter allowed
