@@ -376,7 +376,7 @@ def _solve_process(h_static: np.ndarray, y: np.ndarray, var: np.ndarray, mid_s: 
                      track[-1], chi2, track)
 
 
-OUTLIER_VARIANCE_RATIO = 3.0  # a window whose own noise is this much above its group's keeps its own
+OUTLIER_VARIANCE_RATIO = 3.0  # a window whose own noise is this much above its group's median keeps its own
 
 
 def _noise_group(window: Window) -> tuple[str, int]:

@@ -341,17 +341,20 @@ def limit_use(m: dict[str, Any]) -> tuple[float | None, float | None]:
     return None, None
 
 
+def _judged(measurements: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The measurements with a verdict of their own (an outcome other than INFO)."""
+    return [m for m in measurements if m.get("outcome") not in (None, "INFO")]
+
+
+def _severity(m: dict[str, Any]) -> int:
+    return _SEVERITY.get(str(m["outcome"]), 1)
+
+
 def key_figures(measurements: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Every judged measurement (an outcome other than INFO), failed and marginal ones first, then by the share
-    of the limit used, largest first."""
-    judged = []
-    for m in measurements:
-        if m.get("outcome") in (None, "INFO"):
-            continue
-        used, margin = limit_use(m)
-        judged.append({**m, "used": used, "margin": margin})
-    return sorted(judged, key=lambda m: (_SEVERITY.get(str(m["outcome"]), 1),
-                                         -(m["used"] if m["used"] is not None else -1.0)))
+    """Every judged measurement, failed and marginal ones first, then by the share of the limit used, largest
+    first."""
+    judged = [{**m, **dict(zip(("used", "margin"), limit_use(m)))} for m in _judged(measurements)]
+    return sorted(judged, key=lambda m: (_severity(m), -(m["used"] if m["used"] is not None else -1.0)))
 
 
 def _limit_text(m: dict[str, Any]) -> str:
@@ -362,7 +365,7 @@ def _limit_text(m: dict[str, Any]) -> str:
         return f"&le; {_fmt(high)} {html.escape(unit)}"
     if low is not None:
         return f"&ge; {_fmt(low)} {html.escape(unit)}"
-    return "true" if m.get("value") is not None and isinstance(m.get("value"), bool) else ""
+    return "true" if isinstance(m.get("value"), bool) else ""
 
 
 def _use_bar(used: float | None, outcome: str) -> str:
@@ -398,11 +401,11 @@ def _key_figures_html(measurements: list[dict[str, Any]]) -> str:
 def _verdict_html(record: dict[str, Any]) -> str:
     outcome = str(record["outcome"])
     colour = _OUTCOME_COLOURS.get(outcome, "#6e7781")
-    failed = [m for m in record["measurements"] if m.get("outcome") in ("FAIL", "ERROR")]
-    marginal = [m for m in record["measurements"] if m.get("outcome") in ("MARGINAL", "INCONCLUSIVE")]
-    judged = [m for m in record["measurements"] if m.get("outcome") not in (None, "INFO")]
-    summary = (f"{len(judged)} judged measurements: {len(failed)} failed, {len(marginal)} marginal or inconclusive, "
-               f"{len(judged) - len(failed) - len(marginal)} passed")
+    judged = _judged(record["measurements"])
+    failed = sum(_severity(m) == 0 for m in judged)
+    marginal = sum(_severity(m) == 1 for m in judged)
+    summary = (f"{len(judged)} judged measurements: {failed} failed, {marginal} marginal or inconclusive, "
+               f"{len(judged) - failed - marginal} passed")
     reason = f'<p class="reason">{html.escape(record["reason"])}</p>' if record.get("reason") else ""
     return (f'<div class="verdict" style="border-color:{colour}"><div class="big" style="background:{colour}">'
             f'{html.escape(_VERDICT_TEXT.get(outcome, outcome))}</div><div><div class="serial">'
