@@ -5,8 +5,9 @@ first read during which the world happened to step once more (the registration's
 differed from run to run).
 
 The driver reads a stand-in for the core's camera set whose reads take wall time as a loaded host's do: a set
-already in the receive buffers takes 20 ms to come out, and a set that arrives while the host waits takes 20 ms
-to wake it. The world is the emulated station's (World on a SimulatedClock, 50 ms steps, this thread gated), its
+already in the receive buffers takes 20 ms to come out, a set that arrives while the host waits takes 20 ms
+to wake it, and (``transit_s``) a published set may take longer than a read slice to reach the buffers, as its
+packets do when Aravis' stream thread waits for a CPU. The world is the emulated station's (World on a SimulatedClock, 50 ms steps, this thread gated), its
 one component publishing a set at every 20 fps frame instant.
 """
 
@@ -22,6 +23,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from tiptrack.devices import cameras_aravis
 from tiptrack.devices.cameras_aravis import AravisCameraSet, CameraSettings
 from tiptrack.emulators.sim_clock import SimulatedClock
 from tiptrack.emulators.world import World
@@ -39,6 +41,8 @@ class SlowCoreSet:
         self.sets: deque[int] = deque()  # the instants of the sets in the receive buffers
         self.arrived = threading.Condition()
         self.publishing = False
+        self.transit_s = 0.0  # wall time a published set takes to reach the receive buffers
+        self.incomplete = 0  # frames that came with packets missing (the host knows those sets are lost)
 
     def start(self, **settings: Any) -> None:
         self.publishing = True
@@ -47,9 +51,16 @@ class SlowCoreSet:
         self.publishing = False
 
     def counters(self) -> dict[str, Any]:
-        return {"cameras": [{"incomplete": 0}]}
+        return {"cameras": [{"incomplete": self.incomplete, "dropped": 0}], "refused_for_skew": 0,
+                "discarded_frames": 0}
 
     def put(self, t_ns: int) -> None:
+        if self.transit_s > 0:
+            threading.Timer(self.transit_s, self._arrive, args=(t_ns,)).start()
+        else:
+            self._arrive(t_ns)
+
+    def _arrive(self, t_ns: int) -> None:
         with self.arrived:
             self.sets.append(t_ns)
             self.arrived.notify_all()
@@ -121,9 +132,49 @@ def test_a_read_that_waits_ends_at_the_step_that_delivered_its_set() -> None:
     assert np.all(late == 0), f"reads returned {late.max() / PERIOD_NS:g} world steps after their set's step"
 
 
-def test_a_set_that_never_comes_costs_one_read_slice_then_the_world_steps_on() -> None:
-    """Frames lost (the receive buffers were full): the read holds the world for one slice, then waits for the
-    next set to be exposed, and the run's time goes on."""
+def test_a_set_slower_than_a_read_slice_to_arrive_still_ends_the_read_at_the_step_that_delivered_it() -> None:
+    """A loaded host: each set reaches the buffers 0.3 s of wall time after its step, six read slices. The read
+    holds the world for it instead of counting it lost and letting the world step on (which put every later
+    exchange of the run one step later, depending on the load)."""
+    with gated_driver() as (driver, core, clock):
+        driver.start(fps=20.0)
+        driver.read_frame_set()
+        core.transit_s = 0.3
+        reads = []
+        for _ in range(5):
+            frames = driver.read_frame_set()
+            reads.append((frames.t_ns[0], clock.now_ns()))
+    instants = np.array([t for t, _ in reads])
+    returned = np.array([now for _, now in reads])
+    assert np.all(np.diff(instants) == PERIOD_NS), "every set, in order"
+    late = returned - (instants + PERIOD_NS)
+    assert np.all(late == 0), f"reads returned {late.max() / PERIOD_NS:g} world steps after their set's step"
+
+
+def test_a_set_the_host_knows_lost_does_not_hold_the_world() -> None:
+    """A frame that came incomplete: its set will not come, so the read moves on to the next set at once (well
+    inside the bound a set in transit is given)."""
+    with gated_driver() as (driver, core, clock):
+        driver.start(fps=20.0)
+        first = driver.read_frame_set().t_ns[0]
+        core.publishing = False  # the next set does not come ...
+
+        def incomplete_frame() -> None:  # ... its frame arrives with packets missing, while the host waits for it
+            core.incomplete += 1
+            core.publishing = True
+
+        threading.Timer(0.1, incomplete_frame).start()
+        start = time.monotonic()
+        frames = driver.read_frame_set()
+        wall = time.monotonic() - start
+    assert frames.t_ns[0] > first + PERIOD_NS
+    assert wall < cameras_aravis._DUE_SET_WAIT_S, f"the read waited {wall:.2f} s for a set known lost"
+
+
+def test_a_set_that_never_comes_holds_the_world_for_the_bound_then_the_world_steps_on() -> None:
+    """Frames lost without a trace on the host (the receive buffers were full): the read holds the world for the
+    due-set bound, then waits for the next set to be exposed, and the run's time goes on; the sets after it in the
+    same read wait one slice each."""
     with gated_driver() as (driver, core, clock):
         driver.start(fps=20.0)
         first = driver.read_frame_set().t_ns[0]

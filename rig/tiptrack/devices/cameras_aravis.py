@@ -30,6 +30,7 @@ raised.
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -55,6 +56,14 @@ _READ_SLICE_S = 0.05
 # wall time the read takes what has already arrived, outside Clock.waiting(): a frame set in the receive buffers
 # comes out at once; the bound only matters when there is none (then the read waits, inside Clock.waiting())
 _TAKE_S = 0.002
+# wall time a frame set that is due (exposed, on its way: the read's ``ready``) may take to arrive before the read
+# counts it lost and lets the world step on. Its GVSP packets cross loopback and Aravis' stream thread, which on a
+# loaded machine (two runs and other work on two cores) waits for a CPU for longer than one read slice: with the
+# slice (50 ms) as the bound, a late set was counted lost, the world stepped, and the run's time at the read's
+# return (so every later exchange) depended on the host's load. A set the host knows to be lost (a camera's frame
+# came incomplete, or the set was refused for skew) does not wait; after a set lost by this bound, the next ones in
+# the same read wait one slice (a camera that has stopped sending costs this bound once per read, not per frame).
+_DUE_SET_WAIT_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -70,6 +79,14 @@ class CameraSettings:
     buffer_count: int = 24
     timeout_s: float = 1.0  # default deadline of a call, run time
     start_timeout_s: float = 5.0  # configuring N cameras: ~0.25 s each on loopback (stream set-up)
+
+
+def _known_losses(cameras: _core.CameraSet) -> tuple[int, ...]:
+    """What tells the host a frame set will not come: each camera's incomplete and dropped frames, the sets refused
+    for skew and the frames discarded unmatched."""
+    counters = cameras.counters()
+    return (*(int(c["incomplete"]) + int(c["dropped"]) for c in counters["cameras"]),
+            int(counters["refused_for_skew"]), int(counters["discarded_frames"]))
 
 
 def _mapped(error: Exception, device: str) -> DeviceError:
@@ -213,18 +230,26 @@ class AravisCameraSet:
         period = self._period_ns
         if got is None and period is not None and self._due_ns is None:
             self._due_ns = self.clock.now_ns()  # the first set after the start: exposed from now on
+        due_since: float | None = None  # wall time the awaited set has been due since (None: not yet due)
+        lost_by_wait = False
         while got is None:
             wait = min(_READ_SLICE_S, deadline.remaining())
             due = self._due_ns
             ready = None if period is None or due is None else (lambda: self.clock.now_ns() > due)
             held = ready is not None and ready()  # the world holds: the set is due, and is read in this slice
+            if held and due_since is None:
+                due_since, losses_before = time.monotonic(), _known_losses(cameras)
             try:
                 with deadline.waiting(ready):
                     got = cameras.read_frame_set(timeout_s=wait)
             except _core.CameraError as error:
                 raise _mapped(error, self._name) from error
-            if got is None and held:
-                self._due_ns = self.clock.now_ns()  # it did not come (lost): the next one is still to be exposed
+            if got is None and held and due_since is not None:
+                waited = time.monotonic() - due_since
+                if lost_by_wait or waited >= _DUE_SET_WAIT_S or _known_losses(cameras) != losses_before:
+                    lost_by_wait = lost_by_wait or waited >= _DUE_SET_WAIT_S
+                    self._due_ns = self.clock.now_ns()  # it did not come (lost): the next one is still to be exposed
+                    due_since = None
             if got is None and deadline.expired:
                 break
         if got is not None:
