@@ -270,3 +270,44 @@ def test_the_station_file_chooses_the_pacing(tmp_path: Path) -> None:
     assert emulator_spec(station).camera_pacing == "world"
     wall = station.model_copy(update={"emulator": station.emulator.model_copy(update={"camera_pacing": "wall"})})
     assert emulator_spec(wall).camera_pacing == "wall"
+
+
+class FourMsSteps:
+    """A stand-in for a drive producing SYNC every 4 ms on a grid 2 ms off the frames' (the trial's stage stream):
+    the world's steps end on its SYNCs, which pass over half the 20 fps frame instants."""
+
+    name = "sync"
+    period_ns, phase_ns = 4_000_000, 2_000_000
+
+    def __init__(self) -> None:
+        self.now_ns = 0
+
+    def step(self, t_ns: int, dt_ns: int) -> None:
+        self.now_ns = t_ns + dt_ns
+
+    def max_step_ns(self) -> int:
+        return self.period_ns - (self.now_ns - self.phase_ns) % self.period_ns
+
+
+def test_frame_instants_start_world_steps_under_short_off_grid_steps_so_each_read_ends_on_its_set() -> None:
+    """With 4 ms steps off the frame grid the world still starts a step on every frame instant (the cameras cut the
+    step there), so a host whose clock has passed a set's instant has that set exposed: every read returns at the
+    end of the step that started on its set's instant, never held for a set not exposed yet."""
+    with served(speed=None, pacing="world") as s:
+        s.world.add(FourMsSteps())
+        boundaries: list[int] = []
+        s.world.add_listener(boundaries.append)
+        s.driver.start(fps=FPS)
+        reads = []
+        for _ in range(20):
+            frames = s.driver.read_frame_set(timeout_s=2.0)
+            reads.append((int(frames.t_ns[0]), s.world.clock.now_ns()))
+        s.driver.stop()
+    instants = np.array([t for t, _ in reads])
+    returned = np.array([now for _, now in reads])
+    ends = set(boundaries)
+    assert np.all(np.diff(instants) == PERIOD_NS), "every set, in order"
+    assert all(t in ends for t in instants[1:]), "a step ends (the next starts) on every frame instant"
+    first_after = np.array([min(e for e in boundaries if e > t) for t in instants])
+    assert np.all(returned[1:] == first_after[1:]), \
+        f"reads returned {np.max(returned - first_after) / 1e6:g} ms after the step that delivered their set"

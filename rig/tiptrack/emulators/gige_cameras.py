@@ -226,6 +226,7 @@ class EmulatedCameraSet:
         self._netns_path: str | None = None
         self._endpoints: dict[str, Any] | None = None
         self._next_ns: list[int] = []  # per camera: its next frame instant
+        self._stepped_to_ns: int | None = None  # the end of the last step (where the next one starts)
         self._period_of: list[int] = []  # per camera: the frame period its grid is on
         self._was_acquiring: list[bool] = []
         self._history: OrderedDict[int, tuple[list[np.ndarray], np.ndarray]] = OrderedDict()
@@ -363,8 +364,17 @@ class EmulatedCameraSet:
         return None if entry is None else entry[0]
 
     def max_step_ns(self) -> int | None:
-        """The fine step while acquiring with a tool to render (frame sets as the frames fall due)."""
-        return 0 if self._running and self.pose_source is not None else None
+        """The fine step while acquiring with a tool to render (frame sets as the frames fall due), and a step
+        that ends on the next frame instant where the fine step would pass it (the stage's 4 ms SYNC steps do not
+        fall on a 20 fps grid). So a frame instant is always a step's start, and the step that starts on it
+        publishes its frames: a host whose clock has passed a set's instant knows that set exposed and on its way
+        (the camera driver holds the world for it, AravisCameraSet.read_frame_set)."""
+        if not (self._running and self.pose_source is not None):
+            return None
+        if self._stepped_to_ns is None or not self._next_ns:
+            return 0
+        to_next = min(self._next_ns) - self._stepped_to_ns
+        return to_next if 0 < to_next < self.world.step_ns else 0
 
     def _host_setting(self, index: int) -> tuple[int, bool, str]:
         """Camera ``index`` as the host has set it: its frame period (the host's AcquisitionFrameRate once it has
@@ -416,6 +426,7 @@ class EmulatedCameraSet:
     def step(self, t_ns: int, dt_ns: int) -> None:
         """Renders and publishes every free-running camera's frame instants up to the current time t_ns, and the
         frame of every software-triggered camera whose trigger has come, at t_ns."""
+        self._stepped_to_ns = t_ns + dt_ns
         if not self._running:
             return
         settings = [self._host_setting(i) for i in range(len(self._next_ns))]
