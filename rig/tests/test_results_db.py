@@ -20,7 +20,7 @@ from tiptrack.records.record import PhaseEntry, RunRecord
 from tiptrack.records.results_bundle import bundle_from_record
 from tiptrack.records.results_db import read_bundle, runs_of, store_run
 from tiptrack.records.results_migrate import HEAD, open_engine, upgrade
-from tiptrack.records.results_schema import attachment, run, unit
+from tiptrack.records.results_schema import TABLES, attachment, run, unit
 from tiptrack_testing.results_records import T0, record
 
 SERIAL = "TT-000042"
@@ -138,6 +138,46 @@ def test_a_first_schema_database_is_upgraded_with_its_runs_carried_over(tmp_path
         tables = {name for (name,) in connection.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
         assert connection.execute("SELECT version_num FROM alembic_version").fetchall() == [(HEAD,)]
     assert "runs" not in tables and {"unit", "run", "phase", "measurement", "attachment", "pending_sync"} <= tables
+
+
+def test_a_factory_schema_v2_database_is_upgraded_to_v3_keeping_its_runs(tmp_path: Path) -> None:
+    from alembic import command
+
+    from tiptrack.records.results_db import write_bundle
+    from tiptrack.records.results_migrate import _config
+
+    path = tmp_path / "results.sqlite"
+    engine = open_engine(_url(path))
+    with engine.begin() as connection:  # the database as the TipTrack before the study tables left it
+        config = _config()
+        config.attributes["connection"] = connection
+        command.upgrade(config, "v2")
+        write_bundle(connection, bundle_from_record(record(SERIAL, T0, {"trial.tip_rms": 0.3}), "v2.json"))
+    engine.dispose()
+    with sqlite3.connect(path) as connection:
+        assert connection.execute("SELECT version_num FROM alembic_version").fetchall() == [("v2",)]
+        assert "study" not in {n for (n,) in connection.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+    engine = open_engine(_url(path))
+    assert upgrade(engine, _url(path)) == ("v2",)
+    engine.dispose()
+    (row,) = runs_of(_url(path), SERIAL)
+    assert (row["attempt"], row["outcome"], row["measurements"]) == (1, "PASS", 1)
+    with sqlite3.connect(path) as connection:
+        tables = {n for (n,) in connection.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        assert connection.execute("SELECT version_num FROM alembic_version").fetchall() == [(HEAD,)] == [("v3",)]
+        columns = {c[1] for c in connection.execute("PRAGMA table_info(study_trial)")}
+    assert set(TABLES) <= tables
+    assert columns == {"study", "trial_index", "seed", "figures", "error", "finished"}
+    with sqlite3.connect(tmp_path / "results.sqlite.before-v3") as connection:  # the copy is the v2 database
+        assert connection.execute("SELECT version_num FROM alembic_version").fetchall() == [("v2",)]
+
+
+def test_study_tables_without_a_revision_are_refused_as_foreign(tmp_path: Path) -> None:
+    foreign = tmp_path / "foreign.sqlite"
+    with sqlite3.connect(foreign) as connection:
+        connection.execute("CREATE TABLE study (id INTEGER PRIMARY KEY, title TEXT)")
+    with pytest.raises(TipTrackError, match=r"has the tables study but no schema revision"):
+        store_run(_url(foreign), record(SERIAL, T0, {"trial.tip_rms": 0.3}), "r.json")
 
 
 def test_a_foreign_or_newer_database_is_refused_with_what_to_do(tmp_path: Path) -> None:

@@ -4,10 +4,12 @@ The migration scripts ship inside the package (``tiptrack/records/migrations``),
 upgrades a database itself: every run and every sync calls :func:`upgrade` before it writes, and
 ``tiptrack results upgrade --db URL`` does it on its own. What it does with the database it finds:
 
-* no TipTrack tables: creates the schema (``v1``, then ``v2``);
+* no TipTrack tables: creates the schema (``v1``, then ``v2``, then ``v3``);
 * the first schema (``runs`` and ``measurements`` with the columns that version made, no ``alembic_version``):
-  upgrades it, carrying its runs over (after a copy of a SQLite file beside it, ``FILE.before-v2``);
-* a ``runs`` or ``measurements`` table with other columns, or the factory tables without a revision: refuses,
+  upgrades it, carrying its runs over (after a copy of a SQLite file beside it, ``FILE.before-v3``);
+* at an older revision (``v2``: the factory schema without the study tables): upgrades it, after the same copy;
+* a ``runs`` or ``measurements`` table with other columns, or any of the newest schema's tables (``TABLES``:
+  the factory and the study tables) without a revision: refuses,
   naming the table (the database is someone else's: give TipTrack one of its own);
 * a revision this TipTrack does not know (made by a newer one): refuses, asking for the newer software;
 * at the newest revision: nothing.
@@ -43,7 +45,7 @@ from tiptrack.records.results_schema import TABLES
 logger = logging.getLogger(__name__)
 
 MIGRATIONS = Path(__file__).resolve().with_name("migrations")
-HEAD = "v2"
+HEAD = "v3"
 SQLITE_BUSY_TIMEOUT_S = 30.0
 _ADVISORY_LOCK = 0x7469707472_6163  # one key for every TipTrack results database on a server
 LEGACY_COLUMNS = {

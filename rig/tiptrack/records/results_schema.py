@@ -2,7 +2,9 @@
 
 ``unit`` (one row per tool serial) has ``run`` rows (one per run: a resumed run keeps its row), each with its
 ``phase``, ``measurement`` and ``attachment`` rows; ``pending_sync`` (on a station's local database) marks the
-runs a central database has not received yet. The migrations (``tiptrack/records/migrations``) build exactly
+runs a central database has not received yet. ``study`` (one row per named Monte-Carlo study: its kind, root
+seed and settings) has ``study_trial`` rows (one per finished trial, its figures or its error), written as the
+trials arrive (:mod:`tiptrack.studies.study_store`). The migrations (``tiptrack/records/migrations``) build exactly
 these tables; the application code reads and writes through them and never creates a table itself.
 
 Times are UTC (``DateTime(timezone=True)``: ``timestamptz`` on PostgreSQL; SQLite stores them as text without a
@@ -112,7 +114,26 @@ pending_sync = Table(
     Column("last_error", Text),
 )
 
-TABLES = ("unit", "run", "phase", "measurement", "attachment", "pending_sync")
+study = Table(
+    "study", metadata,
+    Column("name", String(128), primary_key=True),  # the study's --study NAME
+    Column("kind", String(64), nullable=False),  # what its trials are, e.g. "sim-trial"
+    Column("root_seed", BigInteger, nullable=False),
+    Column("settings", JSON, nullable=False),  # every trial's settings (the trial's seed aside)
+    Column("created", DateTime(timezone=True), nullable=False),
+)
+
+study_trial = Table(
+    "study_trial", metadata,
+    Column("study", String(128), ForeignKey("study.name", ondelete="CASCADE"), primary_key=True),
+    Column("trial_index", Integer, primary_key=True),
+    Column("seed", BigInteger, nullable=False),  # the trial's integer seed (TrialSeed.value)
+    Column("figures", JSON),  # what the trial gave; None when it failed
+    Column("error", Text),  # the error's type and message; None when it succeeded
+    Column("finished", DateTime(timezone=True), nullable=False),
+)
+
+TABLES = ("unit", "run", "phase", "measurement", "attachment", "pending_sync", "study", "study_trial")
 
 
 def as_utc(value: _dt.datetime | None) -> _dt.datetime | None:

@@ -182,4 +182,5 @@ def upgrade() -> None:
 
 def downgrade() -> None:
     raise RuntimeError("the factory schema is not downgraded (it holds more than the first schema could); restore "
-                       "the copy of the SQLite file made before the upgrade (results.sqlite.before-v2), or a backup")
+                       "the copy of the SQLite file made before the upgrade (results.sqlite.before-vN, N the "
+                       "revision it was upgraded to), or a backup")
