@@ -1,6 +1,7 @@
 """``tiptrack sim-trial-study``: a Monte-Carlo study of the simulated trial — N trials with seeds spawned from
 one root seed, in process, on a local Dask cluster or on a running one, and the distribution of the figures
-(:mod:`tiptrack.studies.sim_trial_study`, docs/studies.md)."""
+(:mod:`tiptrack.studies.sim_trial_study`, docs/studies.md). With ``--db URL --study NAME`` each trial is stored in
+the results database as it finishes, and the study run again resumes (:mod:`tiptrack.studies.study_store`)."""
 
 from __future__ import annotations
 
@@ -16,7 +17,8 @@ from rich.table import Table
 
 from tiptrack.outputs import prepare_output
 from tiptrack.sim_trial import CAMERA_COUNT, DETECTORS, FILTERS, RIGS, TRAJECTORIES, SimTrialSettings, parse_occlusion
-from tiptrack.studies.sim_trial_study import SimTrialStudy, run_study, study_json
+from tiptrack.errors import InputError
+from tiptrack.studies.sim_trial_study import KIND, SimTrialStudy, run_study, settings_json, study_json
 from tiptrack.units import parse_duration
 
 log = logging.getLogger(__name__)
@@ -65,10 +67,20 @@ def register(app: typer.Typer) -> None:
             help="a corrupted IMU calibration: scale error left in both triads (0.01 = 1 %)"),
         json_path: Optional[Path] = typer.Option(None, "--json",
                                                  help="write the summary and every trial's seed and figures here"),
+        db: Optional[str] = typer.Option(
+            None, "--db", help="results database URL (e.g. sqlite:///out/studies.sqlite) to store each trial in as it "
+                               "finishes; needs --study (default: none, nothing stored)"),
+        study_name: Optional[str] = typer.Option(
+            None, "--study", help="the study's name in --db: run again, it runs only the trials not yet finished "
+                                  "(failed ones are stored as failed and run again); the same name with another "
+                                  "root seed or other settings is refused"),
     ) -> None:
         """Monte-Carlo study of sim-trial: run N trials, each seeded by its child of SeedSequence(--root-seed),
         in process or on Dask, and report the mean, standard deviation and percentiles of the tip and attitude
-        errors and the other figures. A trial's seed reproduces it alone with `tiptrack sim-trial --seed`."""
+        errors and the other figures. A trial's seed reproduces it alone with `tiptrack sim-trial --seed`.
+        With --db URL --study NAME every trial is stored as it finishes and an interrupted study resumes: run
+        again, it runs only the trials not yet finished (a failed trial is stored as failed and run again), and
+        the summary and --json cover every trial, the finished ones read back from the database."""
         cameras = CAMERA_COUNT.get(rig, 0)
         settings = SimTrialSettings(
             rig=rig, camera_fps=camera_fps, filter=filter_name, trajectory=trajectory,
@@ -76,13 +88,27 @@ def register(app: typer.Typer) -> None:
             occlusions=tuple(parse_occlusion(o, cameras) for o in occlude) if cameras else (),
             detector=detector, camera_latency_s=camera_latency, calibration_scale_error=calibration_scale_error)
         settings.validate()
+        if (db is None) != (study_name is None):
+            raise InputError("--db and --study go together (a study is stored under its name in a database)",
+                             where="--study" if db is not None else "--db")
         json_path = prepare_output(json_path, "--json")
         console = Console(stderr=True)
-        with Progress(TextColumn("sim-trial-study"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-                      console=console, transient=True) as bar:
-            task = bar.add_task("trials", total=runs)
-            study = run_study(settings, runs, root_seed, workers=workers, scheduler=scheduler,
-                              progress=lambda done, total: bar.update(task, completed=done, total=total))
+        store = None
+        if db is not None and study_name is not None:
+            from tiptrack.studies.study_store import open_study
+
+            if runs < 1:
+                raise InputError("must be at least 1", where="--runs", value=runs)
+            store = open_study(db, study_name, KIND, root_seed, settings_json(settings))
+        try:
+            with Progress(TextColumn("sim-trial-study"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                          console=console, transient=True) as bar:
+                task = bar.add_task("trials", total=runs)
+                study = run_study(settings, runs, root_seed, workers=workers, scheduler=scheduler, store=store,
+                                  progress=lambda done, total: bar.update(task, completed=done, total=total))
+        finally:
+            if store is not None:
+                store.close()
         _print_summary(study, Console())
         if json_path is not None:
             json_path.write_text(json.dumps(study_json(study), indent=2) + "\n")

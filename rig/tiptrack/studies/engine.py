@@ -10,6 +10,11 @@ local cluster or on a remote one.
 ``distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True)`` is started (and always
 closed), or ``scheduler="tcp://host:port"`` names a running cluster. A trial that raises is returned as a failed
 :class:`TrialOutcome` (its index, its seed and the error); the others still return, and the caller decides.
+
+``on_outcome`` is called in this process with each outcome as it arrives (in process after each trial, on Dask as
+each future completes, in the order they finish), e.g. to record it; what it raises (a KeyboardInterrupt
+included) stops the study, the trials still out on Dask cancelled with the client. ``skip`` names trials not to
+run (already finished): they are neither run nor returned, and their seeds are those they had.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ import os
 import traceback
 import uuid
 from dataclasses import dataclass
-from typing import Any, Callable, Generic, Iterator, Optional, Sequence, TypeVar
+from typing import Any, Callable, Collection, Generic, Iterator, Optional, Sequence, TypeVar
 
 import numpy as np
 
@@ -132,24 +137,38 @@ def dask_client(workers: Optional[int], scheduler: Optional[str]) -> Iterator[An
 def run_trials(fn: Callable[[Spec, TrialSeed], Value], trial_specs: Sequence[Spec], root_seed: int,
                workers: Optional[int] = None, scheduler: Optional[str] = None,
                progress: Optional[ProgressCallback] = None,
-               submit_order: Optional[Sequence[int]] = None) -> list[TrialOutcome[Value]]:
-    """Run ``fn(spec, seed)`` for every spec; outcomes in trial order (spec order), failed trials included.
+               submit_order: Optional[Sequence[int]] = None,
+               on_outcome: Optional[Callable[[TrialOutcome[Value]], None]] = None,
+               skip: Optional[Collection[int]] = None) -> list[TrialOutcome[Value]]:
+    """Run ``fn(spec, seed)`` for every spec not in ``skip``; outcomes in trial order (spec order), failed trials
+    included, skipped ones left out; ``on_outcome`` sees each as it arrives (see the module).
 
     ``fn`` and the specs must pickle when the trials run on Dask (a module-level function does). ``submit_order``
-    (a permutation of the trial indices) changes only the order the trials are handed out in.
+    (a permutation of the trial indices) changes only the order the trials are handed out in. ``progress`` counts
+    the trials run, out of those not skipped.
     """
     n = len(trial_specs)
     order = _validate(n, workers, scheduler, submit_order)
+    skipped = set() if skip is None else {int(i) for i in skip}
+    order = [i for i in order if i not in skipped]
+    total = len(order)
     seeds = trial_seeds(root_seed, n)
     outcomes: list[Optional[TrialOutcome[Value]]] = [None] * n
     done = 0
+
+    def arrived(outcome: TrialOutcome[Value]) -> None:
+        nonlocal done
+        outcomes[outcome.index] = outcome
+        done += 1
+        if on_outcome is not None:
+            on_outcome(outcome)
+        if progress is not None:
+            progress(done, total)
+
     if scheduler is None and workers is not None and workers <= 1:
         for i in order:
-            outcomes[i] = run_one(fn, trial_specs[i], seeds[i])
-            done += 1
-            if progress is not None:
-                progress(done, n)
-    elif n:
+            arrived(run_one(fn, trial_specs[i], seeds[i]))
+    elif order:
         from distributed import as_completed
 
         with dask_client(workers, scheduler) as client:
@@ -159,12 +178,10 @@ def run_trials(fn: Callable[[Spec, TrialSeed], Value], trial_specs: Sequence[Spe
             for future in as_completed(list(futures)):
                 i = futures[future]
                 try:
-                    outcomes[i] = future.result()
+                    outcome = future.result()
                 except Exception as error:  # noqa: BLE001 - a lost worker (a crash in the core) fails one trial
-                    outcomes[i] = TrialOutcome(index=i, seed=seeds[i], error=f"{type(error).__name__}: {error}")
-                done += 1
-                if progress is not None:
-                    progress(done, n)
+                    outcome = TrialOutcome(index=i, seed=seeds[i], error=f"{type(error).__name__}: {error}")
+                arrived(outcome)
     result = [outcome for outcome in outcomes if outcome is not None]
     for outcome in result:
         if not outcome.ok:

@@ -5,25 +5,38 @@ the trial's child of ``SeedSequence(root_seed)``), and the distribution of each 
 JSON keys: command, root_seed, runs, failed, settings (as sim-trial's, without the seed), figures (the names
 summarised), summary ({figure: {n, mean, std, min, p5, p50, p95, max}}), trials (list of {index, seed,
 spawn_key, ok, figures, error}).
+
+With a :class:`~tiptrack.studies.study_store.StudyStore` (``--db URL --study NAME``) each outcome is stored as it
+arrives, and the trials the store has as finished are not run again but read back, so that an interrupted study
+resumes and its result covers every trial; a trial stored as failed is run again.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from dataclasses import dataclass
-from typing import Any, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence
 
 import numpy as np
 
 from tiptrack.sim_trial import SimTrialSettings, run_sim_trial, to_json_dict
 from tiptrack.studies.engine import ProgressCallback, TrialOutcome, TrialSeed, run_trials
 
+if TYPE_CHECKING:
+    from tiptrack.studies.study_store import StudyStore
+
+#: the study's kind in the results database (table ``study``)
+KIND = "sim-trial"
+
 #: the scalar figures of one sim-trial summarised by the study (sim-trial's JSON keys, plus counts)
 FIGURES = ("tip_rms_mm", "tip_p95_mm", "tip_max_mm", "attitude_rms_deg", "output_rate_hz", "nees_mean", "nis_mean",
            "pcrb_efficiency", "alarm_episodes", "alarm_missed_samples", "false_episodes_per_minute",
            "alarm_share", "reinitializations", "fix_error_rms_mm", "tip_fixes")
 PERCENTILES = (5, 50, 95)
+
+log = logging.getLogger(__name__)
 
 Figures = dict[str, Optional[float]]
 
@@ -89,21 +102,46 @@ class SimTrialStudy:
 
 
 def run_study(settings: SimTrialSettings, runs: int, root_seed: int, workers: Optional[int] = None,
-              scheduler: Optional[str] = None, progress: Optional[ProgressCallback] = None) -> SimTrialStudy:
+              scheduler: Optional[str] = None, progress: Optional[ProgressCallback] = None,
+              store: Optional["StudyStore"] = None,
+              on_outcome: Optional[Callable[[TrialOutcome[Figures]], None]] = None,
+              trial: Callable[[SimTrialSettings, TrialSeed], Figures] = sim_trial_figures) -> SimTrialStudy:
+    """The study of ``runs`` trials. With ``store``, each outcome is stored as it arrives (before ``on_outcome``
+    sees it) and the trials it has as finished are read back instead of run. ``trial`` is the trial function
+    (sim-trial's; a test's stand-in counts the calls)."""
     from tiptrack.errors import InputError
 
     if runs < 1:
         raise InputError("must be at least 1", where="--runs", value=runs)
     settings.validate()
-    outcomes = run_trials(sim_trial_figures, [settings] * runs, root_seed, workers=workers, scheduler=scheduler,
-                          progress=progress)
+    finished = {i for i in store.finished() if i < runs} if store is not None else set()
+    if finished:
+        log.info("study %r: %d of %d trials already finished, running %d", store.name if store else "", len(finished),
+                 runs, runs - len(finished))
+
+    def arrived(outcome: TrialOutcome[Figures]) -> None:
+        if store is not None:
+            store.store(outcome)
+        if on_outcome is not None:
+            on_outcome(outcome)
+
+    outcomes = run_trials(trial, [settings] * runs, root_seed, workers=workers, scheduler=scheduler,
+                          progress=progress, on_outcome=arrived, skip=finished)
+    if store is not None and finished:
+        outcomes = sorted([*store.outcomes(finished), *outcomes], key=lambda o: o.index)
     return SimTrialStudy(settings=settings, root_seed=root_seed, outcomes=outcomes)
 
 
+def settings_json(settings: SimTrialSettings) -> dict[str, Any]:
+    """The study's settings as its JSON (and the results database's ``study.settings``): sim-trial's, no seed."""
+    fields = dataclasses.asdict(settings)
+    fields.pop("seed")
+    fields["occlusions"] = [o.spelled() for o in settings.occlusions]
+    return fields
+
+
 def study_json(study: SimTrialStudy) -> dict[str, Any]:
-    settings = dataclasses.asdict(study.settings)
-    settings.pop("seed")
-    settings["occlusions"] = [o.spelled() for o in study.settings.occlusions]
+    settings = settings_json(study.settings)
     return {
         "command": "sim-trial-study",
         "root_seed": study.root_seed,
