@@ -21,6 +21,8 @@ from tiptrack.studies.sim_trial_study import KIND, run_study, settings_json, stu
 from tiptrack.studies.study_store import open_study
 from tiptrack_testing.study_trials import called, counted_sim_trial, draw
 
+pytestmark = pytest.mark.module_cost(10)  # seconds, roughly (measured 8-9 s)
+
 #: a short simulated trial: a few tenths of a second each
 SHORT = SimTrialSettings(duration_s=1.0, camera_fps=10.0)
 CLI_SHORT = ["--duration", "1", "--camera-fps", "10", "--workers", "1"]
