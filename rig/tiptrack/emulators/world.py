@@ -57,6 +57,7 @@ interval less per step).
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -64,11 +65,19 @@ from typing import Protocol
 
 from tiptrack.emulators.sim_clock import SimulatedClock
 
+logger = logging.getLogger(__name__)
+
 DEFAULT_STEP_NS = 50_000_000
 QUIET_STEP_NS = 1_000_000_000  # the emulated station's long step (see "Longer steps")
 STREAM_STEP_NS = 250_000_000  # the longest step while the table moves or the IMU streams
 MAX_HOLD_S = 2.0  # wall time one step waits at most for the holds
-MAX_HOST_HOLD_S = 10.0  # wall time one step waits at most for a gated host to wait (see "The host gate")
+# wall time one step waits at most for a gated host to wait (see "The host gate"). A host computes for long
+# stretches without a device call (the accuracy trial scores a path's 60 s of data before it moves to the next:
+# over 10 s of wall on a loaded machine), and a lapse lets the world take a step that a host on a quiet machine
+# does not see: at 10 s, one same-seed run's second trial path started 52 ms later than another's (one 50 ms step,
+# then the SYNC grid), its figures with it. A lapse is logged (a driver that waits outside Clock.waiting(), a bug,
+# or a host far slower than this bound).
+MAX_HOST_HOLD_S = 300.0
 _HOLD_POLL_S = 0.0005
 QUIET_POLLS = 2  # the world steps once its holds and the host gate are quiet on this many polls in a row
 
@@ -200,6 +209,10 @@ class World:
                 host_since = now if host_since is None else host_since
                 if now - host_since >= MAX_HOST_HOLD_S:
                     self.host_lapses += 1
+                    logger.warning("emulated world: the station's host ran %.0f s of wall time without waiting for a "
+                                   "device; the world steps on at %.3f s of run time (a run of this seed on a "
+                                   "quieter host may not take this step)", now - host_since,
+                                   self.clock.now_ns() * 1e-9)
                     break
             else:
                 host_since = None
