@@ -118,18 +118,28 @@ def test_a_set_already_received_is_read_without_simulated_time_passing() -> None
     assert after_ns == before_ns, f"{(after_ns - before_ns) / PERIOD_NS:g} world steps while reading buffered sets"
 
 
-def test_a_read_that_waits_ends_at_the_step_that_delivered_its_set() -> None:
-    with gated_driver() as (driver, core, clock):
-        driver.start(fps=20.0)
-        reads = []
-        for _ in range(20):
-            frames = driver.read_frame_set()
-            reads.append((frames.t_ns[0], clock.now_ns()))
+def read_and_time(driver: AravisCameraSet, clock: SimulatedClock, count: int) -> list[tuple[int, int]]:
+    """``count`` sets read: each set's instant and the run's time the read returned at."""
+    reads = []
+    for _ in range(count):
+        frames = driver.read_frame_set()
+        reads.append((int(frames.t_ns[0]), clock.now_ns()))
+    return reads
+
+
+def assert_each_read_ends_at_the_step_that_delivered_its_set(reads: list[tuple[int, int]]) -> None:
     instants = np.array([t for t, _ in reads])
     returned = np.array([now for _, now in reads])
     assert np.all(np.diff(instants) == PERIOD_NS), "every set, in order"
     late = returned - (instants + PERIOD_NS)
     assert np.all(late == 0), f"reads returned {late.max() / PERIOD_NS:g} world steps after their set's step"
+
+
+def test_a_read_that_waits_ends_at_the_step_that_delivered_its_set() -> None:
+    with gated_driver() as (driver, core, clock):
+        driver.start(fps=20.0)
+        reads = read_and_time(driver, clock, 20)
+    assert_each_read_ends_at_the_step_that_delivered_its_set(reads)
 
 
 def test_a_set_slower_than_a_read_slice_to_arrive_still_ends_the_read_at_the_step_that_delivered_it() -> None:
@@ -140,15 +150,8 @@ def test_a_set_slower_than_a_read_slice_to_arrive_still_ends_the_read_at_the_ste
         driver.start(fps=20.0)
         driver.read_frame_set()
         core.transit_s = 0.3
-        reads = []
-        for _ in range(5):
-            frames = driver.read_frame_set()
-            reads.append((frames.t_ns[0], clock.now_ns()))
-    instants = np.array([t for t, _ in reads])
-    returned = np.array([now for _, now in reads])
-    assert np.all(np.diff(instants) == PERIOD_NS), "every set, in order"
-    late = returned - (instants + PERIOD_NS)
-    assert np.all(late == 0), f"reads returned {late.max() / PERIOD_NS:g} world steps after their set's step"
+        reads = read_and_time(driver, clock, 5)
+    assert_each_read_ends_at_the_step_that_delivered_its_set(reads)
 
 
 def test_a_set_the_host_knows_lost_does_not_hold_the_world() -> None:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import pytest
 
@@ -252,10 +254,9 @@ def test_a_world_behind_its_speed_does_not_race_to_catch_up() -> None:
     assert caught_up < 3.0
 
 
-def test_a_host_computing_past_the_old_ten_second_bound_still_holds_the_world() -> None:
-    """A host that computes for 12 s of wall time without a device call (the trial's scoring of a path on a loaded
-    machine) sees no simulated time pass: with the bound at 10 s the world took a step there, and a same-seed run
-    on a quieter host did not."""
+@contextmanager
+def gated_running_world() -> Iterator[tuple[SimulatedClock, World]]:
+    """A world of 1 ms steps started with this thread gated, a few steps run while it waited; stopped after."""
     clock = SimulatedClock(speed=None)
     world = World(clock, step_ns=1_000_000)
     clock.gate()
@@ -263,12 +264,20 @@ def test_a_host_computing_past_the_old_ten_second_bound_still_holds_the_world() 
     try:
         with clock.waiting():
             assert clock.wait_until_ns(clock.now_ns() + 5 * world.step_ns, wall_timeout_s=30.0)
-        start = clock.now_ns()
-        time.sleep(12.0)  # computing, as far as the world can tell: outside every wait
-        held = clock.now_ns()
+        yield clock, world
     finally:
         clock.ungate()
         world.stop()
+
+
+def test_a_host_computing_past_the_old_ten_second_bound_still_holds_the_world() -> None:
+    """A host that computes for 12 s of wall time without a device call (the trial's scoring of a path on a loaded
+    machine) sees no simulated time pass: with the bound at 10 s the world took a step there, and a same-seed run
+    on a quieter host did not."""
+    with gated_running_world() as (clock, world):
+        start = clock.now_ns()
+        time.sleep(12.0)  # computing, as far as the world can tell: outside every wait
+        held = clock.now_ns()
     assert held - start <= world.step_ns, f"{(held - start) / world.step_ns:g} steps while the host computed"
     assert world.host_lapses == 0
 
@@ -276,17 +285,7 @@ def test_a_host_computing_past_the_old_ten_second_bound_still_holds_the_world() 
 def test_a_host_past_the_bound_lets_the_world_step_once_and_the_lapse_is_logged(
         monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture) -> None:
     monkeypatch.setattr("tiptrack.emulators.world.MAX_HOST_HOLD_S", 0.3)
-    clock = SimulatedClock(speed=None)
-    world = World(clock, step_ns=1_000_000)
-    clock.gate()
-    world.start()
-    try:
-        with clock.waiting():
-            assert clock.wait_until_ns(clock.now_ns() + 5 * world.step_ns, wall_timeout_s=30.0)
-        with caplog.at_level("WARNING", logger="tiptrack.emulators.world"):
-            time.sleep(1.0)  # over three bounds: a step after each
-    finally:
-        clock.ungate()
-        world.stop()
+    with gated_running_world() as (clock, world), caplog.at_level("WARNING", logger="tiptrack.emulators.world"):
+        time.sleep(1.0)  # over three bounds: a step after each
     assert world.host_lapses >= 1
     assert "without waiting for a device" in caplog.text
