@@ -116,6 +116,28 @@ def test_each_slot_reads_the_centripetal_force_of_the_table_at_its_own_lever_arm
         station.table.stop(1)
 
 
+def test_a_slots_cracked_tip_profile_moves_that_slots_tool_only() -> None:
+    """A cracked tip in slot 2 and in slot 1 (the bench's own unit, in the station's tool): each of those slots'
+    tools has its tip moved by the profile's change from as drawn, slot 3's is as drawn."""
+    from tiptrack.emulators.emulated_station import EmulatedStation
+    from tiptrack.emulators.tool_motion import ToolGeometry
+    from tiptrack.station.factory import emulator_spec
+    from tiptrack.station.unit_profile import load_unit_profile
+
+    config = load_station("emulated-fixture")
+    slots = [config.slots[0].model_copy(update={"unit": "cracked-tip"}),
+             config.slots[1].model_copy(update={"unit": "cracked-tip"}), config.slots[2]]
+    config = config.model_copy(update={"slots": slots})
+    world = EmulatedStation(emulator_spec(config, seed=4))
+    change = np.asarray(load_unit_profile("cracked-tip").tip.offset_change_m)
+    for index, (slot, moved) in enumerate(zip(slots, (True, True, False))):
+        tool = world.slot_tools[slot.name]
+        seed = world.spec.seed if index == 0 else int(world.bench.slot_imus[slot.name].config.seed)  # its drawing
+        drawn = np.asarray(ToolGeometry.drawn(seed).tip_offset_b)
+        expected = drawn + change if moved else drawn
+        np.testing.assert_array_equal(np.asarray(tool.config.geometry.tip_offset_b), expected, err_msg=slot.name)
+
+
 # ----------------------------------------------------------------------------------------- one batch
 def _short_registry() -> list[Any]:
     out = []

@@ -75,15 +75,18 @@ class EmulatedStation:
         self.world: World = self.bench.world
         self.clock: SimulatedClock = self.bench.clock
         self.stage = EmulatedStage(self.world, self.spec.stage) if self.spec.stage is not None else None
-        self.tool = self._tool()
+        slots = self.spec.bench.slots
+        # the first slot's unit is the bench's IMU, in the station's tool: that slot's profile's tip change
+        self.tool = self._tool(tip_change=slots[0].tip_offset_change_m if slots else self.spec.tip_offset_change_m)
         self.backdoor: Backdoor = self.bench.backdoor
         self.backdoor.stage = self.stage
         self.backdoor.tool = self.tool
         self.hands = BenchHands(self.world, self.bench.imu, self.tool, tool_serial=self.spec.label, seed=self.spec.seed)
         self.hands.fixture_imus = [u for u in self.bench.slot_imus.values() if u is not self.bench.imu]
         # a multi-slot fixture: every slot's unit is in a tool of its own (drawn from the unit's seed)
+        tip_changes = {slot.name: slot.tip_offset_change_m for slot in slots}
         self.slot_tools: dict[str, ToolMotion] = {
-            name: (self.tool if unit is self.bench.imu else self._tool(unit, int(unit.config.seed)))
+            name: (self.tool if unit is self.bench.imu else self._tool(unit, int(unit.config.seed), tip_changes[name]))
             for name, unit in self.bench.slot_imus.items()}
         self.hands.slot_tools = {name: (self.bench.slot_imus[name], tool) for name, tool in self.slot_tools.items()}
         self.hands.slot_labels = {slot.name: slot.label or f"TT-{int(slot.imu.seed) % 1_000_000:06d}"
@@ -95,14 +98,15 @@ class EmulatedStation:
         self._socket: BackdoorSocket | None = None
         self._started = False
 
-    def _tool(self, imu: Any = None, seed: int | None = None) -> ToolMotion:
+    def _tool(self, imu: Any = None, seed: int | None = None,
+              tip_change: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> ToolMotion:
         """The tool in the world, built as drawn plus its own offsets (seeded), its IMU the bench's (or ``imu``, a
-        slot's unit, with its ``seed``), on the table."""
+        slot's unit, with its ``seed``), on the table; its tip moved by ``tip_change`` (a cracked tip)."""
         imu = imu if imu is not None else self.bench.imu
         mount = imu.config.mount
         geometry = ToolGeometry.drawn(self.spec.seed if seed is None else seed)
-        if any(self.spec.tip_offset_change_m):
-            moved = np.add(geometry.tip_offset_b, self.spec.tip_offset_change_m)
+        if any(tip_change):
+            moved = np.add(geometry.tip_offset_b, tip_change)
             geometry = replace(geometry, tip_offset_b=tuple(float(v) for v in moved))  # type: ignore[arg-type]
         tool = ToolMotion(
             ToolMotionConfig(geometry=geometry, placement=self.spec.placement,

@@ -63,6 +63,8 @@ class BenchSlot:
     name: str
     imu: ImuPhysicsConfig
     label: str = ""  # the serial label on the slot's tool ("" = TT-<its seed>)
+    # the slot's unit profile's cracked tip: its tool's true lever arm IMU -> tip (body axes) moved by this
+    tip_offset_change_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 def slot_endpoint(name: str) -> str:

@@ -206,7 +206,9 @@ def _bench_slots(config: StationConfig, imu: ImuPhysicsConfig, seed: int,
         physics = replace(imu, seed=unit_seed, mount=replace(imu.mount, lever_arm_m=tuple(slot.lever_arm_m)),
                           unit=(unit_overrides(profile, unit_seed) if profile is not None and not profile.golden
                                 else ImuUnitOverrides()))
-        out.append(BenchSlot(slot.name, physics, label=slot.label or ""))
+        change = tuple(float(v) for v in profile.tip.offset_change_m) if profile is not None else (0.0, 0.0, 0.0)
+        out.append(BenchSlot(slot.name, physics, label=slot.label or "",
+                             tip_offset_change_m=change))  # type: ignore[arg-type]
     return tuple(out)
 
 
