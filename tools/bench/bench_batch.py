@@ -13,8 +13,8 @@ calibration and thermal cycle, as its replay returned them, against its own unit
         [--cut 7] [--cut-phase thermal_cycle] [--cut-after-s 600] [--phases self_check,imu_noise]
     .venv/bin/python tools/bench/bench_batch.py --rescore /tmp/batch8   # the thermal scale residual, leak split off
 
-(A slot's cracked-tip profile moves that slot's tool; the tool phases, which catch it, run only with --phases
-naming them.)
+(A slot's cracked-tip profile moves that slot's tool; the tip calibration catches it, so a --phases without the
+tool phases does not.)
 
 Printed and written to OUT/acceptance.json: every unit's verdict and its failed measurements, the recovery
 figures against truth of each unit that was calibrated (scale factor ppm, misalignment deg, accel bias mg, gyro
