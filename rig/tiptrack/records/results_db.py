@@ -37,7 +37,7 @@ from tiptrack.records.results_bundle import (
     bundle_from_record,
     run_id,
 )
-from tiptrack.records.results_migrate import check_url, open_engine, redact, upgrade, writing
+from tiptrack.records.results_migrate import check_url, describe, open_engine, redact, upgrade, writing
 from tiptrack.records.results_schema import as_utc, attachment, measurement, pending_sync, phase, run, unit
 
 logger = logging.getLogger(__name__)
@@ -167,10 +167,6 @@ def _store(url: str, bundle: RunBundle) -> None:
         engine.dispose()
 
 
-def _describe(error: Exception) -> str:
-    text = str(error).strip().splitlines()
-    return f"{error.__class__.__name__}: {text[0] if text else ''}"
-
 
 def store_run(url: str, record: dict[str, Any], record_path: str, central_url: str | None = None) -> StoreResult:
     """Commit the run to the local database ``url`` (upgraded to the newest schema first), then try the
@@ -181,7 +177,7 @@ def store_run(url: str, record: dict[str, Any], record_path: str, central_url: s
     try:
         _store(url, bundle)
     except SQLAlchemyError as error:
-        raise TipTrackError(f"results database {redact(url)}: {_describe(error)}") from None
+        raise TipTrackError(f"results database {redact(url)}: {describe(error)}") from None
     if not central_url or central_url == url:
         return StoreResult(identifier, url)
     target = redact(central_url)
@@ -189,7 +185,7 @@ def store_run(url: str, record: dict[str, Any], record_path: str, central_url: s
         _store(central_url, bundle)
         return StoreResult(identifier, url, target, central_stored=True)
     except (SQLAlchemyError, TipTrackError, OSError) as error:
-        reason = _describe(error)
+        reason = describe(error)
     logger.warning("central results database %s did not take run %s (%s): marked pending in %s; "
                    "`tiptrack results sync --db URL` uploads it", target, identifier, reason, redact(url))
     engine = open_engine(url)
@@ -198,7 +194,7 @@ def store_run(url: str, record: dict[str, Any], record_path: str, central_url: s
             mark_pending(connection, identifier, target, reason)
     except SQLAlchemyError as error:
         raise TipTrackError(f"results database {redact(url)}: cannot mark run {identifier} pending for {target}: "
-                            f"{_describe(error)}") from None
+                            f"{describe(error)}") from None
     finally:
         engine.dispose()
     return StoreResult(identifier, url, target, central_stored=False, central_error=reason)

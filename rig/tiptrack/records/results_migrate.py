@@ -114,6 +114,12 @@ def open_engine(url: str, where: str = "--db", connect_timeout_s: float = 10.0) 
     return engine
 
 
+def describe(error: BaseException) -> str:
+    """A database error in one line for a message: its type and the first line of its text."""
+    lines = str(error).strip().splitlines()
+    return f"{error.__class__.__name__}: {lines[0] if lines else ''}"
+
+
 def check_url(url: str, where: str = "--db") -> None:
     """Refuse a malformed URL, or one whose driver is not installed, before a run starts."""
     open_engine(url, where).dispose()

@@ -25,7 +25,7 @@ from sqlalchemy.exc import DBAPIError, OperationalError, SQLAlchemyError
 
 from tiptrack.errors import InputError, TipTrackError
 from tiptrack.records.results_db import clear_pending, read_bundle, write_bundle
-from tiptrack.records.results_migrate import open_engine, redact, upgrade, writing
+from tiptrack.records.results_migrate import describe, open_engine, redact, upgrade, writing
 from tiptrack.records.results_schema import pending_sync, run
 
 logger = logging.getLogger(__name__)
@@ -69,10 +69,6 @@ def transient(error: BaseException) -> bool:
     return isinstance(error, OperationalError) or (isinstance(error, DBAPIError) and error.connection_invalidated)
 
 
-def _describe(error: BaseException) -> str:
-    lines = str(error).strip().splitlines()
-    return f"{error.__class__.__name__}: {lines[0] if lines else ''}"
-
 
 def with_retries(action: Callable[[], T], policy: RetryPolicy, what: str,
                  sleep: Callable[[float], None] = time.sleep) -> T:
@@ -85,7 +81,7 @@ def with_retries(action: Callable[[], T], policy: RetryPolicy, what: str,
             wait = next(waits, None) if transient(error) else None
             if wait is None:
                 raise
-            logger.warning("%s: %s; trying again in %.1f s", what, _describe(error), wait)
+            logger.warning("%s: %s; trying again in %.1f s", what, describe(error), wait)
             sleep(wait)
 
 
@@ -124,7 +120,7 @@ def sync(local_url: str, central_url: str, policy: RetryPolicy | None = None,
                 mine = dict(connection.execute(select(run.c.run_id, run.c.content_sha256)
                                                .order_by(run.c.created, run.c.run_id)).all())
         except SQLAlchemyError as error:
-            raise TipTrackError(f"local results database {report.local}: {_describe(error)}") from None
+            raise TipTrackError(f"local results database {report.local}: {describe(error)}") from None
         report.local_runs = len(mine)
 
         def theirs() -> dict[str, str | None]:
@@ -136,7 +132,7 @@ def sync(local_url: str, central_url: str, policy: RetryPolicy | None = None,
             present = with_retries(theirs, policy, f"central results database {target}", sleep)
         except SQLAlchemyError as error:
             raise TipTrackError(f"central results database {target}: unreachable after {policy.tries} tries "
-                                f"({_describe(error)}); the local runs stay pending: sync again later") from None
+                                f"({describe(error)}); the local runs stay pending: sync again later") from None
         todo = [i for i, digest in mine.items()
                 if i not in present or (digest is not None and digest != present[i])]
         report.present = len(mine) - len(todo)
@@ -145,8 +141,8 @@ def sync(local_url: str, central_url: str, policy: RetryPolicy | None = None,
                 with_retries(lambda: _upload(local, central, central_url, identifier), policy,  # noqa: B023
                              f"uploading {identifier} to {target}", sleep)
             except SQLAlchemyError as error:
-                report.failed[identifier] = _describe(error)
-                logger.warning("run %s not uploaded to %s: %s", identifier, target, _describe(error))
+                report.failed[identifier] = describe(error)
+                logger.warning("run %s not uploaded to %s: %s", identifier, target, describe(error))
                 if transient(error):
                     report.not_tried = todo[position + 1:]
                     break

@@ -25,7 +25,7 @@ from sqlalchemy.engine import Engine, make_url
 from sqlalchemy.exc import SQLAlchemyError
 
 from tiptrack.errors import InputError, TipTrackError
-from tiptrack.records.results_migrate import check_url, open_engine, redact, upgrade, writing
+from tiptrack.records.results_migrate import check_url, describe, open_engine, redact, upgrade, writing
 from tiptrack.records.results_schema import study, study_trial
 from tiptrack.studies.engine import TrialOutcome, TrialSeed
 
@@ -87,7 +87,7 @@ class StudyStore:
                 connection.execute(insert(study_trial).values(**row))
         except SQLAlchemyError as error:
             raise TipTrackError(f"results database {redact(self.url)}: cannot store trial {outcome.index} of study "
-                                f"{self.name!r}: {type(error).__name__}: {str(error).splitlines()[0]}") from None
+                                f"{self.name!r}: {describe(error)}") from None
 
     def close(self) -> None:
         self.engine.dispose()
@@ -137,8 +137,8 @@ def open_study(url: str, name: str, kind: str, root_seed: int, settings: dict[st
                                      where=where, value=name)
     except SQLAlchemyError as error:
         engine.dispose()
-        raise TipTrackError(f"results database {redact(url)}: cannot open study {name!r}: {type(error).__name__}: "
-                            f"{str(error).splitlines()[0]}") from None
+        raise TipTrackError(f"results database {redact(url)}: cannot open study {name!r}: "
+                            f"{describe(error)}") from None
     except BaseException:
         engine.dispose()
         raise
