@@ -510,8 +510,8 @@ def fit_imu(windows: list[Window], reference_c: float = 25.0, g_sensitivity: boo
     """Both triads from the same windows. Bias walks in [u]^2/s, or the unit class' bias processes (which take
     precedence). The accelerometer uses the static windows, and the spin windows too when ``accel_from_spins``
     (``accel_windows``)."""
-    accel_cal, _, accel_fit = fit_triad(accel_windows(windows, accel_from_spins), "accel", TriadOptions(), bias_walk=accel_bias_walk,
-                                        bias_process=accel_process)
+    accel_cal, _, accel_fit = fit_triad(accel_windows(windows, accel_from_spins), "accel", TriadOptions(),
+                                        bias_walk=accel_bias_walk, bias_process=accel_process)
     gyro_cal, g_sens, gyro_fit = fit_triad(windows, "gyro", TriadOptions(g_sensitivity=g_sensitivity),
                                            bias_walk=gyro_bias_walk, bias_process=gyro_process)
     temps = np.array([w.temperature_c for w in windows], dtype=float)

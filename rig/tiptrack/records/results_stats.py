@@ -98,7 +98,7 @@ def capability(values: Sequence[float], low: float | None, high: float | None,
                          (mean - low) if low is not None else None) if s is not None]
     cpk = min(sides) / (3 * sigma)
     cp = (high - low) / (6 * sigma) if low is not None and high is not None else None
-    z = NormalDist().inv_cdf(0.5 + confidence / 2)  # the standard normal's quantile (stdlib: no scipy.stats at start-up)
+    z = NormalDist().inv_cdf(0.5 + confidence / 2)  # the standard normal's quantile (stdlib: no scipy at start-up)
     half = z * math.sqrt(1 / (9 * n) + cpk * cpk / (2 * (n - 1)))
     return Capability(n=n, mean=mean, sigma=sigma, low=low, high=high, cpk=cpk, cp=cp, confidence=confidence,
                       cpk_low=cpk - half, cpk_high=cpk + half)
