@@ -172,18 +172,22 @@ def test_a_factory_schema_v2_database_is_upgraded_to_v3_keeping_its_runs(tmp_pat
         assert connection.execute("SELECT version_num FROM alembic_version").fetchall() == [("v2",)]
 
 
-def test_study_tables_without_a_revision_are_refused_as_foreign(tmp_path: Path) -> None:
+def _foreign_database(tmp_path: Path, table_sql: str) -> Path:
+    """A SQLite file that is not TipTrack's: one table of its own (``table_sql``), no schema revision."""
     foreign = tmp_path / "foreign.sqlite"
     with sqlite3.connect(foreign) as connection:
-        connection.execute("CREATE TABLE study (id INTEGER PRIMARY KEY, title TEXT)")
+        connection.execute(table_sql)
+    return foreign
+
+
+def test_study_tables_without_a_revision_are_refused_as_foreign(tmp_path: Path) -> None:
+    foreign = _foreign_database(tmp_path, "CREATE TABLE study (id INTEGER PRIMARY KEY, title TEXT)")
     with pytest.raises(TipTrackError, match=r"has the tables study but no schema revision"):
         store_run(_url(foreign), record(SERIAL, T0, {"trial.tip_rms": 0.3}), "r.json")
 
 
 def test_a_foreign_or_newer_database_is_refused_with_what_to_do(tmp_path: Path) -> None:
-    foreign = tmp_path / "foreign.sqlite"
-    with sqlite3.connect(foreign) as connection:
-        connection.execute("CREATE TABLE runs (id INTEGER PRIMARY KEY, name TEXT)")
+    foreign = _foreign_database(tmp_path, "CREATE TABLE runs (id INTEGER PRIMARY KEY, name TEXT)")
     with pytest.raises(TipTrackError, match=r"its table 'runs' is not a TipTrack results table .*database of its own"):
         store_run(_url(foreign), record(SERIAL, T0, {"trial.tip_rms": 0.3}), "r.json")
     newer = tmp_path / "newer.sqlite"
