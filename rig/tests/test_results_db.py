@@ -8,6 +8,7 @@ from __future__ import annotations
 import datetime as _dt
 import hashlib
 import json
+import re
 import sqlite3
 from pathlib import Path
 from types import SimpleNamespace
@@ -222,3 +223,12 @@ def test_the_runs_database_step_stores_the_record_as_saved_and_leaves_it_unchang
     assert stored["record"] == hashlib.sha256(runner.record_path.read_bytes()).hexdigest()
     assert stored["report"] == hashlib.sha256((runner.folder / "report.html").read_bytes()).hexdigest()
     assert len(pending) == 1 and pending[0][0].endswith("central.sqlite") and pending[0][1] == 1
+
+
+@pytest.mark.parametrize("url", ["bogus://x", "postgresql+nodriver://u@h/db"])
+def test_a_url_of_an_unknown_database_or_driver_is_refused_naming_the_option(url: str) -> None:
+    from tiptrack.errors import InputError
+    from tiptrack.records.results_migrate import check_url
+
+    with pytest.raises(InputError, match=r"--db: cannot use this database .*got '" + re.escape(url)):
+        check_url(url, "--db")

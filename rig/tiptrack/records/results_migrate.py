@@ -94,11 +94,11 @@ def open_engine(url: str, where: str = "--db", connect_timeout_s: float = 10.0) 
     transactions, foreign keys on, a busy timeout. PostgreSQL: psycopg with a connect timeout."""
     parsed = _parsed(url, where)
     connect_args: dict[str, Any] = {}
-    if parsed.get_backend_name() == "sqlite":
-        connect_args["timeout"] = SQLITE_BUSY_TIMEOUT_S
-    elif parsed.get_driver_name() == "psycopg":
-        connect_args["connect_timeout"] = max(1, round(connect_timeout_s))
-    try:
+    try:  # the driver's name loads the dialect: an unknown one (bogus://) is refused here, not as a traceback
+        if parsed.get_backend_name() == "sqlite":
+            connect_args["timeout"] = SQLITE_BUSY_TIMEOUT_S
+        elif parsed.get_driver_name() == "psycopg":
+            connect_args["connect_timeout"] = max(1, round(connect_timeout_s))
         engine = create_engine(parsed, poolclass=NullPool, connect_args=connect_args)
     except (ArgumentError, ImportError) as error:
         raise InputError(f"cannot use this database ({error})", where=where, value=redact(url)) from None
