@@ -43,6 +43,7 @@ class SlowCoreSet:
         self.publishing = False
         self.transit_s = 0.0  # wall time a published set takes to reach the receive buffers
         self.incomplete = 0  # frames that came with packets missing (the host knows those sets are lost)
+        self.underruns = 0  # frames that found no free receive buffer (known lost too)
 
     def start(self, **settings: Any) -> None:
         self.publishing = True
@@ -51,7 +52,8 @@ class SlowCoreSet:
         self.publishing = False
 
     def counters(self) -> dict[str, Any]:
-        return {"cameras": [{"incomplete": self.incomplete, "dropped": 0}], "refused_for_skew": 0,
+        return {"cameras": [{"incomplete": self.incomplete, "dropped": 0, "underruns": self.underruns}],
+                "refused_for_skew": 0,
                 "discarded_frames": 0}
 
     def put(self, t_ns: int) -> None:
@@ -154,19 +156,20 @@ def test_a_set_slower_than_a_read_slice_to_arrive_still_ends_the_read_at_the_ste
     assert_each_read_ends_at_the_step_that_delivered_its_set(reads)
 
 
-def test_a_set_the_host_knows_lost_does_not_hold_the_world() -> None:
-    """A frame that came incomplete: its set will not come, so the read moves on to the next set at once (well
-    inside the bound a set in transit is given)."""
+@pytest.mark.parametrize("loss", ["incomplete", "underruns"])
+def test_a_set_the_host_knows_lost_does_not_hold_the_world(loss: str) -> None:
+    """A frame that came incomplete, or found every receive buffer full: its set will not come, so the read moves
+    on to the next set at once (well inside the bound a set in transit is given)."""
     with gated_driver() as (driver, core, clock):
         driver.start(fps=20.0)
         first = driver.read_frame_set().t_ns[0]
         core.publishing = False  # the next set does not come ...
 
-        def incomplete_frame() -> None:  # ... its frame arrives with packets missing, while the host waits for it
-            core.incomplete += 1
+        def lost_frame() -> None:  # ... its frame is lost where the host sees it, while the host waits for it
+            setattr(core, loss, getattr(core, loss) + 1)
             core.publishing = True
 
-        threading.Timer(0.1, incomplete_frame).start()
+        threading.Timer(0.1, lost_frame).start()
         start = time.monotonic()
         frames = driver.read_frame_set()
         wall = time.monotonic() - start
@@ -174,8 +177,9 @@ def test_a_set_the_host_knows_lost_does_not_hold_the_world() -> None:
     assert wall < cameras_aravis._DUE_SET_WAIT_S, f"the read waited {wall:.2f} s for a set known lost"
 
 
-def test_a_set_that_never_comes_holds_the_world_for_the_bound_then_the_world_steps_on() -> None:
-    """Frames lost without a trace on the host (the receive buffers were full): the read holds the world for the
+def test_a_set_that_never_comes_holds_the_world_for_the_bound_then_the_world_steps_on(
+        caplog: pytest.LogCaptureFixture) -> None:
+    """Frames lost without a trace on the host (every packet of them lost on the way): the read holds the world for the
     due-set bound, then waits for the next set to be exposed, and the run's time goes on; the sets after it in the
     same read wait one slice each."""
     with gated_driver() as (driver, core, clock):
@@ -192,4 +196,5 @@ def test_a_set_that_never_comes_holds_the_world_for_the_bound_then_the_world_ste
         returned = clock.now_ns()
     assert frames.t_ns[0] > first + 6 * PERIOD_NS
     assert returned == frames.t_ns[0] + PERIOD_NS
+    assert "did not come within" in caplog.text  # a loss the host only knows by the bound is logged: it is timing
     print(f"\nthe read after the lost sets took {wall * 1e3:.0f} ms of wall time")

@@ -289,3 +289,50 @@ def test_a_host_past_the_bound_lets_the_world_step_once_and_the_lapse_is_logged(
         time.sleep(1.0)  # over three bounds: a step after each
     assert world.host_lapses >= 1
     assert "without waiting for a device" in caplog.text
+
+
+class StarvedSleeperClock(SimulatedClock):
+    """A clock whose sleeper, its time come, is kept from resuming (no CPU, no interpreter) until ``starved_until``
+    (wall time): what a loaded machine does to the host's thread."""
+
+    starved_until = 0.0
+
+    def waiter_overdue(self) -> bool:
+        return time.monotonic() < self.starved_until or super().waiter_overdue()
+
+
+def test_a_sleeper_starved_past_the_devices_hold_bound_still_wakes_at_its_time(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A host whose sleep has ended but which waits longer than the devices' hold bound for a CPU holds the world as
+    a running host does: with the devices' bound, the world stepped on and the host woke a step late, and a
+    registration pose taken from its time on waking used other frames than on a quiet machine."""
+    monkeypatch.setattr("tiptrack.emulators.world.MAX_HOLD_S", 0.05)
+    clock = StarvedSleeperClock(speed=None)
+    world = World(clock, step_ns=1_000_000)
+    world.start()
+    try:
+        assert clock.wait_until_ns(5 * world.step_ns, wall_timeout_s=30.0)
+        clock.starved_until = time.monotonic() + 0.6
+        start = clock.now_ns()
+        time.sleep(0.5)  # ten device-hold bounds
+        held = clock.now_ns()
+    finally:
+        world.stop()
+    assert held - start <= world.step_ns, f"{(held - start) / world.step_ns:g} steps while the sleeper was starved"
+    assert world.hold_lapses == 0 and world.host_lapses == 0
+
+
+def test_a_device_hold_past_its_bound_lets_the_world_step_and_the_lapse_is_logged(
+        monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture) -> None:
+    monkeypatch.setattr("tiptrack.emulators.world.MAX_HOLD_S", 0.05)
+    clock = SimulatedClock(speed=None)
+    world = World(clock, step_ns=1_000_000)
+    world.add_hold(lambda: True)  # a wedged endpoint
+    with caplog.at_level("WARNING", logger="tiptrack.emulators.world"):
+        world.start()
+        try:
+            assert clock.wait_until_ns(3 * world.step_ns, wall_timeout_s=30.0)
+        finally:
+            world.stop()
+    assert world.hold_lapses >= 1
+    assert "hold stayed busy" in caplog.text

@@ -82,10 +82,10 @@ class CameraSettings:
 
 
 def _known_losses(cameras: _core.CameraSet) -> tuple[int, ...]:
-    """What tells the host a frame set will not come: each camera's incomplete and dropped frames, the sets refused
-    for skew and the frames discarded unmatched."""
+    """What tells the host a frame set will not come: each camera's incomplete and dropped frames and the frames
+    that found no free receive buffer (underruns), the sets refused for skew and the frames discarded unmatched."""
     counters = cameras.counters()
-    return (*(int(c["incomplete"]) + int(c["dropped"]) for c in counters["cameras"]),
+    return (*(int(c["incomplete"]) + int(c["dropped"]) + int(c["underruns"]) for c in counters["cameras"]),
             int(counters["refused_for_skew"]), int(counters["discarded_frames"]))
 
 
@@ -247,7 +247,11 @@ class AravisCameraSet:
             if got is None and held and due_since is not None:
                 waited = time.monotonic() - due_since
                 if lost_by_wait or waited >= _DUE_SET_WAIT_S or _known_losses(cameras) != losses_before:
-                    lost_by_wait = lost_by_wait or waited >= _DUE_SET_WAIT_S
+                    if waited >= _DUE_SET_WAIT_S and not lost_by_wait:
+                        lost_by_wait = True
+                        logger.warning("%s: the frame set due at %.3f s of run time did not come within %.1f s of "
+                                       "wall time; counted lost, the read goes on with the next one", self._name,
+                                       (due or 0) * 1e-9, _DUE_SET_WAIT_S)
                     self._due_ns = self.clock.now_ns()  # it did not come (lost): the next one is still to be exposed
                     due_since = None
             if got is None and deadline.expired:

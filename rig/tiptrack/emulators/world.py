@@ -38,12 +38,13 @@ sends its heartbeat once per long step rather than at its producer period.
 
 Nor while a sleeper is due: a thread whose ``clock.sleep`` has ended in simulated time holds the world until it
 has resumed (SimulatedClock.waiter_overdue), so a starved host's poll loop does not see the world run on between
-two polls. Time does not pass while a request is in flight. Before each step the world thread waits (in wall time, at
+two polls. That hold is the host's own, bounded as a running host is (``MAX_HOST_HOLD_S``), not as a device's. Time does not pass while a request is in flight. Before each step the world thread waits (in wall time, at
 most ``MAX_HOLD_S`` per step) while any hold (``add_hold``: a predicate, e.g. "the turntable's line has bytes the
 endpoint has not answered yet") says busy. A device answers its host in the simulated time at which the request
 arrived, however little CPU the endpoint threads get on a loaded machine; a host's deadline in run time is then
 never used up by the emulator's own scheduling delays. A hold that stays busy (a wedged endpoint) only slows the
-world down, to one step per ``MAX_HOLD_S``.
+world down, to one step per ``MAX_HOLD_S``; each such lapse is logged and counted (``hold_lapses``), since a run of
+the same seed on a quieter host would not have stepped there.
 
 Nor while the host computes: a thread the clock gates (the procedures' thread on the emulated station) holds the
 world while it runs outside a wait (SimulatedClock, "The host gate"), for at most ``MAX_HOST_HOLD_S`` per step;
@@ -108,6 +109,7 @@ class World:
         self._holds: list[Callable[[], bool]] = []  # the devices' holds (add_hold); the clock's are checked apart
         self.held_s = 0.0  # wall time spent waiting for holds (diagnostics)
         self.host_lapses = 0  # steps taken while a gated host ran for MAX_HOST_HOLD_S without a wait (diagnostics)
+        self.hold_lapses = 0  # steps and settlings that ended on MAX_HOLD_S with a device's hold busy (diagnostics)
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._error: BaseException | None = None
@@ -193,9 +195,10 @@ class World:
         sleepers and the holds all quiet (``_settle``); one more quiet poll then suffices, as a poll after those
         two, so that the step does not wait a poll interval to see again what the settling has just seen."""
         with self.lock:
-            holds = (self.clock.waiter_overdue, *self._holds)  # a sleeper wakes at its time (waiter_overdue)
+            holds = tuple(self._holds)
         start = hold_since = time.monotonic()
         host_since: float | None = None
+        lapse_logged = False
         quiet = QUIET_POLLS - 1 if primed else 0  # consecutive polls that found nothing busy
         while not self._stop.is_set():
             now = time.monotonic()
@@ -203,7 +206,11 @@ class World:
                 hold_since, host_since = now, None
                 time.sleep(_HOLD_POLL_S)
                 continue
-            running = self.clock.host_running()
+            # a sleeper whose time has come and that has not resumed yet (it waits for a CPU or the interpreter) is
+            # the host about to run: it holds as a running host does, under the host's bound, not the devices'. At
+            # the devices' 2 s, a sleeper starved that long on a loaded machine woke a step late: a registration
+            # pose's first frame set, taken from the run's time on waking, came one frame later than on a quiet one
+            running = self.clock.host_running() or self.clock.waiter_overdue()
             if running:
                 hold_since = now
                 host_since = now if host_since is None else host_since
@@ -218,10 +225,18 @@ class World:
                 host_since = None
             # every hold is polled every time, also while the host runs: they track their lines between polls
             # (how long an answer has been unread, a request seen on the line)
-            held = now - hold_since < MAX_HOLD_S and any([busy() for busy in holds])  # each, not the first busy
+            busy_now = any([busy() for busy in holds])  # each, not the first busy
+            held = busy_now and now - hold_since < MAX_HOLD_S
+            if busy_now and not held and not lapse_logged:
+                lapse_logged = True
+                self.hold_lapses += 1
+                logger.warning("emulated world: a device's hold stayed busy for %.0f s of wall time; the world steps on "
+                               "at %.3f s of run time without it (a run of this seed on a quieter host may not step "
+                               "here)", MAX_HOLD_S, self.clock.now_ns() * 1e-9)
             if running or held:
                 quiet = 0
-            elif self.clock.host_running() or (now - hold_since < MAX_HOLD_S and any([busy() for busy in holds])):
+            elif (self.clock.host_running() or self.clock.waiter_overdue()
+                  or (now - hold_since < MAX_HOLD_S and any([busy() for busy in holds]))):
                 quiet = 0  # it ran meanwhile, and stopped because it has just sent a request
             else:
                 # Quiet twice, a poll apart, while the host waits for a device: a thread between two of the
@@ -280,6 +295,12 @@ class World:
                     settled = all_quiet >= QUIET_POLLS
                     break
             time.sleep(_HOLD_POLL_S)
+        else:
+            if not self._stop.is_set():
+                self.hold_lapses += 1
+                logger.warning("emulated world: a device's hold stayed busy for %.0f s of wall time after the step to "
+                               "%.3f s of run time; the host sees the step before its output has settled (a run of "
+                               "this seed on a quieter host may differ here)", MAX_HOLD_S, self.clock.now_ns() * 1e-9)
         self.held_s += time.monotonic() - start
         return settled
 
