@@ -311,3 +311,21 @@ def test_frame_instants_start_world_steps_under_short_off_grid_steps_so_each_rea
     first_after = np.array([min(e for e in boundaries if e > t) for t in instants])
     assert np.all(returned[1:] == first_after[1:]), \
         f"reads returned {np.max(returned - first_after) / 1e6:g} ms after the step that delivered their set"
+
+
+def test_the_receive_buffers_hold_every_set_exposed_while_the_host_reads_the_imu_for_a_pose() -> None:
+    """A registration pose takes its first set, reads the IMU for 1 s of run time (its ``imu_static_s``) without
+    reading the cameras, then takes the rest: the driver's default receive buffers hold all 20 sets exposed
+    meanwhile, and a few steps more (a host a step late there), so none is lost. 24 buffers held 21 sets (Aravis
+    keeps some for frames in progress), so one more step there lost a set, and which set depended on the host."""
+    imu_read_s, margin_s = 1.0, 0.25
+    with served(speed=None, pacing="world") as s:
+        s.driver.start(fps=FPS)
+        s.driver.read_frame_set(timeout_s=2.0)
+        s.world.clock.sleep(imu_read_s + margin_s)  # the host waits for another device: the world steps on
+        exposed = int(round((imu_read_s + margin_s) * FPS))
+        stamps, ids, _, _ = read_sets(s, exposed)
+        stats = s.driver.statistics
+    lost = int(np.sum(np.diff(stamps[:, 0]) // PERIOD_NS - 1))
+    assert lost == 0, f"{lost} of the {exposed} sets lost ({sum(stats.underruns)} receive-buffer underruns)"
+    assert_every_set_in_order(stamps, ids)

@@ -27,6 +27,7 @@ rejected as outliers.
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -42,6 +43,8 @@ from tiptrack.procedures.reference_model import PARAMETERS, Registration, tip_ja
 from tiptrack.procedures.registration_fit import RegistrationFit, StaticPose, fit_registration
 from tiptrack.procedures.tip_calibration import _calibrated
 from tiptrack.station.protocol import Station
+
+logger = logging.getLogger(__name__)
 
 MG = 9.80665e-3
 R_WRIST_BODY_NOMINAL = np.diag([1.0, -1.0, -1.0])  # body z (the tool axis, towards the tip) along the wrist's -z
@@ -180,6 +183,14 @@ def _take_frame_sets(cameras: Any, tracker: Any, from_ns: int, taken: int, count
     return taken
 
 
+def _sets_missing(t_ns: np.ndarray, fps: float) -> int:
+    """Frame sets missing between the first and the last of ``t_ns`` (ascending), on the free-run grid."""
+    if t_ns.size < 2:
+        return 0
+    periods = np.rint(np.diff(t_ns.astype(np.int64)) * fps * 1e-9).astype(np.int64)
+    return int(np.sum(np.maximum(periods - 1, 0)))
+
+
 def run_registration(station: Station, config: RegistrationConfig, progress: Any,
                      raw_sink: Any = lambda name, arrays: None) -> RegistrationResult:
     from tiptrack.procedures.vision_fixes import MarkerTracker
@@ -223,6 +234,10 @@ def run_registration(station: Station, config: RegistrationConfig, progress: Any
             # come after the sets (before them, the sets they let the world expose met buffers still full)
             positions = {a: stage.position(a) for a in target if a in stage.axes}
             fixes = tracker.fixes()
+            missing = _sets_missing(fixes.t_ns, config.camera_fps)
+            if missing:  # the receive buffers overflowed within the pose: which sets depends on the host's timing
+                logger.warning("registration pose %d: %d frame sets missing between its first and last (the "
+                               "cameras' receive buffers full while the host read the IMU?)", k + 1, missing)
             both = fixes.tip_ok & fixes.shaft_ok
             if both.sum() < max(3, frames // 2):
                 raise TipTrackError(f"registration pose {k + 1}: the cameras fixed the tool in {int(both.sum())} of "

@@ -355,8 +355,9 @@ class AravisCamerasSection(_Section):
     trigger: Literal["software", "hardware"] = "software"
     max_skew_s: float = Field(0.002, gt=0)
     # receive buffers per camera (each a full image: 76.8 kB at 320 x 240, 1.3 MB at 1280 x 1024); the default
-    # holds a second of frames at 20 fps with a fifth to spare (devices/cameras_aravis.py, CameraSettings)
-    buffer_count: int = Field(24, ge=2)
+    # holds 2.4 s of frames at 20 fps, twice the longest a procedure leaves them unread (devices/cameras_aravis.py,
+    # CameraSettings)
+    buffer_count: int = Field(48, ge=2)
 
 
 # ------------------------------------------------------------------------------------------------ geometry
