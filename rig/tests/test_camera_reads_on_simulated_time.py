@@ -182,7 +182,7 @@ def test_a_set_that_never_comes_holds_the_world_for_the_bound_then_the_world_ste
     """Frames lost without a trace on the host (every packet of them lost on the way): the read holds the world for the
     due-set bound, then waits for the next set to be exposed, and the run's time goes on; the sets after it in the
     same read wait one slice each."""
-    with gated_driver() as (driver, core, clock):
+    with gated_driver() as (driver, core, clock), caplog.at_level("INFO", logger="tiptrack.devices.cameras_aravis"):
         driver.start(fps=20.0)
         first = driver.read_frame_set().t_ns[0]
         core.publishing = False
@@ -196,5 +196,20 @@ def test_a_set_that_never_comes_holds_the_world_for_the_bound_then_the_world_ste
         returned = clock.now_ns()
     assert frames.t_ns[0] > first + 6 * PERIOD_NS
     assert returned == frames.t_ns[0] + PERIOD_NS
-    assert "did not come within" in caplog.text  # a loss the host only knows by the bound is logged: it is timing
+    assert "did not come within" in caplog.text  # a loss the host only knows by the bound is logged
+    assert "after the read had counted it lost" not in caplog.text  # lost for good: no set came late
     print(f"\nthe read after the lost sets took {wall * 1e3:.0f} ms of wall time")
+
+
+def test_a_set_later_than_the_bound_is_returned_and_the_run_time_it_cost_is_warned_about(
+        caplog: pytest.LogCaptureFixture) -> None:
+    """A set that takes longer than the due-set bound to arrive (a host starved of CPU for over a second) is counted
+    lost and the world steps on; when it comes after all, the read returns it and warns: the run's time went on
+    without it, so a same-seed run on a quieter host may differ from there."""
+    with gated_driver() as (driver, core, clock), caplog.at_level("WARNING", logger="tiptrack.devices.cameras_aravis"):
+        driver.start(fps=20.0)
+        first = driver.read_frame_set().t_ns[0]
+        core.transit_s = cameras_aravis._DUE_SET_WAIT_S + 0.5
+        late = driver.read_frame_set().t_ns[0]
+    assert late == first + PERIOD_NS, "the late set itself, not a later one"
+    assert "after the read had counted it lost" in caplog.text

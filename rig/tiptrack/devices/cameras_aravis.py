@@ -133,6 +133,7 @@ class AravisCameraSet:
         self.wire = wire_logger("cameras")
         self._period_ns: int | None = None  # the free-run frame period the cameras were started at (None: triggered)
         self._due_ns: int | None = None  # the instant of the next frame set in free run, once a set has come
+        self._given_up_ns: int | None = None  # the instant of a set counted lost by the wall bound, until the next set
 
     # --- life cycle ---
     def open(self) -> AravisCameraSet:
@@ -209,7 +210,7 @@ class AravisCameraSet:
         except _core.CameraError as error:
             raise _mapped(error, self._name) from error
         self._period_ns = int(round(1e9 / float(fps or self.settings.fps))) if trigger == "free_run" else None
-        self._due_ns = None
+        self._due_ns = self._given_up_ns = None
         if deadline.expired:  # the configuration itself is bounded by Aravis' GVCP timeouts
             cameras.stop()
             raise logged(logger, DeviceTimeout(self._name, f"start took longer than its {deadline.seconds} s deadline"))
@@ -251,9 +252,12 @@ class AravisCameraSet:
                 if lost_by_wait or waited >= _DUE_SET_WAIT_S or _known_losses(cameras) != losses_before:
                     if waited >= _DUE_SET_WAIT_S and not lost_by_wait:
                         lost_by_wait = True
-                        logger.warning("%s: the frame set due at %.3f s of run time did not come within %.1f s of "
-                                       "wall time; counted lost, the read goes on with the next one", self._name,
-                                       (due or 0) * 1e-9, _DUE_SET_WAIT_S)
+                        # after a long stage move, the sets that found the buffers full: lost for good (a set only
+                        # late, which comes after all, is the one to warn about, below)
+                        logger.info("%s: the frame set due at %.3f s of run time did not come within %.1f s of wall "
+                                    "time; counted lost, the read goes on with the next one", self._name,
+                                    (due or 0) * 1e-9, _DUE_SET_WAIT_S)
+                        self._given_up_ns = due
                     self._due_ns = self.clock.now_ns()  # it did not come (lost): the next one is still to be exposed
                     due_since = None
             if got is None and deadline.expired:
@@ -263,7 +267,15 @@ class AravisCameraSet:
                 images=got["images"], t_ns=got["t_ns"], frame_id=got["frame_id"], skew_ns=int(got["skew_ns"])
             )
             if period is not None:
-                self._due_ns = int(np.median(np.asarray(frames.t_ns))) + period
+                instant = int(np.median(np.asarray(frames.t_ns)))
+                if self._given_up_ns is not None and instant <= self._given_up_ns:
+                    # it was late, not lost: the run's time went on without it, which a host with more CPU
+                    # would not have done (a same-seed run may differ from here)
+                    logger.warning("%s: the frame set exposed at %.3f s of run time came after the read had counted "
+                                   "it lost (over %.1f s of wall late); the run's time had gone on without it",
+                                   self._name, instant * 1e-9, _DUE_SET_WAIT_S)
+                self._given_up_ns = None
+                self._due_ns = instant + period
             if self.wire.isEnabledFor(logging.DEBUG):
                 first_ns = int(min(frames.t_ns))
                 self.wire.debug("frame set ids %s at %d.%09d s, skew %.3f ms",
