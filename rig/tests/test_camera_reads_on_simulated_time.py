@@ -210,6 +210,6 @@ def test_a_set_later_than_the_bound_is_returned_and_the_run_time_it_cost_is_warn
         driver.start(fps=20.0)
         first = driver.read_frame_set().t_ns[0]
         core.transit_s = cameras_aravis._DUE_SET_WAIT_S + 0.5
-        late = driver.read_frame_set().t_ns[0]
+        late = driver.read_frame_set(timeout_s=5.0).t_ns[0]
     assert late == first + PERIOD_NS, "the late set itself, not a later one"
     assert "after the read had counted it lost" in caplog.text
