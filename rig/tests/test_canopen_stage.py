@@ -501,3 +501,46 @@ def test_safe_stops_and_disables_every_axis(rig: Rig) -> None:
         # stopped short of the target (the quick stop at 2 m/s^2 from 0.05 m/s takes 0.6 mm); how far it went
         # depends on how long the host took over the SDO exchanges in run time, at least the 1 s slept
         assert 0.04 < truth[axis] < 0.28 and abs(axis_model.velocity_m_s) < 1e-6 and not axis_model.enabled
+
+
+def test_the_hosts_wait_for_an_sdo_answer_holds_the_world_while_a_frame_is_on_the_line() -> None:
+    """The SDO client's wait for its answer is about to end (the world must not step) while the answer is queued,
+    in the receiving thread's hands, or still on the adapter's line for that thread to read: a receiving thread
+    starved for longer than the line's own output hold used to let the world step during the exchange."""
+    import os
+    import queue
+    from contextlib import contextmanager
+    from types import SimpleNamespace
+
+    from tiptrack.devices.stage_canopen import _ClockedBus
+
+    read_end, write_end = os.pipe()
+    bus = SimpleNamespace(fileno=lambda: read_end)
+    readies: list = []
+
+    @contextmanager
+    def waiting(ready):  # noqa: ANN001, ANN202 - the clock's, recording the wait's end
+        readies.append(ready)
+        yield
+
+    host = SimpleNamespace(clock=SimpleNamespace(waiting=waiting), _bus=_ClockedBus(bus, WallClockStub()))
+    sdo = SimpleNamespace(responses=queue.Queue(), read_response=lambda: b"answer")
+    try:
+        CanopenStage._wait_for_answers_on_the_clock(host, sdo)  # type: ignore[arg-type]
+        assert sdo.read_response() == b"answer"
+        answered = readies[0]
+        assert not answered(), "nothing on the line, in hand or queued"
+        os.write(write_end, b"t70517F\r")  # a frame on the line, not yet read by the receiving thread
+        assert answered()
+        os.read(read_end, 64)
+        assert not answered()
+        sdo.responses.put(b"x")
+        assert answered()
+    finally:
+        os.close(read_end)
+        os.close(write_end)
+
+
+class WallClockStub:
+    def waiting(self, ready=None):  # noqa: ANN001, ANN201
+        raise AssertionError("not used")

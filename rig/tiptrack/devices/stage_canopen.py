@@ -143,7 +143,11 @@ CW_FAULT_RESET = 0x80
 MODE_PROFILE_POSITION = 1
 MODE_CYCLIC_SYNC_POSITION = 8
 _PARK_S = 60.0  # run time a retired gated thread sleeps at a time (see _ClockedBus)
-_HANDOVER_S = 0.5  # wall time a poll waits at most, after its sleep, for the receiving thread's frames in hand
+# wall time a poll waits at most, after its sleep, for the receiving thread's frames in hand. The host runs
+# meanwhile (on the emulated station the world stands still), so this only ends early when that thread is starved
+# of CPU or stuck; at 0.5 s a starved thread on a loaded machine could let a poll count a heartbeat one period
+# later than on a quiet one. A lapse is logged.
+_HANDOVER_S = 5.0
 SYNC_COB_ID = 0x80  # 0x1005's COB-ID of SYNC
 SYNC_GENERATE = 1 << 30  # 0x1005 bit 30: the node produces SYNC every 0x1006 us
 AXIS_KINDS = ("linear", "rotary")
@@ -382,6 +386,9 @@ class _ClockedBus:
         end = time.monotonic() + timeout_s
         while self.in_hand and time.monotonic() < end:
             time.sleep(0.0002)
+        if self.in_hand:
+            logger.warning("CAN receiving thread: frames still in its hands after %.1f s of wall time; the poll goes "
+                           "on without them (a starved or stuck receiver)", timeout_s)
 
     def pending(self) -> bool:
         """A frame, or a part of one, is there to be read: the receiving thread's wait is about to end."""
@@ -619,9 +626,12 @@ class CanopenStage:
         read_response = sdo.read_response
 
         def answered() -> bool:
-            # the answer queued, or still in the receiving thread's hands (taken off the line, not yet through
-            # the listeners): the world must not step while the answer crosses from that thread to this one
-            return not sdo.responses.empty() or self._bus.in_hand
+            # the answer queued, still in the receiving thread's hands (taken off the line, not yet through the
+            # listeners), or on the line for that thread to take: the world must not step while the answer crosses
+            # from the line to this thread. The line's own hold lapses when its output stays unread for a quarter
+            # of a second (a host that stopped reading), which a receiving thread starved of CPU on a loaded
+            # machine can take: the world then stepped during the exchange, and the run's time went on one step
+            return not sdo.responses.empty() or self._bus.in_hand or self._bus.pending()
 
         def waiting_read_response() -> bytes:
             with self.clock.waiting(answered):
