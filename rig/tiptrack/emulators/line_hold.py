@@ -21,6 +21,11 @@ from collections.abc import Callable
 from tiptrack.emulators.pty_endpoint import PtyEndpoint
 
 OUTPUT_HOLD_S = 0.25
+# wall time a request seen on the line holds the world at most before it has been answered: the endpoint thread
+# that took it may wait that long for a CPU on a loaded machine, and a request is always answered (a wedged
+# endpoint is the world's own bound, World.MAX_HOLD_S, which logs its lapse). At OUTPUT_HOLD_S a starved endpoint
+# let the world step between a request and its answer, so the answer came a step later than on a quiet machine.
+REQUEST_HOLD_S = 10.0
 
 
 class _RequestTracker:
@@ -69,7 +74,7 @@ def line_busy(endpoint: PtyEndpoint, count_output: bool = True) -> Callable[[], 
     # Bytes seen waiting on the line must be answered before the clock moves on. Between the endpoint's read
     # and its handler, neither the line nor the tracker shows them (the endpoint thread may be waiting for the
     # GIL or a CPU): the hold lasts until two more endpoint iterations have ended, the second of which began
-    # after the bytes were seen, so it has read and answered them (bounded by OUTPUT_HOLD_S).
+    # after the bytes were seen, so it has read and answered them (bounded by REQUEST_HOLD_S).
     seen = {"until_tick": 0, "at": 0.0}
 
     def output_waiting() -> bool:
@@ -95,7 +100,7 @@ def line_busy(endpoint: PtyEndpoint, count_output: bool = True) -> Callable[[], 
             seen["until_tick"], seen["at"] = tracker.ticks + 2, time.monotonic()
             endpoint.wake()  # the endpoint iterates now rather than at its idle timeout
             return True
-        if tracker.ticks < seen["until_tick"] and time.monotonic() - seen["at"] < OUTPUT_HOLD_S:
+        if tracker.ticks < seen["until_tick"] and time.monotonic() - seen["at"] < REQUEST_HOLD_S:
             endpoint.wake()
             return True
         return count_output and output_waiting()
