@@ -329,3 +329,31 @@ def test_the_receive_buffers_hold_every_set_exposed_while_the_host_reads_the_imu
     lost = int(np.sum(np.diff(stamps[:, 0]) // PERIOD_NS - 1))
     assert lost == 0, f"{lost} of the {exposed} sets lost ({sum(stats.underruns)} receive-buffer underruns)"
     assert_every_set_in_order(stamps, ids)
+
+
+class SlowToFinishStep:
+    """A world component stepped after the cameras that takes 30 ms of wall time (physics that costs CPU): the
+    step's frames would reach the host long before the step ended."""
+
+    name = "slow physics"
+
+    def step(self, t_ns: int, dt_ns: int) -> None:
+        time.sleep(0.03)
+
+
+def test_a_steps_frames_reach_the_host_only_once_the_step_has_ended() -> None:
+    """A set exposed at a step's start is the host's at that step's end: every read returns at the instant plus
+    one step, never at the instant itself. Handed to the cameras inside the step, a set reached the host while the
+    world was still stepping, and the read returned at the step's start or its end by the scheduling (on a loaded
+    machine a registration pose then started its settle a step early or late)."""
+    with served(speed=None, pacing="world") as s:
+        s.world.add(SlowToFinishStep())
+        s.driver.start(fps=FPS)
+        s.driver.read_frame_set(timeout_s=2.0)
+        reads = []
+        for _ in range(10):
+            frames = s.driver.read_frame_set(timeout_s=2.0)
+            reads.append((int(frames.t_ns[0]), s.world.clock.now_ns()))
+        s.driver.stop()
+    early = [t for t, now in reads if now != t + PERIOD_NS]
+    assert not early, f"{len(early)} of {len(reads)} reads returned before their set's step had ended"

@@ -230,6 +230,8 @@ class EmulatedCameraSet:
         self._period_of: list[int] = []  # per camera: the frame period its grid is on
         self._was_acquiring: list[bool] = []
         self._history: OrderedDict[int, tuple[list[np.ndarray], np.ndarray]] = OrderedDict()
+        # what a step rendered, handed to the cameras once the step has ended (``_release``, a world listener)
+        self._to_release: list[tuple[str, int, Any, int]] = []
         self._burst: tuple[int, set[int]] | None = None  # the last step's triggers: instant, cameras still to come
         self._running = False
 
@@ -274,6 +276,7 @@ class EmulatedCameraSet:
             self._was_acquiring = [False] * count
             self._running = True
         self.world.add(self)
+        self.world.add_listener(self._release)
         self.world.add_hold(self.backlogged)
         self.world.add_hold(self.sending)
         self._endpoints = {
@@ -318,6 +321,7 @@ class EmulatedCameraSet:
             self._netns_path = None
 
     def stop(self) -> None:
+        self.world.remove_listener(self._release)
         self.world.remove_hold(self.backlogged)
         self.world.remove_hold(self.sending)
         with self.world.lock:
@@ -480,7 +484,7 @@ class EmulatedCameraSet:
                 self._burst = (t_ns, missing)
         for i in triggered:
             if self._servers:
-                self._servers[i].send_triggered_frame()
+                self._to_release.append(("trigger", i, None, 0))
 
     def _publish(self, instant_ns: int, cameras: list[int]) -> None:
         """Renders the rig's frames exposed at ``instant_ns`` (once per instant) and publishes those of
@@ -497,7 +501,20 @@ class EmulatedCameraSet:
             while len(self._history) > _HISTORY:
                 self._history.popitem(last=False)
         for i in cameras:
-            self._feeds[i].publish(instant_ns, entry[0][i])
+            self._to_release.append(("frame", i, entry[0][i], instant_ns))
+
+    def _release(self, now_ns: int) -> None:
+        """World listener, after each step has advanced the clock: the step's frames go to their cameras (and a
+        software-triggered camera is told to send). Handed over inside the step, a frame could reach the host
+        before the step had ended, and the host's read then returned at the step's start on some runs and at its
+        end on others (the run's time after it, its next sleep's end with it, depending on the scheduling): a
+        step's frames are the host's once the step has ended."""
+        pending, self._to_release = self._to_release, []
+        for kind, i, image, instant_ns in pending:
+            if kind == "frame":
+                self._feeds[i].publish(instant_ns, image)
+            elif self._servers:
+                self._servers[i].send_triggered_frame()
 
     # --- backdoor ---
     def inject(self, fault: CameraFault) -> None:
