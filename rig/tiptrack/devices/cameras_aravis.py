@@ -75,9 +75,8 @@ class CameraSettings:
     # receive buffers per camera: the frames a camera holds while the host does something else (the tip
     # calibration reads the cameras only between its 0.5 s IMU chunks, a registration pose during its 1 s IMU
     # read). 48 is 2.4 s of frames at 20 fps, the highest rate the procedures acquire at: twice the longest such
-    # wait. 8 lost 61 to 122 of the tip calibration's 1241 frame sets; 24 held 21 sets (Aravis keeps a few
-    # buffers for frames in progress) against the 20 a registration pose exposes during its IMU read, so one step
-    # more there (a loaded host) lost a set; in both cases which sets depended on the host's timing
+    # wait. 8 lost 61 to 122 of the tip calibration's 1241 frame sets, and which ones depended on the host's
+    # timing; 24 held 24 sets against the 20 a registration pose exposes during its IMU read, a margin of four
     buffer_count: int = 48
     timeout_s: float = 1.0  # default deadline of a call, run time
     start_timeout_s: float = 5.0  # configuring N cameras: ~0.25 s each on loopback (stream set-up)

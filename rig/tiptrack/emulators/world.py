@@ -38,8 +38,9 @@ sends its heartbeat once per long step rather than at its producer period.
 
 Nor while a sleeper is due: a thread whose ``clock.sleep`` has ended in simulated time holds the world until it
 has resumed (SimulatedClock.waiter_overdue), so a starved host's poll loop does not see the world run on between
-two polls. That hold is the host's own, bounded as a running host is (``MAX_HOST_HOLD_S``), not as a device's. Time does not pass while a request is in flight. Before each step the world thread waits (in wall time, at
-most ``MAX_HOLD_S`` per step) while any hold (``add_hold``: a predicate, e.g. "the turntable's line has bytes the
+two polls. That hold is the host's own, bounded as a running host is (``MAX_HOST_HOLD_S``), not as a device's.
+Time does not pass while a request is in flight. Before each step the world thread waits (in wall time, at most
+``MAX_HOLD_S`` per step) while any hold (``add_hold``: a predicate, e.g. "the turntable's line has bytes the
 endpoint has not answered yet") says busy. A device answers its host in the simulated time at which the request
 arrived, however little CPU the endpoint threads get on a loaded machine; a host's deadline in run time is then
 never used up by the emulator's own scheduling delays. A hold that stays busy (a wedged endpoint) only slows the
@@ -183,6 +184,13 @@ class World:
         allowed -= allowed % fine
         return allowed - t_ns % allowed
 
+    def _host_about_to_run(self) -> bool:
+        """A gated host runs, or a sleeper's time has come and it has not resumed yet (it waits for a CPU or the
+        interpreter): either holds under the host's bound, not the devices'. Under the devices' 2 s, a sleeper
+        starved longer than that on a loaded machine would wake a step late, and everything it reads of the run's
+        time after it with it."""
+        return self.clock.host_running() or self.clock.waiter_overdue()
+
     def _wait_for_holds(self, primed: bool = False) -> None:
         """Wait (wall time) until no gated host runs and no hold is busy. The host is checked first, the holds
         after it: a host that stops running because it has just sent a request has put it on a line by then.
@@ -206,11 +214,7 @@ class World:
                 hold_since, host_since = now, None
                 time.sleep(_HOLD_POLL_S)
                 continue
-            # a sleeper whose time has come and that has not resumed yet (it waits for a CPU or the interpreter) is
-            # the host about to run: it holds as a running host does, under the host's bound, not the devices'. At
-            # the devices' 2 s, a sleeper starved that long on a loaded machine woke a step late: a registration
-            # pose's first frame set, taken from the run's time on waking, came one frame later than on a quiet one
-            running = self.clock.host_running() or self.clock.waiter_overdue()
+            running = self._host_about_to_run()
             if running:
                 hold_since = now
                 host_since = now if host_since is None else host_since
@@ -235,8 +239,7 @@ class World:
                                "here)", MAX_HOLD_S, self.clock.now_ns() * 1e-9)
             if running or held:
                 quiet = 0
-            elif (self.clock.host_running() or self.clock.waiter_overdue()
-                  or (now - hold_since < MAX_HOLD_S and any([busy() for busy in holds]))):
+            elif self._host_about_to_run() or (now - hold_since < MAX_HOLD_S and any([busy() for busy in holds])):
                 quiet = 0  # it ran meanwhile, and stopped because it has just sent a request
             else:
                 # Quiet twice, a poll apart, while the host waits for a device: a thread between two of the
