@@ -230,8 +230,10 @@ class EmulatedCameraSet:
         self._period_of: list[int] = []  # per camera: the frame period its grid is on
         self._was_acquiring: list[bool] = []
         self._history: OrderedDict[int, tuple[list[np.ndarray], np.ndarray]] = OrderedDict()
-        # what a step rendered, handed to the cameras once the step has ended (``_release``, a world listener)
-        self._to_release: list[tuple[str, int, Any, int]] = []
+        # what a step rendered (camera, instant, image) and the software-triggered cameras to tell to send it,
+        # handed to the cameras once the step has ended (``_release``, a world listener)
+        self._frames_to_release: list[tuple[int, int, np.ndarray]] = []
+        self._triggers_to_release: list[int] = []
         self._burst: tuple[int, set[int]] | None = None  # the last step's triggers: instant, cameras still to come
         self._running = False
 
@@ -484,7 +486,7 @@ class EmulatedCameraSet:
                 self._burst = (t_ns, missing)
         for i in triggered:
             if self._servers:
-                self._to_release.append(("trigger", i, None, 0))
+                self._triggers_to_release.append(i)
 
     def _publish(self, instant_ns: int, cameras: list[int]) -> None:
         """Renders the rig's frames exposed at ``instant_ns`` (once per instant) and publishes those of
@@ -501,7 +503,7 @@ class EmulatedCameraSet:
             while len(self._history) > _HISTORY:
                 self._history.popitem(last=False)
         for i in cameras:
-            self._to_release.append(("frame", i, entry[0][i], instant_ns))
+            self._frames_to_release.append((i, instant_ns, entry[0][i]))
 
     def _release(self, now_ns: int) -> None:
         """World listener, after each step has advanced the clock: the step's frames go to their cameras (and a
@@ -509,12 +511,12 @@ class EmulatedCameraSet:
         before the step had ended, and the host's read then returned at the step's start on some runs and at its
         end on others (the run's time after it, its next sleep's end with it, depending on the scheduling): a
         step's frames are the host's once the step has ended."""
-        pending, self._to_release = self._to_release, []
-        for kind, i, image, instant_ns in pending:
-            if kind == "frame":
-                self._feeds[i].publish(instant_ns, image)
-            elif self._servers:
-                self._servers[i].send_triggered_frame()
+        frames, self._frames_to_release = self._frames_to_release, []
+        triggers, self._triggers_to_release = self._triggers_to_release, []
+        for i, instant_ns, image in frames:
+            self._feeds[i].publish(instant_ns, image)
+        for i in triggers:  # after its frame is in the feed, as the step published them
+            self._servers[i].send_triggered_frame()
 
     # --- backdoor ---
     def inject(self, fault: CameraFault) -> None:
