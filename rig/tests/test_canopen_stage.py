@@ -13,10 +13,14 @@ from __future__ import annotations
 
 import logging
 import math
+import os
+import queue
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import canopen
 import numpy as np
@@ -30,7 +34,7 @@ from tiptrack.devices.errors import (
     DeviceTimeout,
 )
 from tiptrack.devices.interfaces import Stage
-from tiptrack.devices.stage_canopen import CanopenStage, CanopenStageSettings, state_of
+from tiptrack.devices.stage_canopen import CanopenStage, CanopenStageSettings, _ClockedBus, state_of
 from tiptrack.emulators.canopen_node402 import DriveState, Node402
 from tiptrack.emulators.emulated_stage import EmulatedStage
 from tiptrack.emulators.faults import DelayBytes, Direction, DropBytes, GarbleBytes
@@ -507,23 +511,16 @@ def test_the_hosts_wait_for_an_sdo_answer_holds_the_world_while_a_frame_is_on_th
     """The SDO client's wait for its answer is about to end (the world must not step) while the answer is queued,
     in the receiving thread's hands, or still on the adapter's line for that thread to read: a receiving thread
     starved for longer than the line's own output hold used to let the world step during the exchange."""
-    import os
-    import queue
-    from contextlib import contextmanager
-    from types import SimpleNamespace
-
-    from tiptrack.devices.stage_canopen import _ClockedBus
-
     read_end, write_end = os.pipe()
-    bus = SimpleNamespace(fileno=lambda: read_end)
-    readies: list = []
+    readies: list[Callable[[], bool]] = []
 
     @contextmanager
-    def waiting(ready):  # noqa: ANN001, ANN202 - the clock's, recording the wait's end
+    def waiting(ready: Callable[[], bool]) -> Iterator[None]:  # the clock's, recording the wait's end
         readies.append(ready)
         yield
 
-    host = SimpleNamespace(clock=SimpleNamespace(waiting=waiting), _bus=_ClockedBus(bus, WallClockStub()))
+    clock = SimpleNamespace(waiting=waiting)
+    host = SimpleNamespace(clock=clock, _bus=_ClockedBus(SimpleNamespace(fileno=lambda: read_end), clock))
     sdo = SimpleNamespace(responses=queue.Queue(), read_response=lambda: b"answer")
     try:
         CanopenStage._wait_for_answers_on_the_clock(host, sdo)  # type: ignore[arg-type]
@@ -539,8 +536,3 @@ def test_the_hosts_wait_for_an_sdo_answer_holds_the_world_while_a_frame_is_on_th
     finally:
         os.close(read_end)
         os.close(write_end)
-
-
-class WallClockStub:
-    def waiting(self, ready=None):  # noqa: ANN001, ANN201
-        raise AssertionError("not used")

@@ -167,7 +167,6 @@ def _store(url: str, bundle: RunBundle) -> None:
         engine.dispose()
 
 
-
 def store_run(url: str, record: dict[str, Any], record_path: str, central_url: str | None = None) -> StoreResult:
     """Commit the run to the local database ``url`` (upgraded to the newest schema first), then try the
     central database ``central_url``; when that fails, mark the run pending locally and return the reason in

@@ -69,7 +69,6 @@ def transient(error: BaseException) -> bool:
     return isinstance(error, OperationalError) or (isinstance(error, DBAPIError) and error.connection_invalidated)
 
 
-
 def with_retries(action: Callable[[], T], policy: RetryPolicy, what: str,
                  sleep: Callable[[float], None] = time.sleep) -> T:
     """``action()``, tried again after a transient error as the policy says; the last error is raised."""
