@@ -67,6 +67,13 @@ def read_json(path: Path) -> dict[str, Any] | None:
         return None
 
 
+def _text(path: Path) -> str:
+    try:
+        return path.read_text(errors="replace")
+    except FileNotFoundError:
+        return ""
+
+
 def checkpoint_steps(folder: Path) -> int:
     state = read_json(folder / "state" / "chamber_steps.checkpoint.json")
     return len(state["steps"]) if state else 0
@@ -190,10 +197,11 @@ def test_a_device_fault_mid_run_is_an_error_with_the_reason_a_safe_station_and_i
         tiptrack_command: list[str], tmp_path: Path) -> None:
     folder = tmp_path / SERIAL
     with served_emulator(tmp_path / "emulator", seed=1, tool_serial=SERIAL) as emulator:
-        process = start_cli(tiptrack_command, "run", "--tool-serial", SERIAL, "--out", str(tmp_path),
-                            "--phases", "chamber_steps", *remote(emulator, tmp_path))
-        wait_for(lambda: checkpoint_steps(folder) >= 1, 120, "the first chamber step")
-        emulator.request({"op": "inject", "endpoint": "chamber", "fault": {"type": "ChamberStuck"}})
+        with emulator.held() as world:  # the fault lands in the second step, however the processes are scheduled
+            process = start_cli(tiptrack_command, "run", "--tool-serial", SERIAL, "--out", str(tmp_path),
+                                "--phases", "chamber_steps", *remote(emulator, tmp_path))
+            world.run_until(lambda: checkpoint_steps(folder) >= 1, "the first chamber step")
+            emulator.request({"op": "inject", "endpoint": "chamber", "fault": {"type": "ChamberStuck"}})
         _, stderr = process.communicate(timeout=180)
         assert process.returncode == 2, stderr
         assert_safe(emulator.truth())  # the devices, read after the run has ended
@@ -249,10 +257,17 @@ def test_killed_mid_phase_the_record_says_aborted_and_resume_completes(tiptrack_
 
 def _killed_then_resumed(tiptrack_command: list[str], tmp_path: Path, folder: Path, how: signal.Signals,
                          emulator: ServedEmulator) -> None:
-    process = start_cli(tiptrack_command, "run", "--tool-serial", SERIAL, "--out", str(tmp_path),
-                        "--phases", "self_check,chamber_steps", *remote(emulator, tmp_path))
-    wait_for(lambda: checkpoint_steps(folder) >= 1, 120, "the first completed chamber step")
-    os.kill(process.pid, how)
+    # the world held by the test from the start, so the signal lands after the first step and before the second
+    # ends however the three processes are scheduled (a step is about 0.4 s of wall time)
+    with emulator.held() as world:
+        process = start_cli(tiptrack_command, "run", "--tool-serial", SERIAL, "--out", str(tmp_path),
+                            "--phases", "self_check,chamber_steps", *remote(emulator, tmp_path))
+        world.run_until(lambda: checkpoint_steps(folder) >= 1, "the first completed chamber step")
+        os.kill(process.pid, how)
+        if how == signal.SIGKILL:
+            process.wait(timeout=120)
+        else:  # the phase has ended ABORTED before the world moves on; then the teardown needs the world
+            wait_for(lambda: "phase chamber_steps ABORTED" in _text(folder / "run.log"), 120, "the phase to stop")
     _, stderr = process.communicate(timeout=120)
     assert process.returncode == (-signal.SIGKILL if how == signal.SIGKILL else 2), stderr
 
@@ -269,6 +284,7 @@ def _killed_then_resumed(tiptrack_command: list[str], tmp_path: Path, folder: Pa
         assert "SIGKILL" in record["reason"]
     # the raw data up to the interruption reads back: every checkpointed step has its whole recording
     completed = checkpoint_steps(folder)
+    assert completed == 1  # the signal landed where the test held the world: after the first step, in the second
     streams = list_streams(folder / "raw")
     for index in range(completed):
         recording = read_stream(streams[f"chamber_steps/step{index:02d}/imu"])

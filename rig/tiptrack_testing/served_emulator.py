@@ -18,7 +18,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,6 +45,38 @@ class ServedEmulator:
 
     def truth(self) -> dict[str, Any]:
         return self.request({"op": "truth"})["truth"]
+
+    @contextmanager
+    def held(self) -> Iterator[WorldHold]:
+        """The test as one more gated host of the world's clock (the backdoor's ``gate``): simulated time stands
+        still except while the test lets it run (``WorldHold.run_until``), so an event a test must land between
+        two of the run's steps (a signal, a fault) lands there however slowly either process is scheduled. The
+        hold ends with the block (the connection closes, which leaves the gate)."""
+        with BackdoorClient(self.socket, timeout_s=60.0) as client:
+            now = client.request({"op": "clock", "call": "gate"})["t_ns"]
+            yield WorldHold(client, int(now))
+
+
+@dataclass
+class WorldHold:
+    client: BackdoorClient
+    now_ns: int
+
+    def run_until(self, condition: Callable[[], Any], what: str, step_s: float = 2.0,
+                  limit_s: float = 3600.0) -> Any:
+        """Let simulated time pass ``step_s`` at a time until ``condition()`` holds, then hold the world again
+        (within one step of the instant it came true); ``limit_s`` of simulated time at most."""
+        start = self.now_ns
+        while self.now_ns - start < limit_s * 1e9:
+            value = condition()
+            if value:
+                return value
+            reply = self.client.request({"op": "clock", "call": "sleep_until",
+                                         "t_ns": self.now_ns + int(step_s * 1e9)})
+            self.now_ns = int(reply["t_ns"])
+            if reply.get("closed"):
+                break
+        raise AssertionError(f"{what}: not within {limit_s:g} s of simulated time")
 
 
 def assert_safe(truth: dict[str, Any], ambient_c: float = 23.0) -> None:
