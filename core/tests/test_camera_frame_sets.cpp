@@ -27,23 +27,58 @@ CameraFrame frame(int camera, std::int64_t t_ns) {
 
 TEST(FrameCounter, GvspIdsSkipZeroAndWrap) {
   FrameCounter c = FrameCounter::gvsp();
-  EXPECT_EQ(c.observe(65533), 0u);
-  EXPECT_EQ(c.observe(65534), 0u);
-  EXPECT_EQ(c.observe(65535), 0u);
-  EXPECT_EQ(c.observe(1), 0u);  // 65535 → 1: no zero in between
-  EXPECT_EQ(c.observe(4), 2u);
-  EXPECT_EQ(c.observe(65535), 65535u - 4u - 1u);  // 4 → 65535 misses 5..65534
-  EXPECT_EQ(c.observe(65535), 0u);
+  EXPECT_EQ(c.observe(65533).newly_missing, 0u);
+  EXPECT_EQ(c.observe(65534).newly_missing, 0u);
+  EXPECT_EQ(c.observe(65535).newly_missing, 0u);
+  EXPECT_EQ(c.observe(1).newly_missing, 0u);  // 65535 → 1: no zero in between
+  EXPECT_EQ(c.observe(4).newly_missing, 2u);
+  EXPECT_EQ(c.observe(4).newly_missing, 0u);
   EXPECT_EQ(c.repeats(), 1u);
+  EXPECT_EQ(c.observe(30000).newly_missing, 30000u - 4u - 1u);  // under half the ids ahead: a gap
+  EXPECT_EQ(c.late(), 0u);
+}
+
+TEST(FrameCounter, AnOlderIdIsLateNotAGapOfAlmostEveryId) {
+  FrameCounter c = FrameCounter::gvsp();
+  c.observe(65534);
+  EXPECT_EQ(c.observe(2).newly_missing, 2u);  // 65535 and 1 missing, across the wrap
+  const FrameCountChange back = c.observe(65535);  // one of them comes late: 65 532 ahead, i.e. 2 behind
+  EXPECT_EQ(back.newly_missing, 0u);
+  EXPECT_TRUE(back.recovered);
+  EXPECT_FALSE(c.observe(65535).recovered);  // the same late frame again is a repeat
+  EXPECT_EQ(c.repeats(), 1u);
+  EXPECT_TRUE(c.observe(1).recovered);
+  EXPECT_FALSE(c.observe(65534).recovered);  // seen before the gap: a repeat, never counted missing
+  EXPECT_EQ(c.late(), 4u);
+  EXPECT_EQ(c.repeats(), 2u);
+  EXPECT_EQ(c.observe(3).newly_missing, 0u);  // the newest moves on from 2, not from the late ones
+}
+
+TEST(FrameCounter, LateBeyondTheWindowCountsNothing) {
+  FrameCounter c = FrameCounter::gvsp();
+  c.observe(100);
+  EXPECT_EQ(c.observe(300).newly_missing, 199u);
+  const FrameCountChange old = c.observe(150);  // 150 behind: outside the remembered window
+  EXPECT_EQ(old.newly_missing, 0u);
+  EXPECT_FALSE(old.recovered);
+  EXPECT_EQ(c.late(), 1u);
+  EXPECT_TRUE(c.observe(300 - FrameCounter::kWindow + 1).recovered);  // the oldest position remembered
 }
 
 TEST(FrameCounter, V4l2SequenceStartsAtZero) {
   FrameCounter c = FrameCounter::v4l2();
-  EXPECT_EQ(c.observe(0), 0u);
-  EXPECT_EQ(c.observe(1), 0u);
-  EXPECT_EQ(c.observe(5), 3u);
-  EXPECT_EQ(c.observe(0xffffffffu), 0xffffffffu - 5u - 1u);
-  EXPECT_EQ(c.observe(0), 0u);
+  EXPECT_EQ(c.observe(0).newly_missing, 0u);
+  EXPECT_EQ(c.observe(1).newly_missing, 0u);
+  EXPECT_EQ(c.observe(5).newly_missing, 3u);
+  EXPECT_TRUE(c.observe(3).recovered);
+  const FrameCountChange before_first = c.observe(0xffffffffu);  // 2^32 − 6 ahead is 6 behind: late
+  EXPECT_EQ(before_first.newly_missing, 0u);
+  EXPECT_FALSE(before_first.recovered);  // older than the first id: never counted missing
+  EXPECT_EQ(c.late(), 2u);
+  EXPECT_EQ(c.repeats(), 1u);
+  c.reset();
+  EXPECT_EQ(c.observe(0xffffffffu).newly_missing, 0u);
+  EXPECT_EQ(c.observe(1).newly_missing, 1u);  // across the wrap: 0 missing
   EXPECT_THROW(FrameCounter(1, false), std::invalid_argument);
 }
 
