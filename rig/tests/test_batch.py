@@ -187,6 +187,14 @@ def test_every_unit_gets_its_own_record_and_verdict(batch: dict[str, Any]) -> No
         assert [p["parameters"]["slot"] for p in scans] == [units[serial]["slot"]]
 
 
+def test_a_units_label_scan_is_asked_and_logged_once_in_its_own_log(batch: dict[str, Any]) -> None:
+    for serial in batch["records"]:
+        log = (batch["out"] / serial / "run.log").read_text()
+        asked = [line for line in log.splitlines() if "operator prompt scan_serial:" in line]
+        answered = [line for line in log.splitlines() if "operator prompt scan_serial answered" in line]
+        assert len(asked) == 1 and len(answered) == 1, (serial, asked, answered)  # two recorders logged it twice
+
+
 def test_the_unit_whose_imu_stops_answering_is_error_alone(batch: dict[str, Any]) -> None:
     dead = batch["records"]["TT-000303"]
     phases = {p["name"]: p for p in dead["phases"]}

@@ -28,6 +28,7 @@ import json
 import logging
 import re
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -37,8 +38,6 @@ import yaml
 from tiptrack.errors import InputError, TipTrackError
 from tiptrack.limits import load_limits
 from tiptrack.logs import run_log
-from tiptrack.operators import OperatorFixture
-from tiptrack.operators.recording import RecordingOperator
 from tiptrack.records.atomic import write_atomic
 from tiptrack.records.record import utc_now
 from tiptrack.run.phases import Phase, PhaseContext
@@ -207,6 +206,18 @@ class _NullSink:
         return lambda *args, **kwargs: None
 
 
+@dataclass
+class _PromptSink:
+    """Where the batch station's one prompt recorder (the factory's RecordingOperator) writes: the lead's list in
+    the shared phases, then each unit's record in turn. One recorder, so that a unit's prompt is logged once, not
+    by a second recorder wrapped around the first."""
+
+    target: Callable[[dict[str, Any]], None]
+
+    def __call__(self, entry: dict[str, Any]) -> None:
+        self.target(entry)
+
+
 def _unit_config(config: StationConfig, plan: BatchPlan) -> StationConfig:
     """The station as the batch uses it: the batch's slots (in the file's order), each with its unit profile."""
     by_slot = {u.slot: u for u in plan.units}
@@ -255,8 +266,9 @@ class BatchRunner:
             "selection": selection, "shared_phases": shared,
             "tool_phases": [n for n in selection if n not in shared], "started": started, "units": []}
         lead_prompts: list[dict[str, Any]] = []
+        self._prompts = _PromptSink(lead_prompts.append)
         kwargs: dict[str, Any] = {"require_ok": False, "operator": s.operator, "tool_serial": plan.units[0].serial,
-                                  "prompt_log": lead_prompts.append}
+                                  "prompt_log": self._prompts}
         if config.emulated:
             kwargs.update(seed=s.seed if s.seed is not None else 1, speed=s.speed)
         units_out: list[dict[str, Any]] = []
@@ -398,10 +410,9 @@ class BatchRunner:
 
         def opener(config: Any, **kwargs: Any) -> Any:
             log = kwargs.get("prompt_log")
-            operator = RecordingOperator(station.operator, station.clock, log) if log is not None else station.operator
+            self._prompts.target = log if log is not None else (lambda entry: None)  # the unit's record from now on
             view = ReplayStation(station, unit.slot, tape, first_slot=self._used.slots[0].name, serial=unit.serial,
-                                 operator=operator,
-                                 fixture=OperatorFixture(operator, timeout_s=station.prompt_timeout_s), dead=dead)
+                                 dead=dead)  # the station's operator and fixture: their recorder writes to `log`
             view.prompt_log = log
             return view
 
