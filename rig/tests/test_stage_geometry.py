@@ -179,3 +179,23 @@ def test_an_axis_turn_is_the_elementary_rotation(axis: int) -> None:
     if expected is not None:
         assert np.max(np.abs(turn.r - expected)) < 1e-15
     assert np.allclose(turn.omega[:, axis], 0.5) and np.allclose(turn.omega_dot[:, axis], -0.2)
+
+
+def test_the_fast_cross_product_is_numpys_bit_for_bit() -> None:
+    from tiptrack.emulators.stage_geometry import cross3
+
+    rng = np.random.default_rng(5)
+    a, b = rng.normal(size=(40, 3)) * 1e-5, rng.normal(size=(40, 3)) * 3.0
+    np.testing.assert_array_equal(cross3(a, b), np.cross(a, b))
+    np.testing.assert_array_equal(cross3(a, b[0]), np.cross(a, b[0]))  # one vector against many
+    np.testing.assert_array_equal(cross3(a[0], b), np.cross(a[0], b))
+
+
+def test_the_small_angle_coefficients_are_those_of_the_mixed_path() -> None:
+    from tiptrack.emulators.stage_geometry import _coefficients
+
+    small = np.random.default_rng(6).uniform(0.0, 0.09, 50)
+    alone = _coefficients(small)  # every angle under the series' bound: the series alone
+    mixed = _coefficients(np.append(small, 0.5))  # one angle over it: np.where over both forms
+    for one, other in zip(alone, mixed):
+        np.testing.assert_array_equal(one, other[:-1])

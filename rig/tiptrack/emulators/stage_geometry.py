@@ -48,6 +48,7 @@ from the stage's exact piecewise-quadratic tracks, so all of it is exact at any 
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -89,17 +90,30 @@ class Rotation:
         rb_t = np.swapaxes(other.r, 1, 2)
         carried = np.einsum("nij,nj->ni", rb_t, self.omega)
         omega = carried + other.omega
-        omega_dot = np.einsum("nij,nj->ni", rb_t, self.omega_dot) - np.cross(other.omega, carried) + other.omega_dot
+        omega_dot = np.einsum("nij,nj->ni", rb_t, self.omega_dot) - cross3(other.omega, carried) + other.omega_dot
         return Rotation(self.r @ other.r, omega, omega_dot)
 
     def apply(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``R v`` for a constant vector v (3,), with its first and second time derivatives (n, 3) each."""
         n = self.r.shape[0]
         vv = np.broadcast_to(np.asarray(v, dtype=float), (n, 3))
-        wv = np.cross(self.omega, vv)
-        second = np.cross(self.omega_dot, vv) + np.cross(self.omega, wv)
+        wv = cross3(self.omega, vv)
+        second = cross3(self.omega_dot, vv) + cross3(self.omega, wv)
         rot = lambda a: np.einsum("nij,nj->ni", self.r, a)  # noqa: E731
         return rot(vv), rot(wv), rot(second)
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of 3-vectors along the last axis (either may be one vector), with numpy's own products and
+    differences in its order, so bit for bit the same; without its axis bookkeeping, which cost 0.1 ms a call, most
+    of a wrist pose at the IMU's 20 quadrature nodes."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -127,6 +141,11 @@ def _coefficients(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     """alpha, beta, alpha'/t, beta'/t of the module text at the angles t (>= 0)."""
     t2 = t * t
     series = t < _SERIES_BELOW
+    if series.all():  # the stage's small rotations (1e-5 rad): the series alone, as np.where would pick them
+        return (0.5 - t2 / 24.0 + t2 * t2 / 720.0 - t2**3 / 40320.0,
+                1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0 - t2**3 / 362880.0,
+                -1.0 / 12.0 + t2 / 180.0 - t2 * t2 / 6720.0 + t2**3 / 453600.0,
+                -1.0 / 60.0 + t2 / 1260.0 - t2 * t2 / 60480.0 + t2**3 / 4989600.0)
     safe = np.where(series, 1.0, t)
     s, c = np.sin(safe), np.cos(safe)
     alpha = np.where(series, 0.5 - t2 / 24.0 + t2 * t2 / 720.0 - t2**3 / 40320.0, (1.0 - c) / safe**2)
@@ -207,6 +226,18 @@ class StageGeometry:
         errors (``motion`` is the same with derivatives)."""
         return self.kinematics.wrist(positions, self.errors)
 
+    @functools.cached_property
+    def _linear_constants(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """Each linear axis' direction (its scale and squareness) and its angular-error vector ``u``: the same
+        for every pose, so made once (a wrist pose is asked for at every IMU sample and camera frame)."""
+        e = self._e
+        ex, ey, ez = np.eye(3)
+        directions = {"x": (1 + e["scale_x"]) * ex,
+                      "y": (1 + e["scale_y"]) * (ey + e["squareness_xy"] * ex),
+                      "z": (1 + e["scale_z"]) * (ez + e["squareness_xz"] * ex + e["squareness_yz"] * ey)}
+        angular = {name: np.array([e[f"angular_{name}_{k_}"] for k_ in LINEAR]) for name in LINEAR}
+        return directions, angular
+
     def motion(self, tracks: Tracks) -> WristMotion:
         """The true wrist from every axis' (position, velocity, acceleration) at n instants (an axis the stage
         lacks is at rest at 0); see the module text."""
@@ -218,13 +249,11 @@ class StageGeometry:
             if value is None:
                 zero = np.zeros(n)
                 return zero, zero, zero
-            return tuple(np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in value)  # type: ignore[return-value]
+            arrays = [np.asarray(v, dtype=float) for v in value]
+            return tuple(a if a.shape == (n,) else np.broadcast_to(a, (n,)) for a in arrays)  # type: ignore[return-value]
 
         linear = {name: axis(name) for name in LINEAR}
-        ex, ey, ez = np.eye(3)
-        directions = {"x": (1 + e["scale_x"]) * ex,
-                      "y": (1 + e["scale_y"]) * (ey + e["squareness_xy"] * ex),
-                      "z": (1 + e["scale_z"]) * (ez + e["squareness_xz"] * ex + e["squareness_yz"] * ey)}
+        directions, angular = self._linear_constants
         c, cd, cdd = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
         phi, phid, phidd = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
         for name in LINEAR:
@@ -247,7 +276,7 @@ class StageGeometry:
                     c[:, j] += b * bow
                     cd[:, j] += b * bow_d * qd
                     cdd[:, j] += b * (bow_dd * qd * qd + bow_d * qdd)
-            u = np.array([e[f"angular_{name}_{k_}"] for k_ in LINEAR])
+            u = angular[name]
             phi += np.outer((q - 0.5 * (low + high)) / span, u)
             phid += np.outer(qd / span, u)
             phidd += np.outer(qdd / span, u)

@@ -66,6 +66,7 @@ out. All public queries take the world's lock when one was given.
 
 from __future__ import annotations
 
+import functools
 import math
 import threading
 from dataclasses import dataclass, field, replace
@@ -73,7 +74,7 @@ from typing import Any
 
 import numpy as np
 
-from tiptrack.emulators.stage_geometry import small_rotation
+from tiptrack.emulators.stage_geometry import cross3, small_rotation
 from tiptrack.emulators.stage_physics import StagePhysics
 from tiptrack.frames import StagePlacement, euler_zyx_matrix, matrix_to_quaternion
 from tiptrack.tool_drawing import DRAWING
@@ -122,12 +123,14 @@ class ToolGeometry:
     def tip_w(self) -> np.ndarray:
         return np.asarray(self.tip_w_m, dtype=float)
 
-    @property
+    @functools.cached_property
     def r_w_b(self) -> np.ndarray:
-        """The body frame in wrist axes, as clamped."""
+        """The body frame in wrist axes, as clamped (made once: the stage's every pose asks for it)."""
         zero = np.zeros((1, 3))
         turn = small_rotation(np.asarray(self.mount_error_rad, dtype=float)[None], zero, zero).r[0]
-        return WRIST_R_W_B @ turn
+        made = WRIST_R_W_B @ turn
+        made.flags.writeable = False  # shared by every caller
+        return made
 
     @property
     def shaft_marker_b(self) -> np.ndarray:
@@ -277,10 +280,10 @@ class ToolPose:
         """Position, velocity and acceleration (nav) of the IMU origin A = P - C r."""
         w, wd = self.omega_b, self.omega_dot_b
         r = np.broadcast_to(r_b, w.shape)
-        wr = np.cross(w, r)
+        wr = cross3(w, r)
         p = self.tip_n - np.einsum("nij,nj->ni", self.c_nb, r)
         v = self.tip_velocity_n - np.einsum("nij,nj->ni", self.c_nb, wr)
-        a = self.tip_acceleration_n - np.einsum("nij,nj->ni", self.c_nb, np.cross(wd, r) + np.cross(w, wr))
+        a = self.tip_acceleration_n - np.einsum("nij,nj->ni", self.c_nb, cross3(wd, r) + cross3(w, wr))
         return p, v, a
 
 
