@@ -324,3 +324,24 @@ def test_the_same_session_gives_the_same_record_with_a_slow_receiving_thread(
     slow = _loaded_session(load=False)
     _check_session(slow, 0.6)
     _assert_same_record(quiet, slow)
+
+
+def test_a_second_session_starts_where_the_drives_are_not_where_the_first_one_ended(rig: Rig) -> None:
+    """The first session's last set-point, sent for a SYNC that never came, stays buffered in each drive (a
+    synchronous RPDO waits for its SYNC); the next session, parked 24 mm away, must not take it at its first SYNC.
+    Without the hold set-point by RPDO at the start the axes lurched back by 0.16 mm (0.4 g) and returned."""
+    stage = rig.stage
+    first = {a: START[a] for a in LINEAR}
+    _park(stage, first)
+    with stage.stream(LINEAR, lambda cycle, t_s: first) as session:
+        session.wait(20)
+        session.stop()
+    second = {a: START[a] + 0.024 for a in LINEAR}
+    _park(stage, second)
+    with stage.stream(LINEAR, lambda cycle, t_s: second) as session:
+        session.wait(50)
+        record = session.stop()
+    for axis in LINEAR:
+        moved = np.abs(np.asarray(record.positions[axis]) - second[axis])
+        # at rest on the set-point: the encoder's noise and the park's 10 um window, not a lurch of 0.1 mm
+        assert moved.max() < 15e-6, (axis, moved.max())

@@ -29,7 +29,9 @@ What the driver does on the wire, by SDO unless said otherwise:
    (INTEGER32), TPDO1 on 0x180+n mapping 0x6064:00 (INTEGER32) and 0x6041:00 (UNSIGNED16), both synchronous
    (type 1: the RPDO takes effect at the next SYNC, the TPDO goes out at every SYNC); the interpolation period
    0x60C2 (sub 1 value, sub 2 index: period = value * 10^index s); 0x607A = the position actual (the drive holds
-   where it is); 0x6060 = 8, confirmed on 0x6061; NMT start;
+   where it is); 0x6060 = 8, confirmed on 0x6061; NMT start; the same position as its RPDO (``2nn [counts]``),
+   which replaces a set-point still buffered in the drive from the last session (a synchronous RPDO waits for a
+   SYNC, and the one sent for the SYNC after a session's last never had it);
 2. a receiving thread of the session's own, gated on the station's clock (below);
 3. the SYNC producer: a drive (``sync_producer: node``): 0x1005 = 0x80 (not producing), 0x1006 = the period in
    us, 0x1005 = 0x40000080 (bit 30: produce); or the host (``host``): a thread that sends SYNC (``080 []``) every
@@ -882,8 +884,8 @@ class CanopenStage:
 
     def _enter_csp(self, axis: str, interpolation: tuple[int, int], budget: Deadline) -> int:
         """Enable the drive, map RPDO1 (target) and TPDO1 (position actual, statusword) with transmission type 1,
-        the interpolation period, the target at the position actual, then mode 8 (confirmed on 0x6061) and NMT
-        operational. Returns the position actual (counts) the drive holds until the first set-point."""
+        the interpolation period, the target at the position actual, then mode 8 (confirmed on 0x6061), NMT
+        operational and the same target by RPDO. Returns the position actual (counts) the drive holds until the first set-point."""
         with self._lock:
             self._enable(axis, budget)
             ax = self._axis(axis)
@@ -910,7 +912,20 @@ class CanopenStage:
                 ax.node.nmt.send_command(0x01)
             except can.CanError as error:
                 raise logged(logger, DeviceDisconnected(self._name(axis), f"NMT start failed: {error}")) from None
-            ax.node.rpdo[1].map[0].raw = counts
+            # The hold position also by RPDO, before the first SYNC: a synchronous RPDO is buffered until a SYNC
+            # (CiA 301), and the last session's final set-point (sent for a SYNC that never came) is still in the
+            # drive's buffer; applied at this session's first SYNC it would send the axis back to where that
+            # session ended (measured on the emulated drives: 24 mm away, a 0.16 mm lurch at 0.4 g within the
+            # trial's static second). The newer RPDO replaces it.
+            pdo = ax.node.rpdo[1]
+            pdo.map[0].raw = counts
+            try:
+                with self._network.send_lock:
+                    self._bus.send_batch([can.Message(arbitration_id=pdo.cob_id, data=bytes(pdo.data),
+                                                      is_extended_id=False)])
+            except (can.CanError, OSError, ValueError) as error:
+                raise logged(logger, DeviceDisconnected(self._name(axis), f"the hold set-point's RPDO: {error}")
+                             ) from None
             ax.target = None
             return counts
 
