@@ -22,7 +22,7 @@ from tiptrack.procedures.accuracy_trial import AccuracyTrialConfig, AccuracyTria
 from tiptrack.procedures.imu_calibration_model import ImuCalibration
 from tiptrack.procedures.registration import RegistrationConfig, RegistrationResult, run_registration
 from tiptrack.procedures.static_accuracy import StaticAccuracyConfig, run_static_accuracy
-from tiptrack.station import open_station
+from tiptrack.station import load_station, open_station
 from tiptrack_testing.reference_truth import ReferenceCheck, StaticCheck
 
 pytestmark = [pytest.mark.timeout(1800), pytest.mark.module_cost(300)]
@@ -105,7 +105,8 @@ def test_the_stage_streams_every_sync_of_the_trial_and_the_record_counts_what_wa
     record = _record(result)
     for run in result.runs:
         assert run.stage_missing == 0 and run.stage_late == 0 and run.setpoints_late == 0
-        assert run.stage_syncs >= 250 * (result.config.static_s + result.config.duration_s)  # 250 Hz throughout
+        rate_hz = 1e3 / load_station("emulated").stage.sync.period_ms  # the station file's SYNC rate
+        assert run.stage_syncs >= rate_hz * (result.config.static_s + result.config.duration_s)  # throughout
         for count in ("syncs", "missing_pdos", "late_pdos", "late_setpoints"):
             assert f"trial.{run.label}.stage.{count}" in record
 

@@ -16,7 +16,7 @@ boundary.
 is the time to that component's next event, e.g. a CANopen drive that produces SYNC (the time to its next SYNC)
 or streams set-points (to the next multiple of its interpolation period), or a MIP stream released per sample
 (the time to its next data packet; serial_bench): the step is then the shortest such limit, exactly, paced or
-not, whatever the long step. While the stage streams at 250 Hz the world therefore steps every 4 ms, on the
+not, whatever the long step. While the stage streams at 200 Hz the world therefore steps every 5 ms, on the
 SYNCs (a component without ``max_step_ns`` gets these short steps too); once nobody asks for them, the steps are
 the fine or long ones again.
 

@@ -48,7 +48,7 @@ stage:
            acceleration_deg_s2: 900, bandwidth_hz: 40}
     pitch: {node_id: 5, kind: rotary, counts_per_rev: 4194304, min_deg: -35, max_deg: 35, velocity_deg_s: 90,
             acceleration_deg_s2: 900, bandwidth_hz: 40}
-  sync: {period_ms: 4, producer: node, producer_node: 1}
+  sync: {period_ms: 5, producer: node, producer_node: 1}
   certificate:
     positioning_ppm: {nominal: 0, sigma: 5}
     straightness_um: {nominal: 0, sigma: 1}

@@ -38,7 +38,7 @@ chamber:
 stage:
   driver: canopen
   interface: slcan
-  bitrate: 1000000        # 250 Hz x (SYNC + 5 RPDO + 5 TPDO): 1.1 ms of each 4 ms SYNC period at 1 Mbit/s
+  bitrate: 1000000        # 200 Hz x (SYNC + 5 RPDO + 5 TPDO): 1.1 ms of each 5 ms SYNC period at 1 Mbit/s
   axes:
     x: {node_id: 1, min_m: 0.0, max_m: 0.3}
     y: {node_id: 2, min_m: 0.0, max_m: 0.3}
@@ -47,7 +47,7 @@ stage:
            acceleration_deg_s2: 900, bandwidth_hz: 40}      # the wrist: roll about the stage's x axis,
     pitch: {node_id: 5, kind: rotary, counts_per_rev: 4194304, min_deg: -35, max_deg: 35, velocity_deg_s: 90,
             acceleration_deg_s2: 900, bandwidth_hz: 40}     # then pitch about the rolled y axis
-  sync: {period_ms: 4, producer: node, producer_node: 1}    # cyclic synchronous streaming: x's drive makes SYNC
+  sync: {period_ms: 5, producer: node, producer_node: 1}    # cyclic synchronous streaming: x's drive makes SYNC; 5 ms puts every other SYNC on a 100 Hz IMU sample (docs/decisions.md)
   certificate:              # the stage's calibration certificate: what is left after the maker's corrections (k=1)
     positioning_ppm: {nominal: 0, sigma: 5}
     straightness_um: {nominal: 0, sigma: 1}
