@@ -54,6 +54,17 @@ TEST(FrameCounter, AnOlderIdIsLateNotAGapOfAlmostEveryId) {
   EXPECT_EQ(c.observe(3).newly_missing, 0u);  // the newest moves on from 2, not from the late ones
 }
 
+TEST(FrameCounter, AChangeAppliedToTheDroppedCountTakesALateFrameOff) {
+  FrameCounter c = FrameCounter::gvsp();
+  std::uint64_t dropped = c.observe(10).applied_to(0);
+  dropped = c.observe(13).applied_to(dropped);  // 11 and 12 missing
+  EXPECT_EQ(dropped, 2u);
+  dropped = c.observe(12).applied_to(dropped);  // 12 came late
+  EXPECT_EQ(dropped, 1u);
+  const FrameCountChange late_only{0, true};
+  EXPECT_EQ(late_only.applied_to(0), 0u);  // never below zero
+}
+
 TEST(FrameCounter, LateBeyondTheWindowCountsNothing) {
   FrameCounter c = FrameCounter::gvsp();
   c.observe(100);

@@ -186,9 +186,7 @@ bool AravisCamera::next_frame(std::chrono::nanoseconds timeout, CameraFrame* out
       if (std::chrono::steady_clock::now() >= end) return false;
       continue;
     }
-    const FrameCountChange counted = frame_counter_.observe(frame_id);
-    counters_.dropped += counted.newly_missing;
-    if (counted.recovered && counters_.dropped > 0) --counters_.dropped;  // it came late, not lost
+    counters_.dropped = frame_counter_.observe(frame_id).applied_to(counters_.dropped);
     bool complete = arv_buffer_get_status(buffer) == ARV_BUFFER_STATUS_SUCCESS &&
                     arv_buffer_get_payload_type(buffer) == ARV_BUFFER_PAYLOAD_TYPE_IMAGE;
     int width = 0, height = 0;

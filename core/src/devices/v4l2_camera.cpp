@@ -170,9 +170,7 @@ bool V4l2Camera::next_frame(std::chrono::nanoseconds timeout, CameraFrame* out) 
       if (errno == EAGAIN) continue;
       fail(errno == ENODEV ? CameraErrorKind::kDisconnected : CameraErrorKind::kProtocol, "VIDIOC_DQBUF", errno);
     }
-    const FrameCountChange counted = frame_counter_.observe(buffer.sequence);
-    counters_.dropped += counted.newly_missing;
-    if (counted.recovered && counters_.dropped > 0) --counters_.dropped;  // it came late, not lost
+    counters_.dropped = frame_counter_.observe(buffer.sequence).applied_to(counters_.dropped);
     const int width = identity_.width, height = identity_.height;
     const std::size_t needed = static_cast<std::size_t>(bytes_per_line_) * static_cast<std::size_t>(height);
     const bool complete = !(buffer.flags & V4L2_BUF_FLAG_ERROR) && buffer.bytesused >= needed;

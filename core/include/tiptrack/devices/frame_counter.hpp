@@ -22,6 +22,12 @@ namespace tiptrack::devices {
 struct FrameCountChange {
   std::uint64_t newly_missing = 0;  ///< frames of the gap before a newer id
   bool recovered = false;           ///< a frame counted missing has come late
+
+  /// A running count of dropped frames with this change in it (a late frame is no longer dropped).
+  std::uint64_t applied_to(std::uint64_t dropped) const {
+    dropped += newly_missing;
+    return recovered && dropped > 0 ? dropped - 1 : dropped;
+  }
 };
 
 class FrameCounter {
