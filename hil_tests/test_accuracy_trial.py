@@ -103,9 +103,9 @@ def test_the_stage_streams_every_sync_of_the_trial_and_the_record_counts_what_wa
         good_runs: tuple[AccuracyTrialResult, list[ReferenceCheck], float]) -> None:
     result, _, _ = good_runs
     record = _record(result)
+    rate_hz = 1e3 / load_station("emulated").stage.sync.period_ms  # the station file's SYNC rate
     for run in result.runs:
         assert run.stage_missing == 0 and run.stage_late == 0 and run.setpoints_late == 0
-        rate_hz = 1e3 / load_station("emulated").stage.sync.period_ms  # the station file's SYNC rate
         assert run.stage_syncs >= rate_hz * (result.config.static_s + result.config.duration_s)  # throughout
         for count in ("syncs", "missing_pdos", "late_pdos", "late_setpoints"):
             assert f"trial.{run.label}.stage.{count}" in record

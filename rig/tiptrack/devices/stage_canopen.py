@@ -885,7 +885,8 @@ class CanopenStage:
     def _enter_csp(self, axis: str, interpolation: tuple[int, int], budget: Deadline) -> int:
         """Enable the drive, map RPDO1 (target) and TPDO1 (position actual, statusword) with transmission type 1,
         the interpolation period, the target at the position actual, then mode 8 (confirmed on 0x6061), NMT
-        operational and the same target by RPDO. Returns the position actual (counts) the drive holds until the first set-point."""
+        operational and the same target by RPDO. Returns the position actual (counts) the drive holds until the
+        first set-point."""
         with self._lock:
             self._enable(axis, budget)
             ax = self._axis(axis)
@@ -917,17 +918,24 @@ class CanopenStage:
             # drive's buffer; applied at this session's first SYNC it would send the axis back to where that
             # session ended (measured on the emulated drives: 24 mm away, a 0.16 mm lurch at 0.4 g within the
             # trial's static second). The newer RPDO replaces it.
-            pdo = ax.node.rpdo[1]
-            pdo.map[0].raw = counts
             try:
-                with self._network.send_lock:
-                    self._bus.send_batch([can.Message(arbitration_id=pdo.cob_id, data=bytes(pdo.data),
-                                                      is_extended_id=False)])
+                self._send_targets({axis: counts})
             except (can.CanError, OSError, ValueError) as error:
                 raise logged(logger, DeviceDisconnected(self._name(axis), f"the hold set-point's RPDO: {error}")
                              ) from None
             ax.target = None
             return counts
+
+    def _send_targets(self, counts: Mapping[str, int]) -> None:
+        """Each axis' target (counts) as its RPDO1, in one write: the canopen PDO's own encoding of its mapping,
+        under canopen's send lock so that an SDO request from another thread does not interleave."""
+        frames = []
+        for axis, value in counts.items():
+            pdo = self._axis(axis).node.rpdo[1]
+            pdo.map[0].raw = value
+            frames.append(can.Message(arbitration_id=pdo.cob_id, data=bytes(pdo.data), is_extended_id=False))
+        with self._network.send_lock:
+            self._bus.send_batch(frames)
 
     def _configure_pdo(self, axis: str, pdo: Any, cob_base: int, entries: tuple[tuple[int, int], ...],
                        budget: Deadline) -> None:
@@ -1629,14 +1637,7 @@ class CanopenStageStream:
             self.fail(error)
             return
         try:
-            frames = []
-            for axis in self.axes:
-                pdo = self._stage._axis(axis).node.rpdo[1]
-                pdo.map[0].raw = counts[axis]  # the canopen PDO's own encoding of its mapping
-                frames.append(can.Message(arbitration_id=pdo.cob_id, data=bytes(pdo.data), is_extended_id=False))
-            network = self._stage._network
-            with network.send_lock:  # canopen's, so that an SDO request from another thread does not interleave
-                self._stage._bus.send_batch(frames)
+            self._stage._send_targets({axis: counts[axis] for axis in self.axes})
         except (can.CanError, OSError, ValueError) as error:
             self.fail(DeviceDisconnected(self._stage._device, f"sending the set-points for SYNC {k + 1}: {error}"))
             return
