@@ -227,6 +227,39 @@ def test_static_detection_names_the_position_and_the_statistic() -> None:
     assert error.value.statistic > 50.0
 
 
+def test_a_plan_that_skips_unsteady_windows_keeps_their_raw_stream_and_leaves_them_out_of_the_fit() -> None:
+    """The same disturbed window through the sequence's window builder: with ``unsteady_windows="stop"`` (the IMU
+    calibration's) it stops with the detector's error; with ``"skip"`` (the thermal slices') it comes back marked
+    with that message, its raw stream whole, and ``steady_windows`` leaves it out while keeping a still one."""
+    from types import SimpleNamespace
+
+    from tiptrack.procedures.imu_calibration_sequence import _window, steady_windows
+    from tiptrack.procedures.static_detection import StaticDetectorConfig
+
+    rng = np.random.default_rng(2)
+    dt = 0.01
+
+    def batch(gyro: np.ndarray) -> SimpleNamespace:
+        accel = rng.normal(0.0, 0.04, gyro.shape) + [0.0, 0.0, -G]
+        return SimpleNamespace(t_ns=np.arange(gyro.shape[0]) * 10_000_000, dtheta=gyro * dt, dvel=accel * dt)
+
+    still = batch(rng.normal(0.0, 0.01, (600, 3)))
+    moving_gyro = rng.normal(0.0, 0.01, (600, 3))
+    moving_gyro[:40, 1] += 0.5
+    moving = batch(moving_gyro)
+    args = (MOUNT_X, moving, np.zeros(3), np.array([0.0, 0.0, -G]), (25.0, 25.0), 6.0, 100.0, StaticDetectorConfig())
+    with pytest.raises(StaticDetectionError):
+        _window("X #3 tilt +45", "static", *args)
+    skipped = _window("X #3 tilt +45", "static", *args, skip_unsteady=True)
+    assert "'X #3 tilt +45'" in skipped.unsteady and "gyro y" in skipped.unsteady
+    np.testing.assert_array_equal(skipped.raw["dtheta"], moving.dtheta)
+    kept = _window("X #4 tilt +0", "static", MOUNT_X, still, *args[2:], skip_unsteady=True)
+    assert kept.unsteady == ""
+    assert steady_windows([skipped, kept]) == [kept.window]
+    with pytest.raises(ValueError, match="unsteady_windows"):
+        SequenceConfig(unsteady_windows="ignore")
+
+
 @pytest.fixture(scope="module")
 def emulated_run() -> tuple[dict[str, float], object]:
     seed = 12  # not one of the seeds the sequence was designed on (36-48)

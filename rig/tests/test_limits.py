@@ -68,7 +68,8 @@ def _thermal(kind: str) -> Callable[[PhaseLimits], list[dict[str, Any]]]:
 
         term = SimpleNamespace(order=1, coefficients=[0.0, 1e-5], hysteresis=0.0)
         triad = SimpleNamespace(bias=[term] * 3, scale=[term] * 3)
-        return Result(kind=kind, steps=[SimpleNamespace(temperature_c=t) for t in (-20.0, 20.0, 60.0)],
+        steps = [SimpleNamespace(temperature_c=t, skipped_windows=0) for t in (-20.0, 20.0, 60.0)]
+        return Result(kind=kind, steps=steps,
                       model=SimpleNamespace(gyro=triad, accel=triad), calibration=None, simulated_s=1.0, wall_s=1.0,
                       limits=limits).to_record()
     return build

@@ -142,6 +142,73 @@ def test_an_off_axis_unit_gets_its_accelerometer_from_the_statics_in_the_cycle_a
     assert not replace(SoakConfig(), accel_from_spins=False).accel_from_spins
 
 
+def test_an_off_axis_units_spins_serve_its_accelerometer_once_the_lever_arm_and_its_correction_are_modelled(
+        ) -> None:
+    """The same slot, its spins' reference force now carrying the centripetal force of the nominal lever arm (the
+    station file's 0.12 m along the tilt axis) while the unit truly sits 2 mm from it on each axis (a fixture's
+    tolerance and the proof mass' place in its case: 44 mg at 270 deg/s). Without the correction the lever
+    arm's error lands in the accelerometer's bias, far outside the noise; with it (``lever_arm_free``) the
+    slice's and the step's bias and scale are within the statics-only tolerance of the test above, and over 20
+    draws the scale's RMS error is below the statics-only fit's (the spins' gravity serves the fit again). The
+    base is the ambient calibration, 1e-4 from the slice's matrix, as in production."""
+    from tiptrack.procedures.imu_calibration_sequence import platform_centripetal
+    from tiptrack.procedures.thermal import fit_step
+
+    scale = np.array([2e-3, -1e-3, 3e-3])
+    true_g, true_a = np.eye(3) * (1 + scale)[:, None], np.eye(3) * (1 - scale)[:, None]
+    base = ImuCalibration()
+    base.accel.matrix = true_a @ np.diag([1 + 1e-4, 1 - 1e-4, 1 + 2e-4])
+    bias_g, bias_a = np.radians([0.2, -0.1, 0.3]), np.array([0.05, -0.02, 0.08])
+    sigma_g, sigma_a = math.radians(0.002), 2e-5
+    nominal = (0.12, 0.0, 0.0)
+    true_lever = np.array(nominal) + np.array([2e-3, -2e-3, 2e-3])
+    to_imu = MOUNT_S.matrix.T
+    tolerance = 5.0 * sigma_a / math.sqrt(5.0 / 9.0)
+
+    def windows(seed: int, free: bool = True) -> list[Window]:
+        out = _windows(true_g, true_a, bias_g, bias_a, np.random.default_rng(seed), sigma_g, sigma_a)
+        for w in out:
+            if w.kind == "rate":
+                rate_platform = MOUNT_S.matrix @ w.rate
+                w.accel = w.accel + true_a @ (to_imu @ platform_centripetal(rate_platform, tuple(true_lever)))
+                w.force = w.force + to_imu @ platform_centripetal(rate_platform, nominal)
+                w.lever_arm_free = free
+        return out
+
+    for fit in (fit_slice, fit_step):
+        uncorrected = fit("s", windows(7, free=False), base, 0.0, 0.0, 0.0, 1.0)
+        assert np.abs(uncorrected.accel_bias - bias_a).max() > 100 * tolerance
+        errors: dict[bool, list[np.ndarray]] = {True: [], False: []}
+        for seed in range(20):
+            for spins in (True, False):
+                got = fit("s", windows(seed), base, 0.0, 0.0, 0.0, 1.0, accel_from_spins=spins)
+                np.testing.assert_allclose(got.accel_bias, bias_a, atol=tolerance)
+                np.testing.assert_allclose(got.accel_scale, np.diag(true_a) - 1.0, atol=tolerance / G)
+                errors[spins].append(got.accel_scale - (np.diag(true_a) - 1.0))
+        rms = {spins: float(np.sqrt(np.mean(np.square(e)))) for spins, e in errors.items()}
+        assert rms[True] < rms[False], (fit.__name__, rms)
+
+
+def test_the_lever_arm_correction_spans_what_one_spin_direction_can_see() -> None:
+    """[w x]^2 annihilates the lever arm's component along w: spins about one direction give the correction two
+    columns, about three directions all three (named by axis); statics and on-axis spins give none."""
+    from tiptrack.procedures.imu_calibration_estimation import lever_arm_columns
+
+    everything = _windows(np.eye(3), np.eye(3), np.zeros(3), np.zeros(3), np.random.default_rng(1), 1e-5, 1e-5)
+    assert lever_arm_columns(everything)[1] == []  # no window is off the axis
+    for w in everything:
+        w.lever_arm_free, w.mount = True, "S"
+    columns, names = lever_arm_columns(everything)
+    assert names == ["rSx", "rSy", "rSz"] and columns.shape == (len(everything), 3, 3)
+    assert not columns[[w.kind == "static" for w in everything]].any()
+    one_tilt = [w for w in everything if w.kind == "static" or w.label.startswith("tilt +0 ")]
+    columns, names = lever_arm_columns(one_tilt)
+    assert names == ["rS_0", "rS_1"]
+    spin = next(w for w in one_tilt if w.kind == "rate")
+    along = spin.rate / np.linalg.norm(spin.rate)
+    assert np.abs(columns[one_tilt.index(spin)].T @ along).max() < 1e-9  # the columns are normal to the spin axis
+
+
 def test_the_model_uncertainty_matches_the_scatter_of_repeated_draws() -> None:
     """The covariance is the fit's own (reduced chi^2 scaled): over 200 draws the spread of the model's value at
     the span's end agrees with its reported sigma to the 5 % a 200-draw standard deviation resolves (x 2)."""
@@ -289,11 +356,12 @@ def test_a_short_cycle_on_the_serial_bench_heats_cools_returns_and_records_why_i
     assert "misalignment" in result.to_calibration()["thermal"]["cycle"]
 
 
-def test_a_batch_fits_an_off_axis_units_thermal_accelerometer_from_the_statics_and_an_on_axis_ones_from_all() -> None:
-    """The batch's phases for one unit (BatchRunner._registry): for a slot with a lever arm every configuration
-    that has the switch (the IMU calibration, the cycle, the soak, and the ramp's job) comes with
-    ``accel_from_spins=False``; for a slot on the axis every one keeps the default; and the cycle does not stop
-    early in a batch (the lead's stop is the first slot's)."""
+def test_a_batch_gives_an_off_axis_units_imu_sequences_its_slots_lever_arm() -> None:
+    """The batch's phases for one unit (BatchRunner._registry): for a slot with a lever arm every IMU sequence
+    (the IMU calibration's, the cycle's, the soak's, and the ramp job's) comes with that lever arm, so that its spins
+    carry the centripetal force and the accelerometer keeps them; for a slot on the axis every one keeps the
+    default (None); the accelerometer is fitted from the spins too either way; and the cycle does not stop early
+    in a batch (the lead's stop is the first slot's)."""
     from tiptrack.limits import load_limits
     from tiptrack.run.batch import BatchRunner, BatchSettings
     from tiptrack.run.phases import PhaseContext
@@ -303,12 +371,13 @@ def test_a_batch_fits_an_off_axis_units_thermal_accelerometer_from_the_statics_a
                          open_station=None)  # type: ignore[arg-type]
     context = PhaseContext(station=None, seed=1, tool_serial="TT-000001", limits=load_limits(None))
     names = ("imu_calibration", "thermal_cycle", "thermal_soak", "thermal_ramp")
-    for off_axis in (True, False):
-        phases = {p.name: p for p in runner._registry(off_axis)}
+    for lever_arm in ((0.12, 0.0, 0.0), None):
+        phases = {p.name: p for p in runner._registry(lever_arm)}
         for name in names:
             made = phases[name].make_config(context)
             made = getattr(made, "config", made)  # the ramp's job carries its configuration
-            assert made.accel_from_spins is (not off_axis), (name, off_axis)
+            assert made.sequence.lever_arm_m == lever_arm, (name, lever_arm)
+            assert made.accel_from_spins is True
         # the cycle runs to its end in a batch, so that every replay follows the lead's tape
         assert phases["thermal_cycle"].make_config(context).stop_early is False
     assert CycleConfig().stop_early is True

@@ -158,7 +158,8 @@ def _scores(capture: Capture, units: list[dict[str, Any]]) -> dict[str, Any]:
 def rescore(folder: Path) -> int:
     """``--rescore OUT``: the thermal cycle's scale-factor residual of every unit that finished it, split into the
     tilt-axis leak (bench_thermal_cycle.tilt_axis_leak, on the unit's true matrices as kept in OUT/truth.pickle;
-    the accelerometer from the statics, as the batch fits an off-axis slot) and the rest."""
+    the accelerometer from the statics and the spins, as the batch fits an off-axis slot with its lever arm) and the
+    rest."""
     from bench_thermal_cycle import _vector_spread, model_matrices, tilt_axis_leak
 
     kept = pickle.loads((folder / "truth.pickle").read_bytes())
@@ -171,7 +172,7 @@ def rescore(folder: Path) -> int:
         truth, base = kept["truth"][slot], kept["configs"][serial]["thermal_cycle"].calibration
         result = results["thermal_cycle"].result
         matrices = {t: truth[f"{t}_matrices"] for t in ("gyro", "accel")}
-        leak = tilt_axis_leak(None, base, "cycle", truth["grid_c"], accel_from_spins=False, matrices=matrices)
+        leak = tilt_axis_leak(None, base, "cycle", truth["grid_c"], matrices=matrices)
         cells: dict[str, list[str]] = {"sf": [], "leak": [], "rest": []}
         for triad in ("gyro", "accel"):
             true_scale = np.diagonal(matrices[triad], axis1=1, axis2=2) - 1.0

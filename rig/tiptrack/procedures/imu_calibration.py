@@ -66,9 +66,9 @@ class ImuCalibrationConfig:
     bias_model_spec: str | None = DEFAULT_SPEC
     accel_bias_walk_mg_per_sqrt_s: float = 0.025
     gyro_bias_walk_dps_per_sqrt_s: float = 0.0012
-    # the accelerometer from the spins too (True; valid with the IMU on the spin axis), or from the statics only:
-    # a unit off the axis (a multi-slot fixture's lever arm r) reads w^2 r of centripetal force in the spins, which
-    # the model does not carry
+    # the accelerometer from the spins too (True), or from the statics only. A unit off the azimuth axis (a
+    # multi-slot fixture's slot at r) reads w x (w x r) of centripetal force in the spins: valid once the sequence
+    # knows r (SequenceConfig.lever_arm_m, which the batch sets per slot), its correction then fitted per mounting
     accel_from_spins: bool = True
     # the plausibility of the estimates (a unit outside them is faulty, not calibrated), the RLS-batch agreement
     # and the hold-out limits: the limits file's (tiptrack.limits)

@@ -60,6 +60,9 @@ class Window:
     temperature_c: float = float("nan")
     temperature_rate_c_s: float = 0.0
     mount: str = ""
+    # a spin off the table's axis: ``force`` carries the centripetal force w x (w x r) of the IMU's nominal lever
+    # arm r, and the accelerometer's fit estimates that lever arm's correction per mounting (lever_arm_columns)
+    lever_arm_free: bool = False
 
 
 @dataclass
@@ -134,6 +137,49 @@ def _rows(x: np.ndarray, u: np.ndarray, f: np.ndarray, options: TriadOptions) ->
     blocks.append(np.eye(3))
     names += [f"b{a}" for a in axes]
     return np.concatenate(blocks, axis=1), names
+
+
+def _centripetal_operator(rate: np.ndarray) -> np.ndarray:
+    """[w x]^2: the centripetal specific force w x (w x r) of a point at r on a body turning at w (IMU axes)."""
+    wx = np.array([[0.0, -rate[2], rate[1]], [rate[2], 0.0, -rate[0]], [-rate[1], rate[0], 0.0]])
+    return wx @ wx
+
+
+def lever_arm_columns(windows: list[Window]) -> tuple[np.ndarray, list[str]]:
+    """The accelerometer's regressor for a correction dr of the spin windows' nominal lever arm, one per
+    mounting (K x 3 x q, and the names).
+
+    **Derivation.** A point at r on the inner platform turning at a constant w reads, besides gravity, the
+    centripetal specific force w x (w x r) = [w x]^2 r (no tangential term at a constant rate). With the nominal r0
+    in the window's reference force x, the model y = M x + ... + b misses M [w x]^2 dr, linear in dr once M is
+    known: fit_triad takes M from its previous pass (first the fixed matrix, or I), as it does for u. (Taking
+    [w x]^2 alone leaves (M - I)[w x]^2 dr, 1e-3 of a term of ~22 mg per mm at 270 deg/s: 0.013 mg for 2 mm at a
+    scale error of 3e-3, six sigmas of a quiet test's window mean.) The mounting turns the unit on its fixture, so the
+    correction is one vector per mounting, in IMU axes (dr_imu = mount^T dr_platform for a fixed position).
+
+    **Observability.** [w x]^2 annihilates the component of dr along w; a mounting spun about several directions
+    determines all of dr, one spun about a single direction only the plane normal to it. The columns are the
+    eigenvectors of sum_k ([w_k x]^2)^T [w_k x]^2 that the mounting's spins excite (eigenvalue above 1e-6 of the
+    largest), named ``r<mount><axis>`` when all three are (metres, IMU axes) and ``r<mount>_<i>`` otherwise."""
+    spins = [k for k, w in enumerate(windows) if w.lever_arm_free and w.kind == "rate"]
+    mounts = list(dict.fromkeys(windows[k].mount for k in spins))
+    blocks: list[np.ndarray] = []
+    names: list[str] = []
+    for mount in mounts:
+        members = [k for k in spins if windows[k].mount == mount]
+        operators = {k: _centripetal_operator(windows[k].rate) for k in members}
+        gram = sum(c.T @ c for c in operators.values())
+        values, vectors = np.linalg.eigh(gram)
+        kept = values > 1e-6 * values.max()
+        basis = np.eye(3) if kept.all() else vectors[:, kept]
+        block = np.zeros((len(windows), 3, basis.shape[1]))
+        for k, c in operators.items():
+            block[k] = c @ basis
+        blocks.append(block)
+        names += [f"r{mount}{a}" for a in "xyz"] if kept.all() else [f"r{mount}_{i}" for i in range(basis.shape[1])]
+    if not blocks:
+        return np.zeros((len(windows), 3, 0)), []
+    return np.concatenate(blocks, axis=2), names
 
 
 def mimo_rls(h_rows: list[np.ndarray], y_rows: list[np.ndarray], r_rows: list[np.ndarray],
@@ -430,7 +476,10 @@ def fit_triad(windows: list[Window], triad: str, options: TriadOptions, passes: 
     durations = np.array([w.duration_s for w in windows])
     if options.pool_noise:
         variances = pooled_variances(variances, durations, [_noise_group(w) for w in windows])
+    lever, lever_names = lever_arm_columns(windows) if triad == "accel" else (np.zeros((len(windows), 3, 0)), [])
     u = inputs.copy()
+    # the lever arm's correction is felt through M (lever_arm_columns): the previous pass' M, first the fixed one
+    matrix = np.eye(3) if options.fixed_matrix is None else np.asarray(options.fixed_matrix, dtype=float)
     calibration = TriadCalibration()
     g_sens = np.zeros((3, 3))
     fit: LinearFit | None = None
@@ -439,7 +488,8 @@ def fit_triad(windows: list[Window], triad: str, options: TriadOptions, passes: 
         names: list[str] = []
         for k in range(len(windows)):
             h, names = _rows(inputs[k], u[k], forces[k], options)
-            h_list.append(h[:, :-3])
+            h_list.append(np.concatenate([h[:, :-3], matrix @ lever[k]], axis=1))
+        names = names[:-3] + lever_names + names[-3:]
         if bias_process is not None:
             solution, agreement = _solve_process(np.array(h_list), outputs, variances,
                                                  times + 0.5 * durations - times[0],
@@ -457,6 +507,7 @@ def fit_triad(windows: list[Window], triad: str, options: TriadOptions, passes: 
                         reduced_chi2=solution.chi2, residuals=residual, rls_vs_batch_sigma=agreement)
         m = calibration.matrix
         u = (inputs @ m.T) / np.diag(m)
+        matrix = m
     assert fit is not None
     return calibration, g_sens, fit
 
@@ -497,9 +548,9 @@ class CalibrationFit:
 
 
 def accel_windows(windows: list[Window], accel_from_spins: bool) -> list[Window]:
-    """The windows the accelerometer is fitted from: all, or the statics alone unless ``accel_from_spins`` (the
-    spins are valid with the IMU on the spin axis: a lever arm r adds w^2 r of centripetal force, which this model
-    does not carry)."""
+    """The windows the accelerometer is fitted from: all, or the statics alone unless ``accel_from_spins`` (a spin
+    off the table's axis carries w^2 r of centripetal force: valid when its window's force has the nominal lever
+    arm's and the fit its correction, ``Window.lever_arm_free``)."""
     return windows if accel_from_spins else [w for w in windows if w.kind == "static"]
 
 

@@ -20,6 +20,7 @@ linearly in time cancels from the scale factor. Every window passes the steadine
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -30,8 +31,10 @@ import numpy as np
 from tiptrack.clock import Clock
 from tiptrack.devices.interfaces import Fixture, ImuSource, RateTable
 from tiptrack.procedures.imu_calibration_estimation import Window
-from tiptrack.procedures.static_detection import StaticDetectorConfig, require_steady
+from tiptrack.procedures.static_detection import StaticDetectionError, StaticDetectorConfig, require_steady
 from tiptrack.station.protocol import Station
+
+logger = logging.getLogger(__name__)
 
 STANDARD_GRAVITY = 9.80665
 EARTH_RATE_RAD_S = 7.292115e-5
@@ -116,6 +119,20 @@ class SequenceConfig:
     move_timeout_s: float = 60.0
     # statics spread between the spin sets (interleaved_plan) rather than all before them
     interleave: bool = True
+    # where the IMU sits from the table axes' intersection (m, inner-platform axes): None on the azimuth axis, the
+    # spins' reference force gravity alone; else a slot of a multi-slot fixture, whose spins also read the
+    # centripetal force w x (w x r): r is the nominal (the station file's slot), and the accelerometer's fit
+    # estimates its correction per mounting (imu_calibration_estimation.lever_arm_columns)
+    lever_arm_m: tuple[float, float, float] | None = None
+    # a window the static detector judges not steady: "stop" raises StaticDetectionError (the phase stops: the
+    # IMU calibration, whose every window serves its mounting's observability), "skip" keeps its raw stream,
+    # marks it (RecordedWindow.unsteady) and goes on (the thermal cycle's slices, dozens of like windows hours
+    # apart, where one disturbed window must not cost a unit its cycle)
+    unsteady_windows: str = "stop"
+
+    def __post_init__(self) -> None:
+        if self.unsteady_windows not in ("stop", "skip"):
+            raise ValueError(f"IMU sequence: unsteady_windows must be 'stop' or 'skip', got {self.unsteady_windows!r}")
 
     def spin_tilts(self, mount: Mount) -> tuple[float, ...]:
         """Tilts at which an azimuth spin puts the most rate on each IMU axis that the mounting lets the table
@@ -171,6 +188,9 @@ class RecordedWindow:
     window: Window
     holdout: bool
     raw: dict[str, np.ndarray]
+    # the static detector's verdict when it judged the window not steady and the plan skips such windows
+    # (SequenceConfig.unsteady_windows = "skip"): the message; the window is then not to be fitted
+    unsteady: str = ""
 
 
 @dataclass
@@ -255,6 +275,13 @@ def platform_spin(tilt_deg: float, rate_dps: float) -> np.ndarray:
     return math.radians(rate_dps) * np.array([0.0, math.sin(t), math.cos(t)])
 
 
+def platform_centripetal(rate_platform: np.ndarray, lever_arm_m: tuple[float, float, float]) -> np.ndarray:
+    """The specific force w x (w x r) of a point at r (inner-platform axes) on the platform turning at a constant
+    w (platform axes): what a unit off the azimuth axis reads in a spin besides gravity."""
+    r = np.asarray(lever_arm_m, dtype=float)
+    return np.cross(rate_platform, np.cross(rate_platform, r))
+
+
 def platform_earth_rate(azimuth_deg: float, tilt_deg: float, latitude_deg: float) -> np.ndarray:
     lat = math.radians(latitude_deg)
     w_n = EARTH_RATE_RAD_S * np.array([math.cos(lat), 0.0, -math.sin(lat)])
@@ -266,11 +293,19 @@ def platform_earth_rate(azimuth_deg: float, tilt_deg: float, latitude_deg: float
 
 def _window(label: str, kind: str, mount: Mount, batch: Any, rate_platform: np.ndarray,
             force_platform: np.ndarray, temperatures: tuple[float, float], duration_s: float,
-            rate_hz: float, detector: StaticDetectorConfig) -> RecordedWindow:
+            rate_hz: float, detector: StaticDetectorConfig, lever_arm_free: bool = False,
+            skip_unsteady: bool = False) -> RecordedWindow:
     dt = 1.0 / rate_hz
     gyro = np.asarray(batch.dtheta) / dt
     accel = np.asarray(batch.dvel) / dt
-    require_steady(label, gyro, accel, rate_hz, detector)
+    unsteady = ""
+    try:
+        require_steady(label, gyro, accel, rate_hz, detector)
+    except StaticDetectionError as error:
+        if not skip_unsteady:
+            raise
+        unsteady = str(error)
+        logger.warning("IMU window skipped: %s", error)
     to_imu = mount.matrix.T
     t0, t1 = temperatures
     window = Window(
@@ -278,9 +313,10 @@ def _window(label: str, kind: str, mount: Mount, batch: Any, rate_platform: np.n
         gyro=gyro.mean(axis=0), accel=accel.mean(axis=0),
         gyro_var=_variance_of_mean(gyro), accel_var=_variance_of_mean(accel), duration_s=duration_s,
         t_start_ns=int(batch.t_ns[0]), temperature_c=0.5 * (t0 + t1),
-        temperature_rate_c_s=(t1 - t0) / duration_s if duration_s > 0 else 0.0, mount=mount.name)
+        temperature_rate_c_s=(t1 - t0) / duration_s if duration_s > 0 else 0.0, mount=mount.name,
+        lever_arm_free=lever_arm_free)
     raw = {"t_ns": np.asarray(batch.t_ns), "dtheta": np.asarray(batch.dtheta), "dvel": np.asarray(batch.dvel)}
-    return RecordedWindow(window=window, holdout=False, raw=raw)
+    return RecordedWindow(window=window, holdout=False, raw=raw, unsteady=unsteady)
 
 
 def _variance_of_mean(x: np.ndarray, block: int = 25) -> np.ndarray:
@@ -308,7 +344,8 @@ def run_static(rec: Recorder, config: SequenceConfig, mount: Mount, tilt_deg: fl
     t1 = rec.temperature()
     rate = platform_earth_rate(azimuth_actual, tilt_actual, config.latitude_deg) if config.earth_rate else np.zeros(3)
     return _window(label, "static", mount, batch, rate, platform_gravity(tilt_actual, config.gravity_m_s2),
-                   (t0, t1), config.static_dwell_s, config.rate_hz, config.detector)
+                   (t0, t1), config.static_dwell_s, config.rate_hz, config.detector,
+                   skip_unsteady=config.unsteady_windows == "skip")
 
 
 def run_spin_set(rec: Recorder, config: SequenceConfig, mount: Mount, tilt_deg: float, rate_dps: float,
@@ -358,9 +395,13 @@ def run_spin_set(rec: Recorder, config: SequenceConfig, mount: Mount, tilt_deg: 
             # the Earth rate's vertical part turns with the platform like the spin; its horizontal part averages out
             vertical = -EARTH_RATE_RAD_S * math.sin(math.radians(config.latitude_deg))  # nav z (down) component
             rate_platform = rate_platform + platform_spin(tilt_actual, math.degrees(-vertical))
+        force_platform = platform_gravity(tilt_actual, config.gravity_m_s2)
+        if config.lever_arm_m is not None:
+            force_platform = force_platform + platform_centripetal(rate_platform, config.lever_arm_m)
         out.append(_window(f"{label} tilt {tilt:+g} {w:+g}dps #{k}", "rate", mount, batch, rate_platform,
-                           platform_gravity(tilt_actual, config.gravity_m_s2), (t0, t1), config.spin_segment_s,
-                           config.rate_hz, config.detector))
+                           force_platform, (t0, t1), config.spin_segment_s, config.rate_hz, config.detector,
+                           lever_arm_free=config.lever_arm_m is not None,
+                           skip_unsteady=config.unsteady_windows == "skip"))
     table.stop(AZIMUTH)
     rec.until_done((AZIMUTH,), config.move_timeout_s)
     return out
@@ -398,6 +439,11 @@ def ensure_mounting(rig: CalibrationRig, config: SequenceConfig, mount: Mount) -
     rig.table.move_to(TILT, 0.0, config.move_velocity_dps)
     rig.table.wait_done(TILT, config.move_timeout_s)
     rig.fixture.mount_imu(mount.name, mount.matrix)
+
+
+def steady_windows(recorded: list[RecordedWindow]) -> list[Window]:
+    """The windows to fit: those the static detector did not judge unsteady (SequenceConfig.unsteady_windows)."""
+    return [r.window for r in recorded if not r.unsteady]
 
 
 def run_sequence(rig: CalibrationRig, config: SequenceConfig, progress: Progress = _no_progress,

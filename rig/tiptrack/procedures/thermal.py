@@ -43,6 +43,7 @@ from tiptrack.procedures.imu_calibration_sequence import (
     _no_sink,
     ensure_mounting,
     run_sequence,
+    steady_windows,
 )
 from tiptrack.devices.interfaces import Chamber
 from tiptrack.limits import PhaseLimits, default_phase_limits
@@ -58,9 +59,10 @@ def step_sequence() -> SequenceConfig:
 
 
 def slice_sequence() -> SequenceConfig:
+    # a window judged not steady is skipped, not fatal: the cycle has dozens of slices of like windows
     return SequenceConfig(mounts=(MOUNT_S,), static_tilts_deg=(-90.0, 0.0, 90.0, -45.0, 45.0), static_repeats=1,
                           holdout_tilts_deg=(), static_dwell_s=5.0, spin_rates_dps=(270.0,), holdout_rates_dps=(),
-                          spin_segment_s=5.0, spin_cycles=1)
+                          spin_segment_s=5.0, spin_cycles=1, unsteady_windows="skip")
 
 
 # Soak and ramp are judged by their phase's limits (``limits``: the limits file's, tiptrack.limits): the temperature
@@ -93,7 +95,7 @@ class SoakConfig:
     model: ThermalModelConfig = field(default_factory=lambda: ThermalModelConfig(drift_order=1))
     accel_bias_walk_mg_per_sqrt_s: float = 0.025
     gyro_bias_walk_dps_per_sqrt_s: float = 0.0012
-    accel_from_spins: bool = True  # as CycleConfig.accel_from_spins (False: a unit off the table's axis)
+    accel_from_spins: bool = True  # as CycleConfig.accel_from_spins (False: the statics only)
     raw_sink: RawSink = _no_sink
     limits: PhaseLimits = field(default_factory=lambda: default_phase_limits("thermal_soak"))
 
@@ -117,7 +119,7 @@ class RampConfig:
     model: ThermalModelConfig = field(default_factory=ThermalModelConfig)
     accel_bias_walk_mg_per_sqrt_s: float = 0.025
     gyro_bias_walk_dps_per_sqrt_s: float = 0.0012
-    accel_from_spins: bool = True  # as CycleConfig.accel_from_spins (False: a unit off the table's axis)
+    accel_from_spins: bool = True  # as CycleConfig.accel_from_spins (False: the statics only)
     raw_sink: RawSink = _no_sink
     limits: PhaseLimits = field(default_factory=lambda: default_phase_limits("thermal_ramp"))
 
@@ -136,6 +138,7 @@ class StepResult:
     accel_scale: np.ndarray
     start_s: float
     end_s: float
+    skipped_windows: int = 0  # windows the static detector judged not steady, left out (SequenceConfig "skip")
 
     def to_dict(self) -> dict[str, Any]:
         return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.__dict__.items()}
@@ -214,6 +217,7 @@ class ThermalResult:
         p = f"thermal_{self.kind}"
         lim = self.limits or default_phase_limits(p)
         out = [measurement(f"{p}.steps", len(self.steps), ""),
+               measurement(f"{p}.windows_skipped", sum(s.skipped_windows for s in self.steps), ""),
                lim.measure(f"{p}.temperature_span", float(np.ptp([s.temperature_c for s in self.steps])), "degC")]
         summary = self.residual_summary()
         for triad, unit in (("gyro", "deg/s"), ("accel", "mg")):
@@ -268,7 +272,8 @@ def _adjusted(windows: list[Window], base: ImuCalibration) -> list[Window]:
 def fit_step(name: str, windows: list[Window], base: ImuCalibration, accel_walk: float, gyro_walk: float,
              start_s: float, end_s: float, accel_from_spins: bool = True) -> StepResult:
     """One step's (or slice's) bias and scale per triad, the misalignment fixed at ``base``'s; the accelerometer's
-    from the statics alone unless ``accel_from_spins`` (its spins carry the centripetal force of a lever arm)."""
+    from the statics alone unless ``accel_from_spins`` (off the axis, the spins carry the centripetal force of the
+    lever arm: valid with the windows' ``lever_arm_free``)."""
     adjusted = _adjusted(windows, base)
     accel, _, _ = fit_triad(accel_windows(adjusted, accel_from_spins), "accel",
                             TriadOptions(asymmetry=False, nonlinearity=False, fixed_matrix=base.accel.matrix),
@@ -303,8 +308,9 @@ def _run_step(rig: CalibrationRig, config: SoakConfig | RampConfig, name: str, b
     start = rig.clock.now_ns() * 1e-9
     recorded = run_sequence(rig, config.sequence, raw_sink=raw_sink, name=name)
     accel_walk, gyro_walk = _walks(config)
-    return fit_step(name, [r.window for r in recorded], base, accel_walk, gyro_walk, start,
-                    rig.clock.now_ns() * 1e-9, accel_from_spins=config.accel_from_spins)
+    step = fit_step(name, steady_windows(recorded), base, accel_walk, gyro_walk, start, rig.clock.now_ns() * 1e-9,
+                    accel_from_spins=config.accel_from_spins)
+    return replace(step, skipped_windows=sum(1 for r in recorded if r.unsteady))
 
 
 def wait_imu_stable(rig: CalibrationRig, rate_c_per_min: float, poll_s: float, polls: int, timeout_s: float

@@ -32,8 +32,13 @@ the uncertainties at that point are recorded (``CycleStop``). With ``stop_early=
 and the targets are judged at the end.
 
 **Off the table's axis** (a multi-slot fixture's slot) the spins carry the centripetal force of the lever arm:
-``accel_from_spins=False`` fits the accelerometer from the statics (the IMU calibration's switch; the batch sets
-both switches).
+the sequence's ``lever_arm_m`` puts the nominal one's into the spins' reference force and the accelerometer's fit
+estimates its correction (the batch sets it per slot; SequenceConfig.lever_arm_m); ``accel_from_spins=False``
+fits the accelerometer from the statics alone instead (the IMU calibration's switch).
+
+**A window judged not steady** (the static detector) is skipped, not fatal (slice_sequence: ``unsteady_windows =
+"skip"``): its raw stream is kept, the slice is fitted from the rest, and the count is recorded
+(``thermal_cycle.windows_skipped``).
 """
 
 from __future__ import annotations
@@ -58,6 +63,7 @@ from tiptrack.procedures.imu_calibration_sequence import (
     _no_progress,
     _no_sink,
     ensure_mounting,
+    steady_windows,
     run_sequence,
 )
 from tiptrack.procedures.thermal import StepResult, ThermalResult, _adjusted, slice_sequence, step_arrays
@@ -117,9 +123,9 @@ class CycleConfig:
     misalignment_max_order: int = 1
     accel_bias_walk_mg_per_sqrt_s: float = 0.025
     gyro_bias_walk_dps_per_sqrt_s: float = 0.0012
-    # the accelerometer from the spins too (valid with the IMU on the spin axis), or from the statics only: a unit
-    # off the axis (a multi-slot fixture's lever arm) reads w^2 r of centripetal force in the spins (the IMU
-    # calibration's switch, ImuCalibrationConfig.accel_from_spins; the batch sets both for an off-axis slot)
+    # the accelerometer from the spins too, or from the statics only (the IMU calibration's switch,
+    # ImuCalibrationConfig.accel_from_spins); off the table's axis the spins are valid once the sequence knows the
+    # unit's lever arm (SequenceConfig.lever_arm_m, which the batch sets per slot)
     accel_from_spins: bool = True
     # stop once the targets are met (True), or always run the max_cycles cycles and judge the targets at the end:
     # a batch, whose table follows the lead's cycle while each unit's replay judges its own data (a unit that
@@ -404,8 +410,9 @@ def run_thermal_cycle(station: Station, config: CycleConfig | None = None, progr
                 label = f"cycle {name} slice {len(slices)}"
                 t_start = rig.clock.now_ns() * 1e-9
                 recorded = run_sequence(rig, config.sequence, raw_sink=sink, name=label)
-                piece = fit_slice(label, [r.window for r in recorded], base, accel_walk, gyro_walk, t_start,
+                piece = fit_slice(label, steady_windows(recorded), base, accel_walk, gyro_walk, t_start,
                                   rig.clock.now_ns() * 1e-9, leg=name, accel_from_spins=config.accel_from_spins)
+                piece.skipped_windows = sum(1 for r in recorded if r.unsteady)
                 slices.append(piece)
                 record["slices"] += 1
                 sink(f"{label}/result", {k: np.atleast_1d(np.asarray(v, dtype=float))

@@ -360,9 +360,9 @@ class BatchRunner:
         """The shared phases once, every slot's IMU recorded; the station fault that stopped them, if one did."""
         view = RecordingStation(station, recorder)
         context = PhaseContext(station=view, seed=seed, tool_serial="", limits=limits)
-        # the lead's fits (the thermal cycle's stop rule among them) are the first slot's: off the axis, its
-        # accelerometer from the statics, as its replay's
-        lead_off_axis = any(self._used.slots[0].lever_arm_m)
+        # the lead's fits (the thermal cycle's stop rule among them) are the first slot's: at its lever arm, as its
+        # replay's
+        lead_lever_arm = _lever_arm(self._used.slots[0].lever_arm_m)
         self.ui.start([(p.name, p.title) for p in self.registry if p.name in shared])
         for phase in self.registry:
             if phase.name not in shared:
@@ -375,7 +375,7 @@ class BatchRunner:
             context.phase, context.raw_sink = phase.name, _NullSink()
             self.ui.phase_started(phase.name)
             try:
-                config = _statics_only(phase.make_config, lead_off_axis)(context)
+                config = _at_slot(phase.make_config, lead_lever_arm)(context)
                 result = phase.call(view, config, lambda f, m, n=phase.name: self.ui.phase_progress(n, f, m),
                                     raw_sink=_NullSink(), resume_from=None)
                 context.results[phase.name] = result
@@ -419,8 +419,8 @@ class BatchRunner:
         entry: dict[str, Any] = {"serial": unit.serial, "slot": unit.slot, "unit_profile": unit.unit,
                                  "folder": str(s.out / unit.serial), "fault": dead}
         try:
-            off_axis = any(self._used.slot(unit.slot).lever_arm_m)
-            outcome = Runner(settings, self._registry(off_axis), opener, self.ui).run()
+            lever_arm = _lever_arm(self._used.slot(unit.slot).lever_arm_m)
+            outcome = Runner(settings, self._registry(lever_arm), opener, self.ui).run()
         except TipTrackError as error:  # refused before it started (e.g. the station latched broken meanwhile)
             entry.update(outcome="ERROR", reason=f"{type(error).__name__}: {error}", tool_station_time_s=0.0)
             return entry
@@ -432,7 +432,7 @@ class BatchRunner:
                                              if p.name in selection and p.name not in self._shared))
         return entry
 
-    def _registry(self, off_axis: bool) -> list[Phase]:
+    def _registry(self, lever_arm: tuple[float, float, float] | None) -> list[Phase]:
         """The runner's phases for one unit of the batch: a shared phase is replayed from the unit's tape (the
         self-check's label scan asked live, of the unit's slot; the IMU calibration's and the thermal phases'
         accelerometer from the statics only for a unit off the table's axis), a tool's phase runs live."""
@@ -440,27 +440,37 @@ class BatchRunner:
         for phase in self.registry:
             if is_shared(phase):
                 out.append(replace(phase, entry=_replayed(phase), load=None,
-                                   make_config=_statics_only(phase.make_config, off_axis)))
+                                   make_config=_at_slot(phase.make_config, lever_arm)))
             else:
                 out.append(replace(phase, entry=_live(phase), load=None))
         return out
 
 
-def _statics_only(make: Any, off_axis: bool) -> Any:
-    """A configuration factory for the batch: the IMU calibration and thermal phases (a configuration with
-    ``accel_from_spins``) fit the accelerometer from the statics only when the unit is off the table's axis (its
-    spins carry the centripetal force w^2 r of its lever arm, which the calibration model does not), and the
-    thermal cycle runs all its cycles (``stop_early=False``: the lead's stop rule sees the first slot's data only,
-    and a unit's replay that stopped on its own data sooner would leave the lead's tape)."""
+def _lever_arm(lever_arm_m: Any) -> tuple[float, float, float] | None:
+    """A slot's lever arm for the IMU sequences: None on the table's axis."""
+    r = tuple(float(v) for v in lever_arm_m)
+    return r if any(r) else None  # type: ignore[return-value]
+
+
+def _at_slot(make: Any, lever_arm: tuple[float, float, float] | None) -> Any:
+    """A configuration factory for the batch: the IMU calibration's and the thermal phases' sequences (a
+    configuration with a ``sequence``, or the ramp's job's) know the slot's lever arm, so that their spins' reference
+    force carries its centripetal force and the accelerometer's fit its correction (SequenceConfig.lever_arm_m);
+    and the thermal cycle runs all its cycles (``stop_early=False``: the lead's stop rule sees the first slot's
+    data only, and a unit's replay that stopped on its own data sooner would leave the lead's tape)."""
+    def at_slot(config: Any) -> Any:
+        sequence = getattr(config, "sequence", None)
+        if lever_arm is None or sequence is None or not hasattr(sequence, "lever_arm_m"):
+            return config
+        return replace(config, sequence=replace(sequence, lever_arm_m=lever_arm))
+
     def config(context: PhaseContext) -> Any:
         made = make(context)
         if hasattr(made, "stop_early"):  # the thermal cycle: every unit's replay follows the lead's to its end
             made = replace(made, stop_early=False)
-        if off_axis and hasattr(made, "accel_from_spins"):
-            return replace(made, accel_from_spins=False)
-        if off_axis and hasattr(getattr(made, "config", None), "accel_from_spins"):  # the ramp's job
-            return replace(made, config=replace(made.config, accel_from_spins=False))
-        return made
+        if hasattr(getattr(made, "config", None), "sequence"):  # the ramp's job
+            return replace(made, config=at_slot(made.config))
+        return at_slot(made)
     return config
 
 
