@@ -10,6 +10,7 @@ from tiptrack import __version__
 from tiptrack.commands import allan, calibrate_cameras, emulate, imu_sim, nav_sim, sim_trial
 from tiptrack.commands import export_raw
 from tiptrack.commands import sim_trial_study
+from tiptrack.commands import table8_study
 from tiptrack.commands import results as results_command
 from tiptrack.commands import limits as limits_command
 from tiptrack.commands import msa as msa_command
@@ -27,7 +28,7 @@ app = typer.Typer(
 )
 
 for command_module in (imu_sim, allan, nav_sim, calibrate_cameras, sim_trial, run_command, limits_command, emulate,
-                       export_raw, results_command, msa_command, sim_trial_study, station_command):
+                       export_raw, results_command, msa_command, sim_trial_study, table8_study, station_command):
     command_module.register(app)
 
 

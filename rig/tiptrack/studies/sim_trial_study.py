@@ -41,7 +41,8 @@ log = logging.getLogger(__name__)
 Figures = dict[str, Optional[float]]
 
 
-def _number(value: Any) -> Optional[float]:
+def finite_number(value: Any) -> Optional[float]:
+    """A figure as a float, or None where it is missing, a flag or not finite (a study's JSON and database)."""
     if value is None or isinstance(value, bool):
         return None
     number = float(value)
@@ -53,14 +54,14 @@ def sim_trial_figures(settings: SimTrialSettings, seed: TrialSeed) -> Figures:
     defined for the filter). Module-level so that it pickles to Dask workers."""
     result = run_sim_trial(dataclasses.replace(settings, seed=seed.value))
     report = to_json_dict(result)
-    figures: Figures = {key: _number(report[key]) for key in FIGURES[:8]}
+    figures: Figures = {key: finite_number(report[key]) for key in FIGURES[:8]}
     figures["alarm_episodes"] = float(len(report["alarm_episodes"]))
-    figures["alarm_missed_samples"] = _number(report["alarm_missed_samples"])
-    figures["false_episodes_per_minute"] = _number(report["continuity"].get("false_episodes_per_minute"))
-    figures["alarm_share"] = _number(report["continuity"].get("alarm_share"))
-    figures["reinitializations"] = _number(report["counts"]["reinitializations"])
-    figures["fix_error_rms_mm"] = _number(report["vision"].get("fix_error_rms_mm"))
-    figures["tip_fixes"] = _number(report["vision"].get("tip_fixes"))
+    figures["alarm_missed_samples"] = finite_number(report["alarm_missed_samples"])
+    figures["false_episodes_per_minute"] = finite_number(report["continuity"].get("false_episodes_per_minute"))
+    figures["alarm_share"] = finite_number(report["continuity"].get("alarm_share"))
+    figures["reinitializations"] = finite_number(report["counts"]["reinitializations"])
+    figures["fix_error_rms_mm"] = finite_number(report["vision"].get("fix_error_rms_mm"))
+    figures["tip_fixes"] = finite_number(report["vision"].get("tip_fixes"))
     return figures
 
 
