@@ -379,6 +379,8 @@ class ImuPhysics:
         """Body rate (rad/s), specific force (m/s^2) and the magnetic field (gauss), all in IMU axes, at ``t_s``."""
         if not self.on_table:
             return self._tool_kinematics(t_s)
+        if self.table is not None and not self.table.geometry.exact:
+            return self._table_kinematics_through_geometry(t_s)
         n = t_s.shape[0]
         if self.table is not None:
             (th1, w1, a1), (th2, w2, a2) = self.table.sample(t_s)[:2]
@@ -404,6 +406,22 @@ class ImuPhysics:
             lat = np.radians(self.config.latitude_deg)
             omega = omega + nav_to_platform(EARTH_RATE_RAD_S * np.array([np.cos(lat), 0.0, -np.sin(lat)]))
         mag = nav_to_platform(np.asarray(self.config.mag_field_n_gauss, dtype=float))
+        to_body = self._imu_from_platform
+        return omega @ to_body.T, force @ to_body.T, mag @ to_body.T
+
+    def _table_kinematics_through_geometry(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """As the exact table's kinematics above, with the table's geometric errors (turntable_geometry.py): gravity,
+        the Earth's rate and the field reach the platform through its true platform_from_nav."""
+        platform_from_nav, omega, omega_dot = self.table.platform_motion(t_s)  # type: ignore[union-attr]
+        g = self.config.gravity_m_s2
+        force = -g * platform_from_nav[:, :, 2]  # the specific force at rest, (0, 0, -g) in nav, in platform axes
+        if np.any(self._lever_arm):
+            r = np.broadcast_to(self._lever_arm, omega.shape)
+            force = force + np.cross(omega_dot, r) + np.cross(omega, np.cross(omega, r))
+        if self.config.earth_rate:
+            lat = np.radians(self.config.latitude_deg)
+            omega = omega + platform_from_nav @ (EARTH_RATE_RAD_S * np.array([np.cos(lat), 0.0, -np.sin(lat)]))
+        mag = platform_from_nav @ np.asarray(self.config.mag_field_n_gauss, dtype=float)
         to_body = self._imu_from_platform
         return omega @ to_body.T, force @ to_body.T, mag @ to_body.T
 

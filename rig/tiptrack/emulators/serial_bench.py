@@ -40,6 +40,7 @@ from tiptrack.emulators.imu_physics import ImuPhysics, ImuPhysicsConfig
 from tiptrack.emulators.line_hold import line_busy
 from tiptrack.emulators.pty_endpoint import PtyEndpoint
 from tiptrack.emulators.sim_clock import SimulatedClock
+from tiptrack.emulators.turntable_geometry import TableGeometry
 from tiptrack.emulators.turntable_physics import TableAxisSpec, TurntablePhysics
 from tiptrack.emulators.watlow_f4_server import F4Controller, WatlowF4Server
 from tiptrack.emulators.world import DEFAULT_STEP_NS, QUIET_STEP_NS, STREAM_STEP_NS, World
@@ -83,6 +84,8 @@ class SerialBenchConfig:
     gx1: Gx1DeviceConfig = field(default_factory=Gx1DeviceConfig)
     serve_gx1: bool = True
     table_axes: tuple[TableAxisSpec, ...] = field(default_factory=_default_axes)
+    # the table's geometric errors (turntable_geometry.py): exact here; the station factory draws a station's own
+    table_geometry: TableGeometry = field(default_factory=TableGeometry)
     chamber: ChamberSpec = field(default_factory=ChamberSpec)
     modbus_address: int = 1
     max_pending_bytes: int = 1 << 20
@@ -103,7 +106,7 @@ class SerialBench:
         self.config = config
         self.clock = SimulatedClock(speed=config.speed)
         self.world = World(self.clock, step_ns=config.step_ns, quiet_step_ns=config.quiet_step_ns)
-        self.table = TurntablePhysics(axes=config.table_axes)
+        self.table = TurntablePhysics(axes=config.table_axes, geometry=config.table_geometry)
         self.chamber = ChamberPhysics(config.chamber)
         self.controller = F4Controller(self.chamber)
         self.imu = ImuPhysics(config.slots[0].imu if config.slots else config.imu, self.table, self.chamber)

@@ -444,11 +444,15 @@ class ToolMotion:
             th1, w1, a1, th2, w2, a2 = (np.radians(x) for x in (th1, w1, a1, th2, w2, a2))
         else:
             th1 = w1 = a1 = th2 = w2 = a2 = np.zeros(n)
-        zero = np.zeros(n)
-        c_inner = euler_zyx_matrix(np.stack([th2, zero, th1], axis=1))  # Rz(theta1) Rx(theta2)
-        s2, c2 = np.sin(th2), np.cos(th2)
-        omega_p = np.stack([w2, s2 * w1, c2 * w1], axis=1)
-        omega_dot_p = np.stack([a2, c2 * w2 * w1 + s2 * a1, -s2 * w2 * w1 + c2 * a1], axis=1)
+        if self.table is not None and not self.table.geometry.exact:  # the table's true axes (turntable_geometry)
+            platform_from_nav, omega_p, omega_dot_p = self.table.platform_motion(t)
+            c_inner = np.ascontiguousarray(np.swapaxes(platform_from_nav, 1, 2))
+        else:
+            zero = np.zeros(n)
+            c_inner = euler_zyx_matrix(np.stack([th2, zero, th1], axis=1))  # Rz(theta1) Rx(theta2)
+            s2, c2 = np.sin(th2), np.cos(th2)
+            omega_p = np.stack([w2, s2 * w1, c2 * w1], axis=1)
+            omega_dot_p = np.stack([a2, c2 * w2 * w1 + s2 * a1, -s2 * w2 * w1 + c2 * a1], axis=1)
         mount = self._platform_from_imu
         c_nb = c_inner @ mount
         omega_b = omega_p @ mount  # = mount^T omega_p per row

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tiptrack.emulators.turntable_geometry import TableGeometry
 from tiptrack.emulators.world import STREAM_STEP_NS
 
 
@@ -251,6 +252,8 @@ class TurntablePhysics:
         )
     )
     name: str = "turntable"
+    # where the axes truly point (turntable_geometry.py): exact by default; the emulated station draws its own
+    geometry: TableGeometry = field(default_factory=TableGeometry)
 
     def __post_init__(self) -> None:
         self.axis = tuple(TableAxis(spec) for spec in self.axes)
@@ -268,3 +271,9 @@ class TurntablePhysics:
     def sample(self, t_s: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
         """Per axis: actual angle, rate and acceleration (deg, deg/s, deg/s^2) at the instants ``t_s``."""
         return [axis.sample(t_s) for axis in self.axis]
+
+    def platform_motion(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The inner platform at ``t_s`` through the table's true geometry: platform_from_nav (n x 3 x 3), its
+        rate and the rate's derivative in platform axes (rad/s, rad/s^2; turntable_geometry.py)."""
+        (th1, w1, a1), (th2, w2, a2) = self.sample(t_s)[:2]
+        return self.geometry.platform(*(np.radians(v) for v in (th1, w1, a1, th2, w2, a2)))

@@ -450,6 +450,9 @@ class EmulatorSection(_Section):
     # them ("world": an unpaced world is not held to the host's frame rate in wall time, a paced one sends at its
     # speed factor), or at the host's frame rate in wall time, whatever the world's speed ("wall")
     camera_pacing: Literal["world", "wall"] = "world"
+    # the emulated table's axes as a real table's: the azimuth axis a few arc-seconds off the vertical and the tilt
+    # axis off orthogonal to it, drawn from the world's seed (emulators/turntable_geometry.py); false: exact
+    table_geometry: bool = True
 
 
 # ------------------------------------------------------------------------------------------ fixture slots

@@ -36,6 +36,7 @@ from tiptrack.emulators.imu_physics import AXES, ImuMount, ImuPhysicsConfig, Imu
 from tiptrack.emulators.serial_bench import BenchSlot, SerialBenchConfig, slot_endpoint
 from tiptrack.emulators.stage_geometry import StageGeometrySpec
 from tiptrack.emulators.stage_physics import AxisSpec, RotaryAxisSpec, StageSpec
+from tiptrack.emulators.turntable_geometry import TableGeometry, TableGeometryConfig
 from tiptrack.emulators.turntable_physics import TableAxisSpec
 from tiptrack.emulators.world import World
 from tiptrack.errors import InputError, TipTrackError
@@ -82,6 +83,7 @@ class EmulatorOverrides:
     table_axes: tuple[TableAxisSpec, ...] | None = None
     stage: StageEmulatorConfig | None = None
     step_ns: int | None = None
+    table_geometry: TableGeometry | None = None  # None: drawn from the seed (or exact, by the station file)
 
 
 # ---------------------------------------------------------------------------------- emulated world from config
@@ -232,6 +234,8 @@ def emulator_spec(config: StationConfig, seed: int = 1, speed: float | None = No
         chamber=o.chamber or ChamberSpec(),
         modbus_address=config.chamber.address if config.chamber is not None else 1,
         slots=_bench_slots(config, imu, seed, unit),
+        table_geometry=(o.table_geometry if o.table_geometry is not None else
+                        TableGeometry.drawn(TableGeometryConfig(enabled=config.emulator.table_geometry), seed)),
         **({"table_axes": o.table_axes} if o.table_axes is not None else {}),
     )
     stage: StageEmulatorConfig | None = o.stage
