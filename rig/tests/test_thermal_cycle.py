@@ -360,7 +360,8 @@ def test_a_batch_gives_an_off_axis_units_imu_sequences_its_slots_lever_arm() -> 
     """The batch's phases for one unit (BatchRunner._registry): for a slot with a lever arm every IMU sequence
     (the IMU calibration's, the cycle's, the soak's, and the ramp job's) comes with that lever arm, so that its spins
     carry the centripetal force and the accelerometer keeps them; for a slot on the axis every one keeps the
-    default (None); the accelerometer is fitted from the spins too either way; and the cycle does not stop early
+    sequence's default (the axis, its correction fitted); the accelerometer is fitted from the spins too either
+    way; and the cycle does not stop early
     in a batch (the lead's stop is the first slot's)."""
     from tiptrack.limits import load_limits
     from tiptrack.run.batch import BatchRunner, BatchSettings
@@ -376,7 +377,7 @@ def test_a_batch_gives_an_off_axis_units_imu_sequences_its_slots_lever_arm() -> 
         for name in names:
             made = phases[name].make_config(context)
             made = getattr(made, "config", made)  # the ramp's job carries its configuration
-            assert made.sequence.lever_arm_m == lever_arm, (name, lever_arm)
+            assert made.sequence.lever_arm_m == (lever_arm or (0.0, 0.0, 0.0)), (name, lever_arm)
             assert made.accel_from_spins is True
         # the cycle runs to its end in a batch, so that every replay follows the lead's tape
         assert phases["thermal_cycle"].make_config(context).stop_early is False

@@ -139,7 +139,7 @@ def _rows(x: np.ndarray, u: np.ndarray, f: np.ndarray, options: TriadOptions) ->
     return np.concatenate(blocks, axis=1), names
 
 
-def _centripetal_operator(rate: np.ndarray) -> np.ndarray:
+def centripetal_operator(rate: np.ndarray) -> np.ndarray:
     """[w x]^2: the centripetal specific force w x (w x r) of a point at r on a body turning at w (IMU axes)."""
     wx = np.array([[0.0, -rate[2], rate[1]], [rate[2], 0.0, -rate[0]], [-rate[1], rate[0], 0.0]])
     return wx @ wx
@@ -167,7 +167,7 @@ def lever_arm_columns(windows: list[Window]) -> tuple[np.ndarray, list[str]]:
     names: list[str] = []
     for mount in mounts:
         members = [k for k in spins if windows[k].mount == mount]
-        operators = {k: _centripetal_operator(windows[k].rate) for k in members}
+        operators = {k: centripetal_operator(windows[k].rate) for k in members}
         gram = sum(c.T @ c for c in operators.values())
         values, vectors = np.linalg.eigh(gram)
         kept = values > 1e-6 * values.max()

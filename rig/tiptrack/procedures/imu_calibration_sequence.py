@@ -119,11 +119,14 @@ class SequenceConfig:
     move_timeout_s: float = 60.0
     # statics spread between the spin sets (interleaved_plan) rather than all before them
     interleave: bool = True
-    # where the IMU sits from the table axes' intersection (m, inner-platform axes): None on the azimuth axis, the
-    # spins' reference force gravity alone; else a slot of a multi-slot fixture, whose spins also read the
-    # centripetal force w x (w x r): r is the nominal (the station file's slot), and the accelerometer's fit
-    # estimates its correction per mounting (imu_calibration_estimation.lever_arm_columns)
-    lever_arm_m: tuple[float, float, float] | None = None
+    # where the IMU's accelerometers sit from the table axes' intersection (m, inner-platform axes), nominally: a
+    # spin reads the centripetal force w x (w x r) there, which the spins' reference force carries, and the
+    # accelerometer's fit estimates the nominal's correction per mounting (imu_calibration_estimation.
+    # lever_arm_columns). On the axis the nominal is 0 and the correction is still fitted: no unit's proof masses
+    # are on the axis to the 0.01 mm that would make 22 mg/mm at 270 deg/s negligible (docs/procedures-imu.md).
+    # A multi-slot fixture's slot: the station file's lever arm (the batch sets it). None: the spins' reference
+    # force is gravity alone and no correction is fitted (a unit known to be on the axis)
+    lever_arm_m: tuple[float, float, float] | None = (0.0, 0.0, 0.0)
     # a window the static detector judges not steady: "stop" raises StaticDetectionError (the phase stops: the
     # IMU calibration, whose every window serves its mounting's observability), "skip" keeps its raw stream,
     # marks it (RecordedWindow.unsteady) and goes on (the thermal cycle's slices, dozens of like windows hours

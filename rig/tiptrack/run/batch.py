@@ -447,7 +447,7 @@ class BatchRunner:
 
 
 def _lever_arm(lever_arm_m: Any) -> tuple[float, float, float] | None:
-    """A slot's lever arm for the IMU sequences: None on the table's axis."""
+    """A slot's lever arm for the IMU sequences: None on the table's axis (the sequences' own default then)."""
     r = tuple(float(v) for v in lever_arm_m)
     return r if any(r) else None  # type: ignore[return-value]
 
