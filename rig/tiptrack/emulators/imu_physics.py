@@ -36,7 +36,9 @@ The case temperature comes from the chamber (its IMU-case lag), else ``ambient_c
 sensor's own lag and every error the switches enable. The misalignment's change with the sensor temperature,
 which the core's model does not carry, is added to its output (``thermal_misalignment``,
 imu_thermal_misalignment.py: on by default, off with its switch or the model's ``thermal``; a dead axis still
-reads 0, the unit's extra noise comes after it). Nor does the core's model carry the gyro's g²-sensitivity, a
+reads 0, the unit's extra noise comes after it), and so is a thermal hysteresis loop, a bias that depends on the
+temperature's history (``thermal_hysteresis``, imu_thermal_hysteresis.py: on by default, off with its switch or
+the model's ``thermal``). Nor does the core's model carry the gyro's g²-sensitivity, a
 rate error in products of the specific force's components (``g2_sensitivity``, imu_g2_sensitivity.py: on by
 default, off with its switch or the model's ``deterministic``): it is added to the model's input, the rate the
 gyro senses, so that it passes the unit's scale factor, bandwidth and quantization as a rate does (the batch's
@@ -62,6 +64,7 @@ import numpy as np
 
 from tiptrack.emulators.chamber_physics import ChamberPhysics
 from tiptrack.emulators.imu_g2_sensitivity import G2Sensitivity, G2SensitivityConfig, force_products
+from tiptrack.emulators.imu_thermal_hysteresis import ThermalHysteresis, ThermalHysteresisConfig
 from tiptrack.emulators.imu_thermal_misalignment import ThermalMisalignment, ThermalMisalignmentConfig
 from tiptrack.emulators.turntable_physics import TurntablePhysics
 
@@ -216,6 +219,8 @@ class ImuPhysicsConfig:
     unit: ImuUnitOverrides = field(default_factory=ImuUnitOverrides)  # a unit profile's IMU faults (none)
     # the misalignment's change with temperature (imu_thermal_misalignment.py; also off with errors.thermal)
     thermal_misalignment: ThermalMisalignmentConfig = field(default_factory=ThermalMisalignmentConfig)
+    # the thermal hysteresis loop of the biases (imu_thermal_hysteresis.py; also off with errors.thermal)
+    thermal_hysteresis: ThermalHysteresisConfig = field(default_factory=ThermalHysteresisConfig)
     # the gyro's g²-sensitivity (imu_g2_sensitivity.py; also off with errors.deterministic)
     g2_sensitivity: G2SensitivityConfig = field(default_factory=G2SensitivityConfig)
 
@@ -316,6 +321,9 @@ class ImuPhysics:
         tm = config.thermal_misalignment
         self.thermal_misalignment = (ThermalMisalignment(tm, config.seed, self.spec, config.errors)
                                      if tm.enabled and config.errors.thermal else None)
+        th = config.thermal_hysteresis
+        self.thermal_hysteresis = (ThermalHysteresis(th, config.seed, self.spec, config.errors)
+                                   if th.enabled and config.errors.thermal else None)
         g2 = config.g2_sensitivity
         self.g2_sensitivity = (G2Sensitivity(g2, config.seed)
                                if g2.enabled and config.errors.deterministic else None)
@@ -500,6 +508,8 @@ class ImuPhysics:
         if self.thermal_misalignment is not None:
             dtheta, dvel = self.thermal_misalignment.apply(dtheta, dvel, true_dtheta, true_dvel,
                                                            np.asarray(measured["temperature_c"]), h)
+        if self.thermal_hysteresis is not None:
+            dtheta, dvel = self.thermal_hysteresis.apply(dtheta, dvel, np.asarray(measured["temperature_c"]), h)
         if self._unit_noise is not None:
             dtheta, dvel = self._unit_noise.apply(dtheta, dvel, h)
         batch = ImuSampleBatch(
