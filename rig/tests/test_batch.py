@@ -96,7 +96,10 @@ def test_each_slot_reads_the_centripetal_force_of_the_table_at_its_own_lever_arm
     """At a constant azimuth rate w, a unit at lever arm r (platform axes, table level) has the true specific
     force -w^2 r in the table's plane and -g along z: physics of the table's motion, the same for every slot."""
     config = load_station("emulated-fixture")
-    config = config.model_copy(update={"slots": config.slots[:3]})
+    # the table's axes exact (its drawn geometry tilts gravity by arc-seconds, turntable_geometry.py): the lever arm's
+    # physics alone
+    config = config.model_copy(update={"slots": config.slots[:3], "emulator": config.emulator.model_copy(
+        update={"table_geometry": False})})
     rate = math.radians(90.0)
     with open_station(config, seed=4) as station:
         units = station.emulator.bench.slot_imus  # truth: tests only
