@@ -189,6 +189,46 @@ def test_an_off_axis_units_spins_serve_its_accelerometer_once_the_lever_arm_and_
         assert rms[True] < rms[False], (fit.__name__, rms)
 
 
+def test_a_cycles_slices_pool_their_lever_arm_corrections_into_one_and_gain_the_spins_bias_information(
+        ) -> None:
+    """Twelve slices of one unit sitting 2 mm off its nominal on each axis (the same lever arm at every
+    temperature): each slice's own correction has the noise of its twelve spins; pooled (inverse-covariance
+    mean) the correction is within four of its sigmas of the truth, and the slices fitted again with it have
+    their accelerometer bias closer to the truth (RMS over the slices) than with their own corrections."""
+    from tiptrack.procedures.imu_calibration_sequence import platform_centripetal
+    from tiptrack.procedures.thermal_cycle import pooled_lever_arm, refit_with_pooled_lever_arm
+
+    scale = np.array([2e-3, -1e-3, 3e-3])
+    true_g, true_a = np.eye(3) * (1 + scale)[:, None], np.eye(3) * (1 - scale)[:, None]
+    base = ImuCalibration()
+    base.accel.matrix = true_a.copy()
+    bias_g, bias_a = np.radians([0.2, -0.1, 0.3]), np.array([0.05, -0.02, 0.08])
+    sigma_a = 2e-3  # a real unit's window noise: 0.2 mg
+    offset_platform = np.array([2e-3, -2e-3, 2e-3])
+    to_imu = MOUNT_S.matrix.T
+    windows, slices = [], []
+    for seed in range(12):
+        own = _windows(true_g, true_a, bias_g, bias_a, np.random.default_rng(seed), math.radians(0.002), sigma_a)
+        for w in own:
+            w.mount = "S"
+            if w.kind == "rate":
+                w.accel = w.accel + true_a @ (to_imu @ platform_centripetal(MOUNT_S.matrix @ w.rate,
+                                                                          tuple(offset_platform)))
+                w.lever_arm_free = True
+        windows.append(own)
+        slices.append(fit_slice(f"s{seed}", own, base, 0.0, 0.0, 0.0, 1.0))
+    pooled = pooled_lever_arm(slices)
+    assert pooled is not None
+    sigma = np.sqrt(np.diag(np.linalg.inv(sum(np.linalg.inv(s.lever_arm_cov) for s in slices))))
+    np.testing.assert_array_less(np.abs(pooled - to_imu @ offset_platform), 4 * sigma)
+    again = refit_with_pooled_lever_arm(slices, windows, base, 0.0, 0.0)
+    rms = {name: float(np.sqrt(np.mean([np.square(s.accel_bias - bias_a) for s in group])))
+           for name, group in (("own", slices), ("pooled", again))}
+    assert rms["pooled"] < rms["own"], rms
+    assert all(np.array_equal(s.lever_arm_m, pooled) for s in again)
+    assert pooled_lever_arm([replace(slices[0], lever_arm_m=np.full(3, np.nan))]) is None
+
+
 def test_the_lever_arm_correction_spans_what_one_spin_direction_can_see() -> None:
     """[w x]^2 annihilates the lever arm's component along w: spins about one direction give the correction two
     columns, about three directions all three (named by axis); statics and on-axis spins give none."""

@@ -53,6 +53,7 @@ import numpy as np
 from tiptrack.limits import PhaseLimits, default_phase_limits
 from tiptrack.procedures.imu_calibration import DPS, MG, measurement
 from tiptrack.procedures.imu_calibration_estimation import FREE_PAIRS, TriadOptions, Window, accel_windows, \
+    centripetal_operator, \
     fit_triad
 from tiptrack.procedures.imu_calibration_model import ImuCalibration
 from tiptrack.procedures.imu_calibration_sequence import (
@@ -131,6 +132,10 @@ class CycleConfig:
     # a batch, whose table follows the lead's cycle while each unit's replay judges its own data (a unit that
     # stopped sooner than the lead would leave its tape)
     stop_early: bool = True
+    # the spins' lever-arm correction: each slice's own estimates pooled into one for the cycle and every slice
+    # fitted again with it (True: a unit whose lever arm does not change over the span, the spins' bias
+    # information kept), or each slice's own (False: a fixture whose slots move with its temperature)
+    pool_lever_arm: bool = True
     raw_sink: RawSink = _no_sink
     limits: PhaseLimits = field(default_factory=lambda: default_phase_limits("thermal_cycle"))
 
@@ -153,6 +158,10 @@ class SliceResult(StepResult):
     gyro_misalignment: np.ndarray = field(default_factory=lambda: np.zeros(3))
     accel_misalignment: np.ndarray = field(default_factory=lambda: np.zeros(3))
     leg: str = ""
+    # the slice's own estimate of the spins' lever-arm correction (m, IMU axes) and its covariance, when its
+    # accelerometer fitted one with all three components (lever_arm_columns); NaN otherwise
+    lever_arm_m: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    lever_arm_cov: np.ndarray = field(default_factory=lambda: np.full((3, 3), np.nan))
 
 
 def fit_slice(name: str, windows: list[Window], base: ImuCalibration, accel_walk: float, gyro_walk: float,
@@ -161,20 +170,61 @@ def fit_slice(name: str, windows: list[Window], base: ImuCalibration, accel_walk
     terms fixed at ``base``'s; the accelerometer's from the statics alone unless ``accel_from_spins``."""
     adjusted = _adjusted(windows, base)
     out: dict[str, Any] = {}
+    lever = (np.full(3, np.nan), np.full((3, 3), np.nan))
     for triad, walk in (("accel", accel_walk), ("gyro", gyro_walk)):
         fitted = accel_windows(adjusted, accel_from_spins) if triad == "accel" else adjusted
-        cal, _, _ = fit_triad(fitted, triad, TriadOptions(asymmetry=False, nonlinearity=False,
-                                                          fixed_matrix=getattr(base, triad).matrix,
-                                                          free_misalignment=True), passes=1, bias_walk=walk)
+        cal, _, fit = fit_triad(fitted, triad, TriadOptions(asymmetry=False, nonlinearity=False,
+                                                            fixed_matrix=getattr(base, triad).matrix,
+                                                            free_misalignment=True), passes=1, bias_walk=walk)
         m = cal.matrix
         out[triad] = (cal.bias, cal.scale_factor, np.array([m[i, j] / m[i, i] for i, j in FREE_PAIRS]))
+        index = [k for k, n in enumerate(fit.names) if n.startswith("r") and n[-1] in "xyz"]
+        if triad == "accel" and len(index) == 3:
+            lever = (fit.theta_batch[index].copy(), fit.covariance[np.ix_(index, index)].copy())
     temps = np.array([w.temperature_c for w in windows])
     times = np.array([w.t_start_ns * 1e-9 for w in windows])
     rate = float(np.polyfit(times, temps, 1)[0]) if len(windows) > 2 and np.ptp(times) > 0 else 0.0
     return SliceResult(name=name, temperature_c=float(np.mean(temps)), temperature_rate_c_s=rate,
                        gyro_bias=out["gyro"][0], accel_bias=out["accel"][0], gyro_scale=out["gyro"][1],
                        accel_scale=out["accel"][1], start_s=start_s, end_s=end_s,
-                       gyro_misalignment=out["gyro"][2], accel_misalignment=out["accel"][2], leg=leg)
+                       gyro_misalignment=out["gyro"][2], accel_misalignment=out["accel"][2], leg=leg,
+                       lever_arm_m=lever[0], lever_arm_cov=lever[1])
+
+
+def pooled_lever_arm(slices: list[SliceResult]) -> np.ndarray | None:
+    """The slices' lever-arm corrections pooled (inverse-covariance mean, m, IMU axes), or None when a slice has
+    none (all three components are needed: one skew mounting, spun at three tilts, gives them)."""
+    if not slices or not all(np.all(np.isfinite(s.lever_arm_m)) for s in slices):
+        return None
+    information = sum(np.linalg.inv(s.lever_arm_cov) for s in slices)
+    weighted = sum(np.linalg.inv(s.lever_arm_cov) @ s.lever_arm_m for s in slices)
+    return np.linalg.solve(information, weighted)
+
+
+def with_lever_arm(windows: list[Window], correction_m: np.ndarray) -> list[Window]:
+    """The windows with a known correction of their spins' lever arm in the reference force ([w x]^2 dr; IMU
+    axes) and no free one: the spins' bias information back to the fit."""
+    return [replace(w, force=w.force + centripetal_operator(w.rate) @ correction_m, lever_arm_free=False)
+            if w.lever_arm_free and w.kind == "rate" else w for w in windows]
+
+
+def refit_with_pooled_lever_arm(slices: list[SliceResult], windows: list[list[Window]], base: ImuCalibration,
+                                accel_walk: float, gyro_walk: float, accel_from_spins: bool = True
+                                ) -> list[SliceResult]:
+    """Every slice fitted again with the correction pooled over all of them held (``pooled_lever_arm``): one
+    correction for the cycle instead of one per slice, for a unit whose lever arm does not change with
+    temperature. The slices unchanged when there is nothing to pool."""
+    pooled = pooled_lever_arm(slices)
+    if pooled is None:
+        return slices
+    out = []
+    for piece, own in zip(slices, windows):
+        again = fit_slice(piece.name, with_lever_arm(own, pooled), base, accel_walk, gyro_walk, piece.start_s,
+                          piece.end_s, leg=piece.leg, accel_from_spins=accel_from_spins)
+        again.skipped_windows = piece.skipped_windows
+        again.lever_arm_m, again.lever_arm_cov = pooled.copy(), piece.lever_arm_cov
+        out.append(again)
+    return out
 
 
 # ------------------------------------------------------------------------------------------------ the model
@@ -380,8 +430,16 @@ def run_thermal_cycle(station: Station, config: CycleConfig | None = None, progr
     base = config.calibration if config.calibration is not None else ImuCalibration()
     accel_walk = (config.accel_bias_walk_mg_per_sqrt_s * MG) ** 2
     gyro_walk = (config.gyro_bias_walk_dps_per_sqrt_s * DPS) ** 2
-    slices: list[SliceResult] = []
+    fitted: list[SliceResult] = []  # each slice with its own lever-arm correction
+    windows_by_slice: list[list[Window]] = []
     legs: list[dict[str, Any]] = []
+
+    def current() -> list[SliceResult]:
+        if not config.pool_lever_arm:
+            return fitted
+        return refit_with_pooled_lever_arm(fitted, windows_by_slice, base, accel_walk, gyro_walk,
+                                           config.accel_from_spins)
+
     t0_sim, t0_wall = rig.clock.now_ns(), time.monotonic()
     stop = CycleStop("not started", False, False, {}, [], 0)
     plan = [("heat", config.high_c, 1.0), ("cool", config.low_c, -1.0), ("return", config.room_c, 1.0)]
@@ -407,18 +465,20 @@ def run_thermal_cycle(station: Station, config: CycleConfig | None = None, progr
                                       "slices": 0}
             while not stop.targets_met and not reached(end_c, sign, beyond):
                 _check_leg_time(rig, chamber, start, config, end_c, name, sensor())
-                label = f"cycle {name} slice {len(slices)}"
+                label = f"cycle {name} slice {len(fitted)}"
                 t_start = rig.clock.now_ns() * 1e-9
                 recorded = run_sequence(rig, config.sequence, raw_sink=sink, name=label)
-                piece = fit_slice(label, steady_windows(recorded), base, accel_walk, gyro_walk, t_start,
-                                  rig.clock.now_ns() * 1e-9, leg=name, accel_from_spins=config.accel_from_spins)
+                steady = steady_windows(recorded)
+                piece = fit_slice(label, steady, base, accel_walk, gyro_walk, t_start, rig.clock.now_ns() * 1e-9,
+                                  leg=name, accel_from_spins=config.accel_from_spins)
                 piece.skipped_windows = sum(1 for r in recorded if r.unsteady)
-                slices.append(piece)
+                fitted.append(piece)
+                windows_by_slice.append(steady)
                 record["slices"] += 1
                 sink(f"{label}/result", {k: np.atleast_1d(np.asarray(v, dtype=float))
                                          for k, v in piece.to_dict().items() if k not in ("name", "leg")})
                 if config.stop_early and (leg != "heat" or cycle > 0):
-                    stop = stop_check(slices, config)
+                    stop = stop_check(current(), config)
                 progress(min(0.99, (done_legs + 0.5) / total_legs),
                          f"{label} at {piece.temperature_c:.1f} degC: {stop.reason}")
             record.update(end_s=(rig.clock.now_ns() - t0_sim) * 1e-9, end_c=sensor())
@@ -428,6 +488,7 @@ def run_thermal_cycle(station: Station, config: CycleConfig | None = None, progr
                 break
         if stop.targets_met:
             break
+    slices = current()
     if not stop.targets_met:
         stop = stop_check(slices, config)
         stop.reason = f"cycles exhausted ({config.max_cycles}): " + (
