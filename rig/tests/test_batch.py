@@ -313,7 +313,7 @@ def test_a_replay_that_stops_waiting_sooner_skips_the_leads_remaining_polls(tmp_
     view = _replay(_tape(tmp_path / "t", WAIT))
     assert view.clock.now_ns() == 1 and view.imu.temperature_c() == 25.3  # stable for this unit already
     view.table.move_to(2, 45.0)  # the lead waited one poll more: skipped
-    assert view.end("soak") == [] and view.clock.now_ns() == 99
+    assert view.end("soak") == [] and view._player.t_ns == 99  # at the lead's phase end (the last: live after)
 
 
 def test_a_replay_that_asks_what_the_batch_did_not_stops_naming_the_call(tmp_path: Path) -> None:
@@ -392,3 +392,27 @@ def test_a_replay_whose_procedure_is_done_sooner_than_the_batchs_phase_skips_the
     view = _replay(_tape(tmp_path / "t", [("table", "move_to", (2, 45.0), None), ("table", "move_to", (2, 0.0), None)]))
     view.table.move_to(2, 45.0)
     assert view.end("soak") == [] and view.unused_calls == 1
+
+
+def test_a_units_clock_is_the_leads_between_shared_phases_and_the_stations_after_the_last(tmp_path: Path) -> None:
+    """The runner reads the clock between phases: between two shared phases it is the lead's time there (the
+    tape's), after the last one the live station's, so that the unit's first tool phase's run time starts when
+    that unit's does (it counted every earlier unit's tool phases before: 290, 595, 887 ... s in a batch of 8)."""
+    from types import SimpleNamespace
+
+    from tiptrack.run.batch_tape import ReplayStation, TapeWriter
+
+    tape = TapeWriter(tmp_path / "slot-1.tape")
+    for event in (("mark", "phase", "a", 1_000, []), ("mark", "phase_end", "a", 5_000, []),
+                  ("mark", "phase", "b", 5_000, []), ("mark", "phase_end", "b", 9_000, [])):
+        tape.write(event)
+    tape.close()
+    live = SimpleNamespace(now_ns=lambda: 70_000_000_000)
+    station = SimpleNamespace(clock=live, slot_imus={}, table=None, chamber=None, operator=None, fixture=None)
+    unit = ReplayStation(station, "1", tmp_path / "slot-1.tape", first_slot="1")
+    unit.begin("a")
+    unit.end("a")
+    assert unit.clock.now_ns() == 5_000  # between a and b: the lead's time
+    unit.begin("b")
+    unit.end("b")
+    assert unit.clock.now_ns() == 70_000_000_000  # after the last shared phase: the station's

@@ -376,7 +376,11 @@ class ReplayStation:
         self.shared_part = True  # until the tool's own phases start, the run's time is the lead's
         self._operator = operator if operator is not None else station.operator
         self._fixture = fixture if fixture is not None else station.fixture
-        mode = lambda: "replay" if self.replaying else "between" if self.shared_part else "live"  # noqa: E731
+        # between two shared phases the runner's clock reads the lead's time there; after the last (the tape has
+        # nothing more) the live station's, so that a tool phase's run time starts when the unit's does, not when
+        # the batch's shared phases ended (the units before it on the station had counted in it)
+        mode = lambda: ("replay" if self.replaying else  # noqa: E731
+                        "between" if self.shared_part and self._player.peek() is not None else "live")
         self.clock = _ReplayDevice(self._player, "clock", lambda: station.clock, mode)
         self._imu = _ReplayDevice(self._player, "imu", lambda: station.slot_imus[slot], mode)
         self._table = _ReplayDevice(self._player, "table", lambda: station.table, mode)
