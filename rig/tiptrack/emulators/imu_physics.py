@@ -64,6 +64,7 @@ import numpy as np
 
 from tiptrack.emulators.chamber_physics import ChamberPhysics
 from tiptrack.emulators.imu_g2_sensitivity import G2Sensitivity, G2SensitivityConfig, force_products
+from tiptrack.emulators.imu_output_grid import OutputGrid
 from tiptrack.emulators.imu_thermal_hysteresis import ThermalHysteresis, ThermalHysteresisConfig
 from tiptrack.emulators.imu_thermal_misalignment import ThermalMisalignment, ThermalMisalignmentConfig
 from tiptrack.emulators.turntable_physics import TurntablePhysics
@@ -164,15 +165,13 @@ class _UnitNoise:
             spec_triad = getattr(spec, name)
             cutoff = float(spec_triad.bandwidth_hz)
             cutoff = min(cutoff, 0.45 * float(spec.sample_rate_hz))  # the core's effective_bandwidth_hz
-            bits = int(spec_triad.resolution_bits)
             self._triads[name] = {
                 "noisy": [index for index, k in triad.noise_scale if k != 1.0],
                 "extra": np.sqrt(np.maximum(triad.noise_scales() ** 2 - 1.0, 0.0))
                 * float(densities[name]["white_noise_density"]),
                 "filter": butter(2, cutoff, fs=float(spec.sample_rate_hz)) if errors.bandwidth and cutoff > 0 else None,
                 "state": np.zeros((2, 3)),
-                "range": float(spec_triad.range) if errors.saturation else math.inf,
-                "lsb": 2.0 * float(spec_triad.range) / 2.0 ** bits if errors.quantization and bits > 0 else 0.0,
+                "grid": OutputGrid.of(spec_triad, errors),
                 "dead": list(triad.dead_axes)}
 
     def apply(self, dtheta: np.ndarray, dvel: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -188,10 +187,7 @@ class _UnitNoise:
                     b, a = t["filter"]
                     rate, t["state"] = lfilter(b, a, rate, axis=0, zi=t["state"])
                 cols = t["noisy"]
-                y = np.clip(values[:, cols] / h + rate[:, cols], -t["range"], t["range"])
-                if t["lsb"] > 0:
-                    y = np.round(y / t["lsb"]) * t["lsb"]
-                values[:, cols] = y * h
+                values[:, cols] = t["grid"].snap(values[:, cols] / h + rate[:, cols]) * h
             if t["dead"]:
                 values[:, t["dead"]] = 0.0
             out.append(values)
@@ -387,49 +383,39 @@ class ImuPhysics:
         """Body rate (rad/s), specific force (m/s^2) and the magnetic field (gauss), all in IMU axes, at ``t_s``."""
         if not self.on_table:
             return self._tool_kinematics(t_s)
-        if self.table is not None and not self.table.geometry.exact:
-            return self._table_kinematics_through_geometry(t_s)
         n = t_s.shape[0]
-        if self.table is not None:
-            (th1, w1, a1), (th2, w2, a2) = self.table.sample(t_s)[:2]
-            th1, w1, a1, th2, w2, a2 = (np.radians(x) for x in (th1, w1, a1, th2, w2, a2))
-        else:
-            th1 = w1 = a1 = th2 = w2 = a2 = np.zeros(n)
-        s1, c1, s2, c2 = _rotation_columns(th1, th2)
-        omega = np.stack([w2, s2 * w1, c2 * w1], axis=1)
-        omega_dot = np.stack([a2, c2 * w2 * w1 + s2 * a1, -s2 * w2 * w1 + c2 * a1], axis=1)
         g = self.config.gravity_m_s2
-        force = -np.stack([np.zeros(n), s2 * g, c2 * g], axis=1)
+        if self.table is not None and not self.table.geometry.exact:
+            # the table's true axes (turntable_geometry.py): gravity, the Earth's rate and the field reach the
+            # platform through its true platform_from_nav
+            platform_from_nav, omega, omega_dot = self.table.platform_motion(t_s)
+            force = -g * platform_from_nav[:, :, 2]  # the specific force at rest, (0, 0, -g) in nav
+
+            def nav_to_platform(v_n: np.ndarray) -> np.ndarray:
+                return platform_from_nav @ v_n
+        else:
+            if self.table is not None:
+                (th1, w1, a1), (th2, w2, a2) = self.table.sample(t_s)[:2]
+                th1, w1, a1, th2, w2, a2 = (np.radians(x) for x in (th1, w1, a1, th2, w2, a2))
+            else:
+                th1 = w1 = a1 = th2 = w2 = a2 = np.zeros(n)
+            s1, c1, s2, c2 = _rotation_columns(th1, th2)
+            omega = np.stack([w2, s2 * w1, c2 * w1], axis=1)
+            omega_dot = np.stack([a2, c2 * w2 * w1 + s2 * a1, -s2 * w2 * w1 + c2 * a1], axis=1)
+            force = -np.stack([np.zeros(n), s2 * g, c2 * g], axis=1)
+
+            def nav_to_platform(v_n: np.ndarray) -> np.ndarray:
+                x, y, z = v_n
+                outer = np.stack([c1 * x + s1 * y, -s1 * x + c1 * y, np.full(n, z)], axis=1)
+                return np.stack([outer[:, 0], c2 * outer[:, 1] + s2 * outer[:, 2],
+                                 -s2 * outer[:, 1] + c2 * outer[:, 2]], axis=1)
         if np.any(self._lever_arm):
             r = np.broadcast_to(self._lever_arm, (n, 3))
             force = force + np.cross(omega_dot, r) + np.cross(omega, np.cross(omega, r))
-
-        def nav_to_platform(v_n: np.ndarray) -> np.ndarray:
-            x, y, z = v_n
-            outer = np.stack([c1 * x + s1 * y, -s1 * x + c1 * y, np.full(n, z)], axis=1)
-            return np.stack([outer[:, 0], c2 * outer[:, 1] + s2 * outer[:, 2], -s2 * outer[:, 1] + c2 * outer[:, 2]],
-                            axis=1)
-
         if self.config.earth_rate:
             lat = np.radians(self.config.latitude_deg)
             omega = omega + nav_to_platform(EARTH_RATE_RAD_S * np.array([np.cos(lat), 0.0, -np.sin(lat)]))
         mag = nav_to_platform(np.asarray(self.config.mag_field_n_gauss, dtype=float))
-        to_body = self._imu_from_platform
-        return omega @ to_body.T, force @ to_body.T, mag @ to_body.T
-
-    def _table_kinematics_through_geometry(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """As the exact table's kinematics above, with the table's geometric errors (turntable_geometry.py): gravity,
-        the Earth's rate and the field reach the platform through its true platform_from_nav."""
-        platform_from_nav, omega, omega_dot = self.table.platform_motion(t_s)  # type: ignore[union-attr]
-        g = self.config.gravity_m_s2
-        force = -g * platform_from_nav[:, :, 2]  # the specific force at rest, (0, 0, -g) in nav, in platform axes
-        if np.any(self._lever_arm):
-            r = np.broadcast_to(self._lever_arm, omega.shape)
-            force = force + np.cross(omega_dot, r) + np.cross(omega, np.cross(omega, r))
-        if self.config.earth_rate:
-            lat = np.radians(self.config.latitude_deg)
-            omega = omega + platform_from_nav @ (EARTH_RATE_RAD_S * np.array([np.cos(lat), 0.0, -np.sin(lat)]))
-        mag = platform_from_nav @ np.asarray(self.config.mag_field_n_gauss, dtype=float)
         to_body = self._imu_from_platform
         return omega @ to_body.T, force @ to_body.T, mag @ to_body.T
 

@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from tiptrack.emulators.imu_output_grid import OutputGrid
+
 DPS = math.pi / 180.0
 MG = 9.80665e-3
 
@@ -61,12 +63,7 @@ class ThermalHysteresis:
         self.heights = {"gyro": rng.standard_normal(3) * config.gyro_sigma_dps * DPS,
                         "accel": rng.standard_normal(3) * config.accel_sigma_mg * MG}
         self.state_c: float | None = None
-        self._grid: dict[str, tuple[float, float]] = {}
-        for name in ("gyro", "accel"):
-            triad = getattr(spec, name)
-            bits = int(triad.resolution_bits)
-            self._grid[name] = (float(triad.range) if errors.saturation else math.inf,
-                                2.0 * float(triad.range) / 2.0**bits if errors.quantization and bits > 0 else 0.0)
+        self._grid = {name: OutputGrid.of(getattr(spec, name), errors) for name in ("gyro", "accel")}
 
     def play(self, temperature_c: float) -> float:
         """Advance the play state to ``temperature_c`` and return it."""
@@ -86,9 +83,6 @@ class ThermalHysteresis:
         side = self.fraction(temperature_c, self.play(float(temperature_c[0])))
         out = []
         for name, measured in (("gyro", dtheta), ("accel", dvel)):
-            limit, lsb = self._grid[name]
-            y = np.clip(np.asarray(measured, dtype=float) / h + side[:, None] * self.heights[name], -limit, limit)
-            if lsb > 0:
-                y = np.round(y / lsb) * lsb
-            out.append(y * h)
+            rate = np.asarray(measured, dtype=float) / h + side[:, None] * self.heights[name]
+            out.append(self._grid[name].snap(rate) * h)
         return out[0], out[1]

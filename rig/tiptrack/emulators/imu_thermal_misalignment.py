@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from tiptrack.emulators.imu_output_grid import OutputGrid
+
 PAIRS = ((0, 1), (0, 2), (1, 2))
 
 
@@ -46,16 +48,13 @@ class ThermalMisalignment:
         self.reference_c = float(spec.reference_temperature_c)
         rng = np.random.default_rng(np.random.SeedSequence([int(seed), 0x7E4D]))
         self.coefficients: dict[str, np.ndarray] = {}
-        self._grid: dict[str, tuple[float, float]] = {}
+        self._grid: dict[str, OutputGrid] = {}
         for name in ("gyro", "accel"):
             k = np.zeros((3, 3))
             for (i, j), value in zip(PAIRS, rng.standard_normal(len(PAIRS)) * config.sigma_rad_per_c):
                 k[i, j] = k[j, i] = value
             self.coefficients[name] = k
-            triad = getattr(spec, name)
-            bits = int(triad.resolution_bits)
-            self._grid[name] = (float(triad.range) if errors.saturation else math.inf,
-                                2.0 * float(triad.range) / 2.0**bits if errors.quantization and bits > 0 else 0.0)
+            self._grid[name] = OutputGrid.of(getattr(spec, name), errors)
 
     def matrix_at(self, triad: str, temperature_c: float | np.ndarray) -> np.ndarray:
         """N_T at each temperature: (..., 3, 3), rad."""
@@ -68,9 +67,5 @@ class ThermalMisalignment:
         out = []
         for name, measured, true in (("gyro", dtheta, true_dtheta), ("accel", dvel, true_dvel)):
             extra = d[:, None] * (true @ self.coefficients[name].T)
-            limit, lsb = self._grid[name]
-            y = np.clip((np.asarray(measured, dtype=float) + extra) / h, -limit, limit)
-            if lsb > 0:
-                y = np.round(y / lsb) * lsb
-            out.append(y * h)
+            out.append(self._grid[name].snap((np.asarray(measured, dtype=float) + extra) / h) * h)
         return out[0], out[1]
