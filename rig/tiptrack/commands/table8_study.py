@@ -104,7 +104,7 @@ def register(app: typer.Typer) -> None:
         else:
             typer.echo(text)
         if json_path is not None:
-            cells = settings.cells()
+            cells = study.cells
             json_path.write_text(json.dumps({
                 "command": "table8-study", "root_seed": root_seed, "settings": settings_json(settings),
                 "trials": [{"index": o.index, "seed": o.seed.value, "trajectory": cells[o.index].trajectory,

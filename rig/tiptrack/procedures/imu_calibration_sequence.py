@@ -30,7 +30,7 @@ import numpy as np
 
 from tiptrack.clock import Clock
 from tiptrack.devices.interfaces import Fixture, ImuSource, RateTable
-from tiptrack.procedures.imu_calibration_estimation import Window
+from tiptrack.procedures.imu_calibration_estimation import Window, centripetal_operator
 from tiptrack.procedures.static_detection import StaticDetectionError, StaticDetectorConfig, require_steady
 from tiptrack.station.protocol import Station
 
@@ -281,8 +281,7 @@ def platform_spin(tilt_deg: float, rate_dps: float) -> np.ndarray:
 def platform_centripetal(rate_platform: np.ndarray, lever_arm_m: tuple[float, float, float]) -> np.ndarray:
     """The specific force w x (w x r) of a point at r (inner-platform axes) on the platform turning at a constant
     w (platform axes): what a unit off the azimuth axis reads in a spin besides gravity."""
-    r = np.asarray(lever_arm_m, dtype=float)
-    return np.cross(rate_platform, np.cross(rate_platform, r))
+    return centripetal_operator(rate_platform) @ np.asarray(lever_arm_m, dtype=float)
 
 
 def platform_earth_rate(azimuth_deg: float, tilt_deg: float, latitude_deg: float) -> np.ndarray:

@@ -196,9 +196,8 @@ def pooled_lever_arm(slices: list[SliceResult]) -> np.ndarray | None:
     none (all three components are needed: one skew mounting, spun at three tilts, gives them)."""
     if not slices or not all(np.all(np.isfinite(s.lever_arm_m)) for s in slices):
         return None
-    information = sum(np.linalg.inv(s.lever_arm_cov) for s in slices)
-    weighted = sum(np.linalg.inv(s.lever_arm_cov) @ s.lever_arm_m for s in slices)
-    return np.linalg.solve(information, weighted)
+    inverses = [np.linalg.inv(s.lever_arm_cov) for s in slices]
+    return np.linalg.solve(sum(inverses), sum(w @ s.lever_arm_m for w, s in zip(inverses, slices)))
 
 
 def with_lever_arm(windows: list[Window], correction_m: np.ndarray) -> list[Window]:
@@ -434,11 +433,16 @@ def run_thermal_cycle(station: Station, config: CycleConfig | None = None, progr
     windows_by_slice: list[list[Window]] = []
     legs: list[dict[str, Any]] = []
 
+    refitted: dict[int, list[SliceResult]] = {}  # by the number of slices: the stop rule's and the end's
+
     def current() -> list[SliceResult]:
         if not config.pool_lever_arm:
             return fitted
-        return refit_with_pooled_lever_arm(fitted, windows_by_slice, base, accel_walk, gyro_walk,
-                                           config.accel_from_spins)
+        if len(fitted) not in refitted:
+            refitted.clear()
+            refitted[len(fitted)] = refit_with_pooled_lever_arm(fitted, windows_by_slice, base, accel_walk,
+                                                                gyro_walk, config.accel_from_spins)
+        return refitted[len(fitted)]
 
     t0_sim, t0_wall = rig.clock.now_ns(), time.monotonic()
     stop = CycleStop("not started", False, False, {}, [], 0)

@@ -435,7 +435,7 @@ class BatchRunner:
     def _registry(self, lever_arm: tuple[float, float, float] | None) -> list[Phase]:
         """The runner's phases for one unit of the batch: a shared phase is replayed from the unit's tape (the
         self-check's label scan asked live, of the unit's slot; the IMU calibration's and the thermal phases'
-        accelerometer from the statics only for a unit off the table's axis), a tool's phase runs live."""
+        sequences at the slot's lever arm, ``_at_slot``), a tool's phase runs live."""
         out = []
         for phase in self.registry:
             if is_shared(phase):

@@ -13,6 +13,7 @@ the only ones whose table shows its efficiency.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Optional, Sequence
@@ -110,12 +111,16 @@ class Table8Study:
     def failed(self) -> list[TrialOutcome[Value]]:
         return [o for o in self.outcomes if not o.ok]
 
+    @functools.cached_property
+    def cells(self) -> list[Cell]:
+        """Each trial's cell, by trial index."""
+        return self.settings.cells()
+
     def values(self, trajectory: str, fps: float, row: str, figure: str) -> list[float]:
         """The finite values of one figure of one row over a cell's finished trials."""
-        cells = self.settings.cells()
         out = []
         for o in self.outcomes:
-            cell = cells[o.index]
+            cell = self.cells[o.index]
             if not o.ok or o.value is None or cell.trajectory != trajectory or cell.camera_fps != fps:
                 continue
             value = o.value["filters"].get(row, {}).get(figure)
@@ -190,7 +195,7 @@ def markdown(study: Table8Study, command: str, wall_s: float, where: str) -> str
                     _cell(study.values(trajectory, fps, row, f)) for f in detail) + " |")
         lines.append("")
     for outcome in study.failed:
-        cell = study.settings.cells()[outcome.index]
+        cell = study.cells[outcome.index]
         lines.append(f"- trial {outcome.index} ({cell.trajectory}, {cell.camera_fps:g} fps, seed "
                      f"{outcome.seed.value}) failed: {outcome.error}")
     return "\n".join(lines).rstrip() + "\n"
